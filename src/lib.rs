@@ -1,0 +1,11 @@
+//! px4-cas: collision avoidance for small PX4 drones.
+//!
+//! The library holds everything; the `px4-cas` binary only parses arguments and prints.
+//! [`pomdp`] is the generic problem/solver/policy layer (MCVI), [`encounter`] the paper's
+//! two-aircraft model, [`config`] the loading of TOML files with errors that point at the
+//! offending line, and [`rng`] the deterministic random streams everything draws from.
+
+pub mod config;
+pub mod encounter;
+pub mod pomdp;
+pub mod rng;

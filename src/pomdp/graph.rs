@@ -1,0 +1,307 @@
+//! The policy graph: what the solver produces and what flies.
+//!
+//! Node 0 is always the *release* node: terminal, no action, it hands control to the
+//! problem's default policy. Every other node carries an action and exactly one successor
+//! per observation. The graph is entered at a start node — one for the whole initial belief,
+//! or one per initial observation — and walked with a [`Cursor`]. The walking rules here are
+//! the only ones: the solver's rollouts, `policy eval` and the flight executor all use
+//! [`PolicyGraph::advance`], so what was optimised is what is evaluated and flown.
+
+use super::Pomdp;
+
+/// Index of a node in a [`PolicyGraph`].
+pub type NodeId = u32;
+
+/// The terminal node every graph starts with.
+pub const RELEASE: NodeId = 0;
+
+/// One node: an action and a successor for each observation.
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+pub struct Node {
+    pub action: usize,
+    pub next: Vec<NodeId>,
+}
+
+/// Where a walk starts.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Start {
+    /// One start node for the initial belief.
+    Node(NodeId),
+    /// One entry node per initial observation (`None`: that observation never starts the
+    /// graph). Also used to take control back from the default policy.
+    ByObservation(Vec<Option<NodeId>>),
+}
+
+/// A policy graph over `num_observations` observations. `nodes[0]` is the release node and
+/// is stored as `None`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PolicyGraph {
+    num_observations: usize,
+    nodes: Vec<Option<Node>>,
+    start: Start,
+}
+
+/// Who is in charge during a walk.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Cursor {
+    /// A non-terminal node of the graph.
+    Node(NodeId),
+    /// The problem's default policy (after release).
+    Default,
+}
+
+impl Cursor {
+    /// The cursor that stands on `id`: the default policy if `id` is the release node.
+    pub fn at(id: NodeId) -> Cursor {
+        if id == RELEASE {
+            Cursor::Default
+        } else {
+            Cursor::Node(id)
+        }
+    }
+}
+
+impl PolicyGraph {
+    /// A graph holding only the release node, started at it.
+    pub fn new(num_observations: usize, start: Start) -> Self {
+        PolicyGraph { num_observations, nodes: vec![None], start }
+    }
+
+    /// Builds a graph from parts, as read from a file; [`PolicyGraph::validate`] is the
+    /// caller's job.
+    pub fn from_parts(num_observations: usize, nodes: Vec<Option<Node>>, start: Start) -> Self {
+        PolicyGraph { num_observations, nodes, start }
+    }
+
+    pub fn num_observations(&self) -> usize {
+        self.num_observations
+    }
+    pub fn len(&self) -> usize {
+        self.nodes.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.nodes.is_empty()
+    }
+    /// The node `id`, or `None` for the release node.
+    pub fn node(&self, id: NodeId) -> Option<&Node> {
+        self.nodes.get(id as usize).and_then(Option::as_ref)
+    }
+    pub fn nodes(&self) -> &[Option<Node>] {
+        &self.nodes
+    }
+    pub fn start(&self) -> &Start {
+        &self.start
+    }
+    pub fn set_start(&mut self, start: Start) {
+        self.start = start;
+    }
+
+    /// Adds a node (or finds an identical one) and returns its id.
+    pub fn insert(&mut self, node: Node) -> NodeId {
+        debug_assert_eq!(node.next.len(), self.num_observations);
+        if let Some(i) = self.nodes.iter().position(|n| n.as_ref() == Some(&node)) {
+            return i as NodeId;
+        }
+        self.nodes.push(Some(node));
+        (self.nodes.len() - 1) as NodeId
+    }
+
+    /// Removes the most recently inserted node; only valid while nothing refers to it.
+    pub fn pop_last(&mut self) {
+        if self.nodes.len() > 1 {
+            self.nodes.pop();
+        }
+    }
+
+    /// Where a walk begins, given the initial observation (if the problem has one).
+    pub fn enter(&self, initial_observation: Option<usize>) -> Cursor {
+        match (&self.start, initial_observation) {
+            (Start::Node(id), _) => Cursor::at(*id),
+            (Start::ByObservation(entries), Some(o)) => {
+                entries.get(o).copied().flatten().map_or(Cursor::Default, Cursor::at)
+            }
+            (Start::ByObservation(_), None) => Cursor::Default,
+        }
+    }
+
+    /// The action to take at `cursor` in `state`.
+    pub fn action<P: Pomdp>(&self, pomdp: &P, cursor: Cursor, state: &P::State) -> usize {
+        match cursor {
+            Cursor::Node(id) => self.node(id).map_or_else(|| pomdp.default_action(state), |n| n.action),
+            Cursor::Default => pomdp.default_action(state),
+        }
+    }
+
+    /// The cursor after `observation`: follow the node's edge, release on a releasing
+    /// observation, and re-enter from the default policy where an entry node exists.
+    pub fn advance<P: Pomdp>(&self, pomdp: &P, cursor: Cursor, observation: usize) -> Cursor {
+        match cursor {
+            Cursor::Node(id) => {
+                if pomdp.releases_control(observation) {
+                    return Cursor::Default;
+                }
+                match self.node(id) {
+                    Some(n) => Cursor::at(n.next[observation]),
+                    None => Cursor::Default,
+                }
+            }
+            Cursor::Default => match &self.start {
+                Start::ByObservation(entries) if !pomdp.releases_control(observation) => {
+                    entries.get(observation).copied().flatten().map_or(Cursor::Default, Cursor::at)
+                }
+                _ => Cursor::Default,
+            },
+        }
+    }
+
+    /// Start nodes, in order.
+    fn start_ids(&self) -> Vec<NodeId> {
+        match &self.start {
+            Start::Node(id) => vec![*id],
+            Start::ByObservation(e) => e.iter().flatten().copied().collect(),
+        }
+    }
+
+    /// The graph restricted to nodes reachable from the start, renumbered in
+    /// breadth-first order from the start (release node stays 0).
+    pub fn pruned(&self) -> PolicyGraph {
+        let mut order: Vec<NodeId> = vec![RELEASE];
+        let mut new_id = vec![None; self.nodes.len()];
+        new_id[0] = Some(RELEASE);
+        let mut queue: std::collections::VecDeque<NodeId> = self.start_ids().into();
+        while let Some(id) = queue.pop_front() {
+            if new_id[id as usize].is_some() {
+                continue;
+            }
+            new_id[id as usize] = Some(order.len() as NodeId);
+            order.push(id);
+            if let Some(n) = self.node(id) {
+                queue.extend(n.next.iter().copied());
+            }
+        }
+        let map = |id: NodeId| new_id[id as usize].expect("reachable node was numbered");
+        let nodes = order
+            .iter()
+            .map(|&id| self.node(id).map(|n| Node { action: n.action, next: n.next.iter().map(|&s| map(s)).collect() }))
+            .collect();
+        let start = match &self.start {
+            Start::Node(id) => Start::Node(map(*id)),
+            Start::ByObservation(e) => Start::ByObservation(e.iter().map(|o| o.map(map)).collect()),
+        };
+        PolicyGraph { num_observations: self.num_observations, nodes, start }
+    }
+
+    /// Checks that every edge and start points at a node, every node has an action below
+    /// `num_actions` and a successor for every observation, and node 0 is the release node.
+    pub fn validate(&self, num_actions: usize) -> Result<(), String> {
+        let n = self.nodes.len();
+        if n == 0 || self.nodes[0].is_some() {
+            return Err("node 0 must be the terminal release node".into());
+        }
+        for (i, node) in self.nodes.iter().enumerate().skip(1) {
+            let Some(node) = node else {
+                return Err(format!("node {i} is terminal, but only node 0 may be"));
+            };
+            if node.action >= num_actions {
+                return Err(format!("node {i} has action {} but the model has {num_actions} actions", node.action));
+            }
+            if node.next.len() != self.num_observations {
+                return Err(format!(
+                    "node {i} has {} successors but the model has {} observations (one successor each)",
+                    node.next.len(),
+                    self.num_observations
+                ));
+            }
+            if let Some((o, s)) = node.next.iter().enumerate().find(|(_, &s)| s as usize >= n) {
+                return Err(format!("node {i}, observation {o}: edge to node {s}, which does not exist (nodes 0..{})", n - 1));
+            }
+        }
+        match &self.start {
+            Start::Node(id) if *id as usize >= n => Err(format!("start node {id} does not exist (nodes 0..{})", n - 1)),
+            Start::ByObservation(e) if e.len() != self.num_observations => Err(format!(
+                "start has {} entries but the model has {} observations",
+                e.len(),
+                self.num_observations
+            )),
+            Start::ByObservation(e) => match e.iter().enumerate().find(|(_, s)| s.is_some_and(|s| s as usize >= n)) {
+                Some((o, s)) => Err(format!("start entry for observation {o} is node {}, which does not exist", s.unwrap_or(0))),
+                None => Ok(()),
+            },
+            Start::Node(_) => Ok(()),
+        }
+    }
+
+    /// Graphviz rendering, with action and observation names from the problem.
+    pub fn to_dot(&self, action_name: impl Fn(usize) -> String, observation_name: impl Fn(usize) -> String) -> String {
+        let mut out = String::from("digraph policy {\n  rankdir=LR;\n  node [shape=box, fontname=\"Helvetica\"];\n");
+        out.push_str("  n0 [label=\"0: release\\n(default policy)\", shape=doubleoctagon];\n");
+        for (i, node) in self.nodes.iter().enumerate().skip(1) {
+            if let Some(node) = node {
+                out.push_str(&format!("  n{i} [label=\"{i}: {}\"];\n", action_name(node.action)));
+            }
+        }
+        match &self.start {
+            Start::Node(id) => out.push_str(&format!("  start [shape=point];\n  start -> n{id};\n")),
+            Start::ByObservation(e) => {
+                out.push_str("  start [shape=point];\n");
+                for (o, id) in e.iter().enumerate() {
+                    if let Some(id) = id {
+                        out.push_str(&format!("  start -> n{id} [label=\"{}\", style=dashed];\n", observation_name(o)));
+                    }
+                }
+            }
+        }
+        for (i, node) in self.nodes.iter().enumerate() {
+            if let Some(node) = node {
+                for (o, s) in node.next.iter().enumerate() {
+                    out.push_str(&format!("  n{i} -> n{s} [label=\"{}\"];\n", observation_name(o)));
+                }
+            }
+        }
+        out.push_str("}\n");
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn chain() -> PolicyGraph {
+        // 1 -(0)-> 2 -(any)-> release; node 3 unreachable.
+        let mut g = PolicyGraph::new(2, Start::Node(0));
+        let a = g.insert(Node { action: 1, next: vec![RELEASE, RELEASE] });
+        let b = g.insert(Node { action: 0, next: vec![a, RELEASE] });
+        g.insert(Node { action: 1, next: vec![b, b] });
+        g.set_start(Start::Node(b));
+        g
+    }
+
+    #[test]
+    fn identical_nodes_are_reused() {
+        let mut g = chain();
+        let before = g.len();
+        assert_eq!(g.insert(Node { action: 1, next: vec![RELEASE, RELEASE] }), 1);
+        assert_eq!(g.len(), before);
+    }
+
+    #[test]
+    fn pruning_keeps_only_reachable_nodes_in_breadth_first_order() {
+        let g = chain().pruned();
+        assert_eq!(g.len(), 3);
+        assert_eq!(g.start(), &Start::Node(1));
+        assert_eq!(g.node(1).unwrap().next, vec![2, RELEASE]);
+        assert!(g.validate(2).is_ok());
+    }
+
+    #[test]
+    fn validation_names_the_dangling_edge() {
+        let g = PolicyGraph::from_parts(2, vec![None, Some(Node { action: 0, next: vec![0, 5] })], Start::Node(1));
+        let err = g.validate(2).unwrap_err();
+        assert!(err.contains("node 1, observation 1: edge to node 5"), "{err}");
+        let g = PolicyGraph::from_parts(2, vec![None, Some(Node { action: 0, next: vec![0] })], Start::Node(1));
+        assert!(g.validate(2).unwrap_err().contains("one successor each"));
+        let g = PolicyGraph::from_parts(2, vec![None, Some(Node { action: 4, next: vec![0, 0] })], Start::Node(1));
+        assert!(g.validate(2).unwrap_err().contains("action 4"));
+    }
+}

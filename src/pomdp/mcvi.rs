@@ -1,0 +1,452 @@
+//! Monte Carlo Value Iteration (Bai, Hsu, Lee, Ngo, WAFR 2010) for any [`Pomdp`].
+//!
+//! The solver grows a policy graph by Monte Carlo backups at beliefs sampled from b0. It
+//! keeps a belief tree with an upper bound per belief (the problem's heuristic, tightened by
+//! Bellman backups) and a lower bound (the value of the best graph node there), and runs
+//! HSVI-style trials that descend where the bound gap is largest and back up on the way
+//! out. Compared with the reference C++ implementation (see `docs/solver.md`):
+//!
+//! * every random number comes from a stream keyed by (seed, purpose, indices), so the
+//!   written policy is the same for any thread count;
+//! * candidate successor nodes are compared on *common random numbers*, and the chosen node
+//!   is scored on an independent stream, so the lower bound is not the maximum of noise;
+//! * every node gets a successor for every observation, and only nodes reachable from the
+//!   start are returned.
+//!
+//! Time and stopping are the caller's: [`solve`] reports after every trial to an
+//! [`Observer`], which may stop it (time limit, Ctrl-C). Nothing here reads a clock.
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::belief::{split, BeliefId, BeliefTree, Branch, Expansion};
+use super::evaluate::run;
+use super::graph::{Cursor, Node, NodeId, PolicyGraph, Start, RELEASE};
+use super::{effective_horizon, Pomdp, Step};
+use crate::rng::{stream, Purpose};
+
+/// The solver's parameters (`config/solver.toml`; each is explained in `docs/solver.md`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolverParams {
+    /// Root of every random stream.
+    pub seed: u64,
+    /// Particles per belief.
+    pub particles: usize,
+    /// Stop after this many trials.
+    pub max_iterations: usize,
+    /// Stop after this many seconds (enforced by the caller's clock).
+    pub time_limit_s: f64,
+    /// Stop when the gap between the bounds at b0 is at most this.
+    pub target_gap: f64,
+    /// Deepest belief a trial descends to.
+    pub max_belief_depth: usize,
+    /// Rollouts stop once the discounted tail γ^d·max|r|/(1−γ) is below this.
+    pub rollout_tolerance: f64,
+    /// Hard cap on rollout length, in steps.
+    pub max_rollout_steps: usize,
+    /// Refill draws per missing particle when building a rare child belief.
+    pub refill_factor: usize,
+    /// Recently created nodes offered to every backup as successors, besides the
+    /// children's and the entries' best nodes.
+    pub candidate_pool: usize,
+}
+
+impl Default for SolverParams {
+    fn default() -> Self {
+        SolverParams {
+            seed: 1,
+            particles: 256,
+            max_iterations: 200,
+            time_limit_s: 55.0,
+            target_gap: 0.1,
+            max_belief_depth: 40,
+            rollout_tolerance: 0.01,
+            max_rollout_steps: 400,
+            refill_factor: 4,
+            candidate_pool: 32,
+        }
+    }
+}
+
+impl SolverParams {
+    /// Checks ranges; the error names the parameter and what was expected.
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        let check = |ok: bool, key: &'static str, expected: &str, value: String| {
+            if ok {
+                Ok(())
+            } else {
+                Err((key, format!("{key} = {value} is out of range: expected {expected}")))
+            }
+        };
+        check(self.particles >= 1, "particles", "at least 1 particle per belief", self.particles.to_string())?;
+        check(self.max_iterations >= 1, "max_iterations", "at least 1", self.max_iterations.to_string())?;
+        check(self.time_limit_s > 0.0 && self.time_limit_s.is_finite(), "time_limit_s", "a positive number of seconds", self.time_limit_s.to_string())?;
+        check(self.target_gap >= 0.0 && self.target_gap.is_finite(), "target_gap", "a finite number ≥ 0", self.target_gap.to_string())?;
+        check(self.max_belief_depth >= 1, "max_belief_depth", "at least 1", self.max_belief_depth.to_string())?;
+        check(self.rollout_tolerance > 0.0 && self.rollout_tolerance.is_finite(), "rollout_tolerance", "a positive number", self.rollout_tolerance.to_string())?;
+        check(self.max_rollout_steps >= 1, "max_rollout_steps", "at least 1", self.max_rollout_steps.to_string())?;
+        check(self.refill_factor >= 1, "refill_factor", "at least 1", self.refill_factor.to_string())
+    }
+}
+
+/// The solver's state after a trial.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Progress {
+    pub iteration: usize,
+    pub lower_bound: f64,
+    pub upper_bound: f64,
+    /// Nodes in the graph (before pruning).
+    pub nodes: usize,
+    pub beliefs: usize,
+    pub backups: u64,
+}
+
+/// What the observer wants after a trial.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Control {
+    Continue,
+    Stop,
+}
+
+/// Sees every trial's [`Progress`]; may stop the solve.
+pub trait Observer {
+    fn trial(&mut self, progress: &Progress) -> Control;
+}
+
+impl<F: FnMut(&Progress) -> Control> Observer for F {
+    fn trial(&mut self, progress: &Progress) -> Control {
+        self(progress)
+    }
+}
+
+/// Why a solve stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopReason {
+    TargetGap,
+    Iterations,
+    Observer,
+}
+
+/// A solved policy.
+#[derive(Clone, Debug)]
+pub struct Solution {
+    /// The graph, pruned to nodes reachable from the start.
+    pub graph: PolicyGraph,
+    pub progress: Progress,
+    pub stop: StopReason,
+}
+
+/// An entry into the belief tree: b0 itself, or b0 given one initial observation.
+struct Entry {
+    observation: Option<usize>,
+    weight: f64,
+    belief: BeliefId,
+}
+
+struct Solver<'a, P: Pomdp> {
+    pomdp: &'a P,
+    params: &'a SolverParams,
+    horizon: usize,
+    graph: PolicyGraph,
+    tree: BeliefTree<P::State>,
+    entries: Vec<Entry>,
+    backups: u64,
+}
+
+/// Solves `pomdp` with `params`, reporting to `observer` after every trial.
+pub fn solve<P: Pomdp>(pomdp: &P, params: &SolverParams, observer: &mut dyn Observer) -> Solution {
+    let mut solver = Solver::new(pomdp, params);
+    let mut iteration = 0;
+    let stop = loop {
+        let progress = solver.progress(iteration);
+        if progress.upper_bound - progress.lower_bound <= params.target_gap {
+            break StopReason::TargetGap;
+        }
+        if iteration >= params.max_iterations {
+            break StopReason::Iterations;
+        }
+        if iteration > 0 && observer.trial(&progress) == Control::Stop {
+            break StopReason::Observer;
+        }
+        solver.trial();
+        iteration += 1;
+    };
+    let progress = solver.progress(iteration);
+    observer.trial(&progress);
+    Solution { graph: solver.graph.pruned(), progress, stop }
+}
+
+impl<'a, P: Pomdp> Solver<'a, P> {
+    fn new(pomdp: &'a P, params: &'a SolverParams) -> Self {
+        let no = pomdp.num_observations();
+        let particles: Vec<P::State> = (0..params.particles as u64)
+            .into_par_iter()
+            .map(|i| pomdp.sample_initial_state(&mut stream(params.seed, Purpose::InitialBelief, &[i])))
+            .collect();
+        let by_observation = particles.iter().any(|s| pomdp.initial_observation(s).is_some());
+        let start = if by_observation { Start::ByObservation(vec![None; no]) } else { Start::Node(RELEASE) };
+        let horizon = effective_horizon(pomdp.discount(), pomdp.max_abs_reward(), params.rollout_tolerance, params.max_rollout_steps);
+        let mut solver = Solver { pomdp, params, horizon, graph: PolicyGraph::new(no, start), tree: BeliefTree::new(), entries: Vec::new(), backups: 0 };
+
+        let total = particles.len() as f64;
+        let mut groups: Vec<(Option<usize>, Vec<P::State>)> = Vec::new();
+        for s in particles {
+            let o = pomdp.initial_observation(&s);
+            match groups.iter_mut().find(|(g, _)| *g == o) {
+                Some((_, g)) => g.push(s),
+                None => groups.push((o, vec![s])),
+            }
+        }
+        groups.sort_by_key(|(o, _)| *o);
+        for (observation, group) in groups {
+            let weight = group.len() as f64 / total;
+            let belief = solver.add_belief(group, 0);
+            solver.entries.push(Entry { observation, weight, belief });
+        }
+        solver
+    }
+
+    /// The value of continuing at `cursor` from each state, summed, on stream `purpose`.
+    fn rollout(&self, cursor: Cursor, state: &P::State, purpose: Purpose, key: &[u64]) -> f64 {
+        run(self.pomdp, &self.graph, state, cursor, &mut stream(self.params.seed, purpose, key), self.horizon).value
+    }
+
+    fn add_belief(&mut self, particles: Vec<P::State>, depth: usize) -> BeliefId {
+        let id = self.tree.len() as u64;
+        let values: Vec<f64> = particles
+            .par_iter()
+            .enumerate()
+            .map(|(i, s)| self.rollout(Cursor::Default, s, Purpose::BeliefLowerBound, &[id, i as u64]))
+            .collect();
+        let lower = values.iter().sum::<f64>() / values.len().max(1) as f64;
+        self.tree.add(self.pomdp, particles, depth, lower)
+    }
+
+    fn root_bounds(&self) -> (f64, f64) {
+        self.entries.iter().fold((0.0, 0.0), |(l, u), e| {
+            let b = self.tree.get(e.belief);
+            (l + e.weight * b.lower, u + e.weight * b.upper)
+        })
+    }
+
+    fn progress(&self, iteration: usize) -> Progress {
+        let (lower_bound, upper_bound) = self.root_bounds();
+        Progress {
+            iteration,
+            lower_bound,
+            upper_bound,
+            nodes: self.graph.len(),
+            beliefs: self.tree.len(),
+            backups: self.backups,
+        }
+    }
+
+    fn expand(&mut self, id: BeliefId) {
+        if self.tree.get(id).branches.is_some() {
+            return;
+        }
+        let how = Expansion { seed: self.params.seed, particles: self.params.particles, refill_factor: self.params.refill_factor };
+        let depth = self.tree.get(id).depth + 1;
+        let mut branches = Vec::with_capacity(self.pomdp.num_actions());
+        for a in 0..self.pomdp.num_actions() {
+            let (reward, probability, groups) = split(self.pomdp, &self.tree.get(id).particles, id, a, &how);
+            let child = groups.into_iter().map(|g| (!g.is_empty()).then(|| self.add_belief(g, depth))).collect();
+            branches.push(Branch { reward, probability, child });
+        }
+        self.tree.get_mut(id).branches = Some(branches);
+        self.tree.update_upper(id, self.pomdp.discount(), self.pomdp.num_actions());
+    }
+
+    /// One trial: descend from the entry with the largest weighted gap, then back up.
+    fn trial(&mut self) {
+        let gamma = self.pomdp.discount();
+        let Some(entry) = self
+            .entries
+            .iter()
+            .enumerate()
+            .max_by(|(_, a), (_, b)| {
+                let ga = a.weight * self.tree.get(a.belief).gap();
+                let gb = b.weight * self.tree.get(b.belief).gap();
+                ga.total_cmp(&gb)
+            })
+            .map(|(i, _)| i)
+        else {
+            return;
+        };
+        let mut path = vec![self.entries[entry].belief];
+        let mut threshold = self.params.target_gap;
+        loop {
+            let b = *path.last().expect("path starts at an entry");
+            if self.tree.get(b).depth >= self.params.max_belief_depth {
+                break;
+            }
+            self.expand(b);
+            let na = self.pomdp.num_actions();
+            let action = (0..na)
+                .map(|a| (a, self.tree.upper_q(b, a, gamma)))
+                .max_by(|x, y| x.1.total_cmp(&y.1).then(y.0.cmp(&x.0)))
+                .map(|(a, _)| a)
+                .expect("at least one action");
+            threshold /= gamma;
+            let branch = &self.tree.get(b).branches.as_ref().expect("just expanded")[action];
+            let next = branch
+                .child
+                .iter()
+                .zip(&branch.probability)
+                .filter_map(|(c, p)| c.map(|c| (c, p * self.tree.get(c).gap())))
+                .max_by(|x, y| x.1.total_cmp(&y.1).then(y.0.cmp(&x.0)));
+            match next {
+                Some((c, weighted_gap)) if weighted_gap > threshold * 1e-3 && self.tree.get(c).gap() > threshold => path.push(c),
+                _ => break,
+            }
+        }
+        for &b in path.iter().rev() {
+            self.backup(b);
+            self.tree.update_upper(b, gamma, self.pomdp.num_actions());
+        }
+        self.update_start();
+    }
+
+    fn update_start(&mut self) {
+        let start = match self.graph.start() {
+            Start::Node(_) => Start::Node(self.tree.get(self.entries[0].belief).best),
+            Start::ByObservation(_) => {
+                let mut e = vec![None; self.pomdp.num_observations()];
+                for entry in &self.entries {
+                    if let Some(o) = entry.observation {
+                        e[o] = Some(self.tree.get(entry.belief).best);
+                    }
+                }
+                Start::ByObservation(e)
+            }
+        };
+        self.graph.set_start(start);
+    }
+
+    /// The nodes a backup at `id` may choose as successors: the release node, the best nodes
+    /// of its children and of the entry beliefs, and the `candidate_pool` most recently
+    /// created nodes. Bounding the set keeps a backup's cost constant as the graph grows;
+    /// the children's best nodes are the ones the trial has just improved.
+    fn candidates(&self, id: BeliefId) -> Vec<NodeId> {
+        let mut c: Vec<NodeId> = vec![RELEASE];
+        if let Some(branches) = &self.tree.get(id).branches {
+            c.extend(branches.iter().flat_map(|b| b.child.iter().flatten()).map(|&ch| self.tree.get(ch).best));
+        }
+        c.extend(self.entries.iter().map(|e| self.tree.get(e.belief).best));
+        let newest = self.graph.len() as NodeId;
+        c.extend(newest.saturating_sub(self.params.candidate_pool as NodeId).max(1)..newest);
+        c.sort_unstable();
+        c.dedup();
+        c
+    }
+
+    /// The Monte Carlo backup at belief `id`: a new node (action + successor per
+    /// observation), kept if it beats the best node known there.
+    fn backup(&mut self, id: BeliefId) {
+        let key = self.backups;
+        self.backups += 1;
+        let (na, no) = (self.pomdp.num_actions(), self.pomdp.num_observations());
+        let particles = &self.tree.get(id).particles;
+        let k = particles.len();
+        let steps: Vec<Vec<Step<P::State>>> = (0..na)
+            .map(|a| {
+                particles
+                    .par_iter()
+                    .enumerate()
+                    .map(|(i, s)| self.pomdp.step(s, a, &mut stream(self.params.seed, Purpose::BackupStep, &[key, i as u64])))
+                    .collect()
+            })
+            .collect();
+        let candidates = self.candidates(id);
+        // sums[a * |C| + c][o]: summed value of continuing at candidate c after action a, over
+        // the particles that saw o. Every candidate uses particle i's stream (common random
+        // numbers), so differences between candidates are not sampling noise.
+        let tasks: Vec<(usize, NodeId)> = (0..na).flat_map(|a| candidates.iter().map(move |&c| (a, c))).collect();
+        let sums: Vec<Vec<f64>> = tasks
+            .par_iter()
+            .map(|&(a, c)| {
+                let mut sum = vec![0.0; no];
+                for (i, step) in steps[a].iter().enumerate() {
+                    if !self.pomdp.is_terminal(&step.state) {
+                        sum[step.observation] += self.rollout(Cursor::at(c), &step.state, Purpose::BackupSelect, &[key, i as u64]);
+                    }
+                }
+                sum
+            })
+            .collect();
+
+        let gamma = self.pomdp.discount();
+        let mut best: Option<(f64, Node)> = None;
+        for a in 0..na {
+            let reward = steps[a].iter().map(|s| s.reward).sum::<f64>() / k as f64;
+            let row = &sums[a * candidates.len()..(a + 1) * candidates.len()];
+            let seen: Vec<bool> = (0..no).map(|o| steps[a].iter().any(|s| s.observation == o && !self.pomdp.is_terminal(&s.state))).collect();
+            // An observation no particle produced still gets the candidate that is best
+            // over all of this action's particles.
+            let blind = argmax(row.iter().map(|s| s.iter().sum::<f64>()));
+            let mut future = 0.0;
+            let next: Vec<NodeId> = (0..no)
+                .map(|o| {
+                    let c = if self.pomdp.releases_control(o) {
+                        0
+                    } else if seen[o] {
+                        argmax(row.iter().map(|s| s[o]))
+                    } else {
+                        blind
+                    };
+                    future += row[c][o];
+                    candidates[c]
+                })
+                .collect();
+            let q = reward + gamma * future / k as f64;
+            if best.as_ref().is_none_or(|(bq, _)| q > *bq) {
+                best = Some((q, Node { action: a, next }));
+            }
+        }
+        let (_, node) = best.expect("at least one action");
+        let before = self.graph.len();
+        let node_id = self.graph.insert(node);
+        let created = self.graph.len() > before;
+        // Keep the new node only if it beats the belief's best node on common random numbers;
+        // then report the winner's value on a stream that took no part in any choice, so the
+        // lower bound is an unbiased estimate and not the maximum of noisy ones.
+        let incumbent = self.tree.get(id).best;
+        let [challenger, defender] = [node_id, incumbent].map(|n| self.mean_value(id, n, &[key, 0]));
+        let winner = if challenger > defender { node_id } else { incumbent };
+        if winner != node_id && created {
+            self.graph.pop_last();
+        }
+        let lower = self.mean_value(id, winner, &[key, 1]);
+        let belief = self.tree.get_mut(id);
+        belief.best = winner;
+        belief.lower = lower;
+        belief.upper = belief.upper.max(lower);
+    }
+
+    /// Mean value of running the graph from `node` over the particles of belief `id`.
+    fn mean_value(&self, id: BeliefId, node: NodeId, key: &[u64]) -> f64 {
+        let particles = &self.tree.get(id).particles;
+        let values: Vec<f64> = particles
+            .par_iter()
+            .enumerate()
+            .map(|(i, s)| {
+                let k: Vec<u64> = key.iter().copied().chain([i as u64]).collect();
+                self.rollout(Cursor::at(node), s, Purpose::BackupScore, &k)
+            })
+            .collect();
+        values.iter().sum::<f64>() / values.len().max(1) as f64
+    }
+}
+
+/// Index of the largest value (the first one on ties, so results are deterministic).
+fn argmax(values: impl Iterator<Item = f64>) -> usize {
+    let mut best = (0, f64::NEG_INFINITY);
+    for (i, v) in values.enumerate() {
+        if v > best.1 {
+            best = (i, v);
+        }
+    }
+    best.0
+}

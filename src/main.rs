@@ -1,1 +1,35 @@
-fn main() {}
+//! `px4-cas`: the command line. Parses arguments, calls the library, prints; nothing else.
+//! Each subcommand lives in `cmd/`; results go to stdout (`--json` for machines), human
+//! output and progress to stderr.
+
+mod cmd;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(name = "px4-cas", version, about = "Collision avoidance for small PX4 drones: solve, check and fly an MCVI policy graph")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Solve the encounter model with MCVI and write a policy file.
+    Solve(cmd::solve::Args),
+    /// Inspect, check, draw or evaluate a policy file.
+    #[command(subcommand)]
+    Policy(cmd::policy::Command),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Solve(args) => cmd::solve::run(args),
+        Command::Policy(command) => cmd::policy::run(command),
+    };
+    if let Err(e) = result {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}

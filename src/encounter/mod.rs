@@ -1,1 +1,343 @@
+//! The paper's encounter model (§3) as a [`Pomdp`].
+//!
+//! Two aircraft fly in a plane at the same speed. A state is (x1, y1, θ1, x2, y2, θ2, u)
+//! plus the bookkeeping an episode needs (steps since first detection, a circling
+//! intruder's direction). Own aircraft banks left, flies straight or banks right (eq. 6);
+//! the intruder follows its behaviour model; the observation is L/R/N from eqs. (7)–(9);
+//! rewards follow Table 1. b0 is the belief *at first detection*: see
+//! [`EncounterModel::sample_initial_state`] and `docs/model.md` for why and how.
 
+pub mod baselines;
+pub mod geometry;
+pub mod intruder;
+pub mod params;
+pub mod policy;
+
+use rand::Rng as _;
+use std::f64::consts::FRAC_PI_2;
+
+use crate::pomdp::{Pomdp, Rng, Step};
+use geometry::{observe, Observation, Pose, Turn};
+use intruder::intruder_turn;
+use params::{InitialBeliefKind, Invalid, ModelParams};
+
+/// One state of the encounter.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EncounterState {
+    pub own: Pose,
+    pub intruder: Pose,
+    /// u, the common speed.
+    pub speed_mps: f64,
+    /// Steps since first detection.
+    pub steps: u32,
+    /// The direction a circling intruder keeps turning.
+    pub circling: Turn,
+}
+
+/// Attempts at drawing an encounter that reaches first detection before giving up on it.
+const MAX_SPAWN_ATTEMPTS: usize = 10_000;
+
+/// The encounter model, built from validated parameters.
+#[derive(Clone, Debug)]
+pub struct EncounterModel {
+    params: ModelParams,
+    step_m: f64,
+    destination: (f64, f64),
+}
+
+impl EncounterModel {
+    /// The model for `params`, or the first invalid parameter.
+    pub fn new(params: ModelParams) -> Result<EncounterModel, Invalid> {
+        params.validate()?;
+        let step_m = params.step_length_m();
+        let destination = (0.0, params.mission.length_m);
+        Ok(EncounterModel { params, step_m, destination })
+    }
+
+    pub fn params(&self) -> &ModelParams {
+        &self.params
+    }
+
+    /// The destination, `mission.length_m` North of home (the origin).
+    pub fn destination(&self) -> (f64, f64) {
+        self.destination
+    }
+
+    /// Eqs. (7)–(9) in state `s`.
+    pub fn observation(&self, s: &EncounterState) -> Observation {
+        observe(&s.own, s.intruder.x_m, s.intruder.y_m, self.params.sensor.detection_range_m)
+    }
+
+    /// Horizontal distance between the aircraft.
+    pub fn separation_m(&self, s: &EncounterState) -> f64 {
+        s.own.distance_to(s.intruder.x_m, s.intruder.y_m)
+    }
+
+    pub fn at_destination(&self, own: &Pose) -> bool {
+        let r = self.params.mission.destination_radius_m;
+        own.distance_squared_to(self.destination.0, self.destination.1) <= r * r
+    }
+
+    /// Whether the aircraft are within the NMAC radius.
+    pub fn is_nmac(&self, s: &EncounterState) -> bool {
+        let r = self.params.reward.nmac_radius_m;
+        s.own.distance_squared_to(s.intruder.x_m, s.intruder.y_m) <= r * r
+    }
+
+    /// "Fly towards the destination" with the paper's discrete turns.
+    pub fn towards_destination(&self, own: &Pose) -> Turn {
+        own.turn_towards(self.destination.0, self.destination.1, self.params.dynamics.bank_angle_rad)
+    }
+
+    /// Moves both aircraft one step: own with `own_turn`, the intruder by its behaviour.
+    pub fn advance(&self, s: &EncounterState, own_turn: Turn, draw: u64) -> EncounterState {
+        let bank = self.params.dynamics.bank_angle_rad;
+        let theirs = intruder_turn(self.params.intruder.behaviour, &s.intruder, &s.own, s.circling, bank, draw);
+        EncounterState {
+            own: s.own.advance(own_turn.sign() * bank, self.step_m),
+            intruder: s.intruder.advance(theirs.sign() * bank, self.step_m),
+            steps: s.steps + 1,
+            ..*s
+        }
+    }
+
+    /// Table 1, judged in the state the action leads to: −100 in an NMAC, otherwise +100
+    /// on arrival, otherwise −1 for banking and 0 for flying straight.
+    fn reward(&self, next: &EncounterState, own_turn: Turn) -> f64 {
+        let r = &self.params.reward;
+        if self.is_nmac(next) {
+            r.nmac_reward
+        } else if self.at_destination(&next.own) {
+            r.destination_reward
+        } else if own_turn != Turn::Straight {
+            r.bank_reward
+        } else {
+            0.0
+        }
+    }
+
+    /// The reference implementation's b0: own aircraft `destination_ahead_m` short of the
+    /// destination and heading to it; the intruder uniform by area in the detection
+    /// half-disc between `min_range_m` and the detection range, with a uniform heading.
+    fn sector(&self, rng: &mut Rng) -> EncounterState {
+        let b = &self.params.initial_belief;
+        let r_max = self.params.sensor.detection_range_m;
+        let radius = rng.gen_range(b.min_range_m * b.min_range_m..=r_max * r_max).sqrt();
+        // Bearing from own heading: within ±90° is the front half-disc (y′ ≥ 0).
+        let bearing = FRAC_PI_2 + rng.gen_range(-FRAC_PI_2..=FRAC_PI_2);
+        let heading = rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI);
+        let circling = if rng.gen_bool(0.5) { Turn::Left } else { Turn::Right };
+        let own = Pose::new(0.0, self.destination.1 - b.destination_ahead_m, FRAC_PI_2);
+        EncounterState {
+            intruder: Pose::new(own.x_m + radius * bearing.cos(), own.y_m + radius * bearing.sin(), heading),
+            own,
+            speed_mps: self.params.dynamics.speed_mps,
+            steps: 0,
+            circling,
+        }
+    }
+
+    /// One draw of the encounter before detection: home, heading North; the intruder
+    /// uniformly in the spawn disc around the mission's midpoint, outside the sensor, with a
+    /// uniform heading. Both fly (own towards the destination) until the first detection,
+    /// which is returned; `None` if own arrives or time runs out first.
+    fn try_spawn(&self, rng: &mut Rng) -> Option<EncounterState> {
+        let b = &self.params.initial_belief;
+        let radius = b.spawn_radius_m * rng.gen::<f64>().sqrt();
+        let angle = rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI);
+        let heading = rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI);
+        let circling = if rng.gen_bool(0.5) { Turn::Left } else { Turn::Right };
+        let mut s = EncounterState {
+            own: Pose::new(0.0, 0.0, FRAC_PI_2),
+            intruder: Pose::new(radius * angle.cos(), self.destination.1 / 2.0 + radius * angle.sin(), heading),
+            speed_mps: self.params.dynamics.speed_mps,
+            steps: 0,
+            circling,
+        };
+        if self.observation(&s).is_detection() {
+            return None;
+        }
+        for _ in 0..b.max_approach_steps {
+            s = self.advance(&s, self.towards_destination(&s.own), rng.gen());
+            if self.at_destination(&s.own) {
+                return None;
+            }
+            if self.observation(&s).is_detection() {
+                return Some(EncounterState { steps: 0, ..s });
+            }
+        }
+        None
+    }
+
+    /// The opposite-flight geometry at the moment of detection, used only if no random
+    /// spawn reached a detection: the intruder dead ahead at the detection range.
+    fn head_on_at_detection(&self) -> EncounterState {
+        let range = self.params.sensor.detection_range_m;
+        let own_y = (self.destination.1 - range) / 2.0;
+        EncounterState {
+            own: Pose::new(0.0, own_y.max(0.0), FRAC_PI_2),
+            intruder: Pose::new(0.0, own_y.max(0.0) + range, -FRAC_PI_2),
+            speed_mps: self.params.dynamics.speed_mps,
+            steps: 0,
+            circling: Turn::Left,
+        }
+    }
+}
+
+impl Pomdp for EncounterModel {
+    type State = EncounterState;
+
+    fn num_actions(&self) -> usize {
+        3
+    }
+    fn num_observations(&self) -> usize {
+        3
+    }
+    fn action_name(&self, action: usize) -> String {
+        Turn::from_index(action).map_or("?", Turn::name).to_string()
+    }
+    fn observation_name(&self, observation: usize) -> String {
+        Observation::from_index(observation).map_or("?", Observation::name).to_string()
+    }
+    fn discount(&self) -> f64 {
+        self.params.reward.discount
+    }
+    fn max_abs_reward(&self) -> f64 {
+        let r = &self.params.reward;
+        r.nmac_reward.abs().max(r.bank_reward.abs()).max(r.destination_reward.abs())
+    }
+
+    /// b0 is the state at first detection (see `docs/model.md`): either the reference's
+    /// sector distribution, or simulated approaches from a spawn disc.
+    fn sample_initial_state(&self, rng: &mut Rng) -> EncounterState {
+        match self.params.initial_belief.kind {
+            InitialBeliefKind::Sector => self.sector(rng),
+            InitialBeliefKind::Approach => (0..MAX_SPAWN_ATTEMPTS).find_map(|_| self.try_spawn(rng)).unwrap_or_else(|| self.head_on_at_detection()),
+        }
+    }
+
+    fn step(&self, s: &EncounterState, action: usize, rng: &mut Rng) -> Step<EncounterState> {
+        let turn = Turn::from_index(action).unwrap_or(Turn::Straight);
+        let next = self.advance(s, turn, rng.gen());
+        Step { observation: self.observation(&next).index(), reward: self.reward(&next, turn), state: next }
+    }
+
+    fn is_terminal(&self, s: &EncounterState) -> bool {
+        self.at_destination(&s.own) || s.steps >= self.params.mission.max_steps
+    }
+
+    /// The value of flying straight to the destination with nothing in the way: the
+    /// arrival reward, discounted by the fewest steps that can cover the distance.
+    fn upper_bound(&self, s: &EncounterState) -> f64 {
+        if self.is_terminal(s) {
+            return 0.0;
+        }
+        let m = &self.params.mission;
+        let to_go = s.own.distance_to(self.destination.0, self.destination.1) - m.destination_radius_m;
+        let steps = (to_go / self.step_m).ceil().max(1.0);
+        let reward = self.params.reward.destination_reward;
+        if steps > f64::from(m.max_steps - s.steps) || reward <= 0.0 {
+            0.0
+        } else {
+            reward * self.discount().powf(steps - 1.0)
+        }
+    }
+
+    fn default_action(&self, s: &EncounterState) -> usize {
+        self.towards_destination(&s.own).index()
+    }
+
+    fn initial_observation(&self, s: &EncounterState) -> Option<usize> {
+        let o = self.observation(s);
+        o.is_detection().then_some(o.index())
+    }
+
+    fn releases_control(&self, observation: usize) -> bool {
+        observation == Observation::None.index()
+    }
+
+    fn is_failure(&self, s: &EncounterState) -> bool {
+        self.is_nmac(s)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::{stream, Purpose};
+
+    fn model() -> EncounterModel {
+        EncounterModel::new(ModelParams::default()).unwrap()
+    }
+
+    #[test]
+    fn sector_initial_states_are_detections_twenty_metres_short_of_the_destination() {
+        let m = model();
+        for i in 0..500 {
+            let s = m.sample_initial_state(&mut stream(1, Purpose::InitialBelief, &[i]));
+            assert!(m.initial_observation(&s).is_some(), "detected at b0");
+            assert!((s.own.y_m - 10.0).abs() < 1e-12 && s.own.x_m == 0.0);
+            let d = m.separation_m(&s);
+            assert!((2.0..=10.0 + 1e-9).contains(&d), "d = {d}");
+        }
+    }
+
+    #[test]
+    fn approach_initial_states_are_first_detections_on_the_way_to_the_destination() {
+        let mut p = ModelParams::default();
+        p.initial_belief.kind = InitialBeliefKind::Approach;
+        let m = EncounterModel::new(p).unwrap();
+        for i in 0..500 {
+            let s = m.sample_initial_state(&mut stream(1, Purpose::InitialBelief, &[i]));
+            assert!(m.initial_observation(&s).is_some(), "detected at b0");
+            assert_eq!(s.steps, 0);
+            assert!(s.own.x_m.abs() < 1e-9 && (s.own.heading_rad - FRAC_PI_2).abs() < 1e-9, "own flew straight North");
+            assert!(!m.is_terminal(&s));
+        }
+    }
+
+    #[test]
+    fn rewards_follow_table_one() {
+        let m = model();
+        let s = EncounterState { own: Pose::new(0.0, 0.0, FRAC_PI_2), intruder: Pose::new(0.0, 9.0, -FRAC_PI_2), speed_mps: 1.0, steps: 0, circling: Turn::Left };
+        let mut straight_intruder = m.clone();
+        straight_intruder.params.intruder.behaviour = params::IntruderBehaviour::Straight;
+        assert_eq!(straight_intruder.step(&s, Turn::Straight.index(), &mut stream(0, Purpose::Evaluation, &[0])).reward, 0.0);
+        assert_eq!(straight_intruder.step(&s, Turn::Left.index(), &mut stream(0, Purpose::Evaluation, &[0])).reward, -1.0);
+        let close = EncounterState { intruder: Pose::new(0.0, 3.5, -FRAC_PI_2), ..s };
+        assert_eq!(straight_intruder.step(&close, Turn::Left.index(), &mut stream(0, Purpose::Evaluation, &[0])).reward, -100.0);
+        let arriving = EncounterState { own: Pose::new(0.0, 27.5, FRAC_PI_2), intruder: Pose::new(20.0, 0.0, 0.0), ..s };
+        let step = straight_intruder.step(&arriving, Turn::Straight.index(), &mut stream(0, Purpose::Evaluation, &[0]));
+        assert_eq!(step.reward, 100.0);
+        assert!(m.is_terminal(&step.state));
+    }
+
+    #[test]
+    fn upper_bound_is_never_below_what_flying_straight_home_earns() {
+        let m = model();
+        let s = EncounterState { own: Pose::new(0.0, 10.0, FRAC_PI_2), intruder: Pose::new(50.0, 0.0, 0.0), speed_mps: 1.0, steps: 0, circling: Turn::Left };
+        // 20 m to go, radius 2 m: 18 steps, the last one paid.
+        let expected = 100.0 * 0.95f64.powi(17);
+        assert!((m.upper_bound(&s) - expected).abs() < 1e-9);
+        let mut x = s;
+        let mut value = 0.0;
+        let mut w = 1.0;
+        let mut rng = stream(3, Purpose::Evaluation, &[0]);
+        while !m.is_terminal(&x) {
+            let step = m.step(&x, m.default_action(&x), &mut rng);
+            value += w * step.reward;
+            w *= 0.95;
+            x = step.state;
+        }
+        assert!(value <= m.upper_bound(&s) + 1e-9);
+    }
+
+    #[test]
+    fn every_step_draws_once_so_paired_runs_see_the_same_intruder() {
+        let m = model();
+        let s = m.sample_initial_state(&mut stream(5, Purpose::InitialBelief, &[0]));
+        let a = m.step(&s, 0, &mut stream(9, Purpose::Evaluation, &[0]));
+        let b = m.step(&s, 2, &mut stream(9, Purpose::Evaluation, &[0]));
+        assert_eq!(a.state.intruder, b.state.intruder);
+    }
+}

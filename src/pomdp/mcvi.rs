@@ -121,12 +121,15 @@ impl<F: FnMut(&Progress) -> Control> Observer for F {
 }
 
 /// Why a solve stopped.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum StopReason {
+    /// The gap at b0 reached `target_gap`.
     TargetGap,
+    /// `max_iterations` trials ran.
     Iterations,
-    Observer,
+    /// The caller stopped it (time limit or interrupt).
+    Interrupted,
 }
 
 /// A solved policy.
@@ -153,6 +156,7 @@ struct Solver<'a, P: Pomdp> {
     tree: BeliefTree<P::State>,
     entries: Vec<Entry>,
     backups: u64,
+    trials: u64,
 }
 
 /// Solves `pomdp` with `params`, reporting to `observer` after every trial.
@@ -168,7 +172,7 @@ pub fn solve<P: Pomdp>(pomdp: &P, params: &SolverParams, observer: &mut dyn Obse
             break StopReason::Iterations;
         }
         if iteration > 0 && observer.trial(&progress) == Control::Stop {
-            break StopReason::Observer;
+            break StopReason::Interrupted;
         }
         solver.trial();
         iteration += 1;
@@ -188,7 +192,7 @@ impl<'a, P: Pomdp> Solver<'a, P> {
         let by_observation = particles.iter().any(|s| pomdp.initial_observation(s).is_some());
         let start = if by_observation { Start::ByObservation(vec![None; no]) } else { Start::Node(RELEASE) };
         let horizon = effective_horizon(pomdp.discount(), pomdp.max_abs_reward(), params.rollout_tolerance, params.max_rollout_steps);
-        let mut solver = Solver { pomdp, params, horizon, graph: PolicyGraph::new(no, start), tree: BeliefTree::new(), entries: Vec::new(), backups: 0 };
+        let mut solver = Solver { pomdp, params, horizon, graph: PolicyGraph::new(no, start), tree: BeliefTree::new(), entries: Vec::new(), backups: 0, trials: 0 };
 
         let total = particles.len() as f64;
         let mut groups: Vec<(Option<usize>, Vec<P::State>)> = Vec::new();
@@ -284,11 +288,19 @@ impl<'a, P: Pomdp> Solver<'a, P> {
             }
             self.expand(b);
             let na = self.pomdp.num_actions();
-            let action = (0..na)
+            let optimistic = (0..na)
                 .map(|a| (a, self.tree.upper_q(b, a, gamma)))
                 .max_by(|x, y| x.1.total_cmp(&y.1).then(y.0.cmp(&x.0)))
                 .map(|(a, _)| a)
                 .expect("at least one action");
+            // Every other trial follows the policy's own action instead of the optimistic
+            // one: with a loose upper bound, the beliefs the policy actually visits (e.g.
+            // after an avoidance turn) would otherwise be backed up too rarely.
+            let best = self.tree.get(b).best;
+            let action = match self.graph.node(best) {
+                Some(node) if self.trials % 2 == 1 => node.action,
+                _ => optimistic,
+            };
             threshold /= gamma;
             let branch = &self.tree.get(b).branches.as_ref().expect("just expanded")[action];
             let next = branch
@@ -307,6 +319,7 @@ impl<'a, P: Pomdp> Solver<'a, P> {
             self.tree.update_upper(b, gamma, self.pomdp.num_actions());
         }
         self.update_start();
+        self.trials += 1;
     }
 
     fn update_start(&mut self) {

@@ -1,1 +1,199 @@
-//! Placeholder
+//! The versioned policy file: a solved graph with everything needed to trust it.
+//!
+//! The file records the format and version, the model's name, parameters and fingerprint,
+//! the solver's parameters (seed included), the bounds the solver reached, the action and
+//! observation names, the start rule and the nodes. It deliberately holds nothing that
+//! depends on the machine or the thread count (no timings), so the same seed writes the
+//! same bytes. `docs/policy-format.md` is the reference for every field.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::graph::{Node, NodeId, PolicyGraph, Start};
+use super::mcvi::{Solution, SolverParams, StopReason};
+use super::Pomdp;
+
+/// The `format` field of every policy file.
+pub const FORMAT: &str = "px4-cas-policy";
+/// The version this build writes and reads.
+pub const VERSION: u32 = 1;
+
+/// The model a policy was solved for.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelRecord {
+    pub name: String,
+    pub fingerprint: String,
+    pub params: serde_json::Value,
+}
+
+/// What the solver reached.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoundsRecord {
+    /// The solver's estimate of the graph's value at b0 (use `policy eval` for an
+    /// independent one).
+    pub lower_bound: f64,
+    pub upper_bound: f64,
+    pub iterations: usize,
+    pub backups: u64,
+    pub stop: StopReason,
+}
+
+/// How a walk starts.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum StartRecord {
+    Node(NodeId),
+    /// Entry node per observation index (`null`: that observation does not start it).
+    ByObservation(Vec<Option<NodeId>>),
+}
+
+/// One node. Node 0 is `{"id": 0, "terminal": true}`; others carry an action index and
+/// one successor per observation index.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NodeRecord {
+    pub id: NodeId,
+    #[serde(default)]
+    pub terminal: bool,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub action: Option<usize>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub next: Option<Vec<NodeId>>,
+}
+
+/// The whole file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PolicyFile {
+    pub format: String,
+    pub version: u32,
+    pub model: ModelRecord,
+    pub solver: SolverParams,
+    pub bounds: BoundsRecord,
+    pub actions: Vec<String>,
+    pub observations: Vec<String>,
+    pub start: StartRecord,
+    pub nodes: Vec<NodeRecord>,
+}
+
+/// A policy file that cannot be used.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PolicyError {
+    pub path: PathBuf,
+    pub message: String,
+}
+
+impl fmt::Display for PolicyError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.path.display(), self.message)
+    }
+}
+
+impl std::error::Error for PolicyError {}
+
+impl PolicyFile {
+    /// The file for a solution of `pomdp`, whose parameters are `model`.
+    pub fn new<P: Pomdp>(pomdp: &P, model: ModelRecord, solver: SolverParams, solution: &Solution) -> PolicyFile {
+        let g = &solution.graph;
+        let nodes = g
+            .nodes()
+            .iter()
+            .enumerate()
+            .map(|(i, n)| NodeRecord { id: i as NodeId, terminal: n.is_none(), action: n.as_ref().map(|n| n.action), next: n.as_ref().map(|n| n.next.clone()) })
+            .collect();
+        PolicyFile {
+            format: FORMAT.to_string(),
+            version: VERSION,
+            model,
+            solver,
+            bounds: BoundsRecord {
+                lower_bound: solution.progress.lower_bound,
+                upper_bound: solution.progress.upper_bound,
+                iterations: solution.progress.iteration,
+                backups: solution.progress.backups,
+                stop: solution.stop,
+            },
+            actions: (0..pomdp.num_actions()).map(|a| pomdp.action_name(a)).collect(),
+            observations: (0..pomdp.num_observations()).map(|o| pomdp.observation_name(o)).collect(),
+            start: match g.start() {
+                Start::Node(id) => StartRecord::Node(*id),
+                Start::ByObservation(e) => StartRecord::ByObservation(e.clone()),
+            },
+            nodes,
+        }
+    }
+
+    /// Serialises to the file's bytes (pretty JSON, newline-terminated).
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut s = serde_json::to_string_pretty(self).expect("policy serialises");
+        s.push('\n');
+        s.into_bytes()
+    }
+
+    /// Writes atomically (temporary file, then rename), so a reader never sees half a file.
+    pub fn write(&self, path: &Path) -> std::io::Result<()> {
+        let tmp = path.with_extension("json.tmp");
+        std::fs::write(&tmp, self.to_bytes())?;
+        std::fs::rename(&tmp, path)
+    }
+
+    /// Reads and parses `path`, checking the format, the version and the graph's shape.
+    pub fn read(path: &Path) -> Result<PolicyFile, PolicyError> {
+        let err = |message: String| PolicyError { path: path.to_path_buf(), message };
+        let bytes = std::fs::read(path).map_err(|e| err(format!("cannot read the file: {e}")))?;
+        let file: PolicyFile = serde_json::from_slice(&bytes).map_err(|e| {
+            let hint = if e.is_eof() { " (the file is truncated)" } else { "" };
+            err(format!("not a valid policy file: line {}, column {}: {e}{hint}", e.line(), e.column()))
+        })?;
+        file.check_shape().map_err(err)?;
+        Ok(file)
+    }
+
+    fn check_shape(&self) -> Result<(), String> {
+        if self.format != FORMAT {
+            return Err(format!("`format` is {:?}; expected {FORMAT:?}", self.format));
+        }
+        if self.version != VERSION {
+            return Err(format!("policy format version {} is not supported: this px4-cas reads version {VERSION}", self.version));
+        }
+        self.graph()?.validate(self.actions.len())
+    }
+
+    /// The policy graph the file describes.
+    pub fn graph(&self) -> Result<PolicyGraph, String> {
+        let mut nodes: Vec<Option<Node>> = Vec::with_capacity(self.nodes.len());
+        for (i, n) in self.nodes.iter().enumerate() {
+            if n.id as usize != i {
+                return Err(format!("nodes[{i}] has id {}; ids must be 0, 1, 2, … in order", n.id));
+            }
+            nodes.push(match (n.terminal, n.action, &n.next) {
+                (true, None, None) => None,
+                (false, Some(action), Some(next)) => Some(Node { action, next: next.clone() }),
+                (true, _, _) => return Err(format!("node {i} is terminal but has an action or successors")),
+                (false, _, _) => return Err(format!("node {i} is not terminal, so it needs both `action` and `next`")),
+            });
+        }
+        let start = match &self.start {
+            StartRecord::Node(id) => Start::Node(*id),
+            StartRecord::ByObservation(e) => Start::ByObservation(e.clone()),
+        };
+        Ok(PolicyGraph::from_parts(self.observations.len(), nodes, start))
+    }
+
+    /// Checks that the file was solved for a problem with `pomdp`'s actions and observations.
+    pub fn check_names<P: Pomdp>(&self, pomdp: &P) -> Result<(), String> {
+        let actions: Vec<String> = (0..pomdp.num_actions()).map(|a| pomdp.action_name(a)).collect();
+        let observations: Vec<String> = (0..pomdp.num_observations()).map(|o| pomdp.observation_name(o)).collect();
+        if actions != self.actions {
+            return Err(format!("actions are {:?}; the model has {:?}", self.actions, actions));
+        }
+        if observations != self.observations {
+            return Err(format!("observations are {:?}; the model has {:?}", self.observations, observations));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# The one test command (README and .ci/run both call it): formatting, lints, every test,
+# and the solver's must-show checks. Installs nothing it does not need; runs offline
+# except for the crates registry.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+echo "== cargo fmt --check"
+cargo fmt --all -- --check
+
+echo "== cargo clippy (all targets, -D warnings)"
+cargo clippy --release --all-targets --locked -- -D warnings
+
+echo "== cargo test (release: the solver tests run real solves)"
+cargo test --release --all-targets --locked
+
+echo "== Tiger: value of the solved graph by independent simulation"
+tiger=$(cargo run --release --locked --quiet --example tiger -- --json)
+echo "$tiger"
+python3 - "$tiger" <<'PY'
+import json, sys
+r = json.loads(sys.argv[1])
+ok = r["value"] >= 19.0 and r["seconds"] <= 10.0 * 3  # 10 s on an idle machine; CI gets slack
+print(("1 passed, 0 failed" if ok else "0 passed, 1 failed") + ": tiger value %.3f ± %.3f in %.1f s" % (r["value"], r["ci95"], r["seconds"]))
+sys.exit(0 if ok else 1)
+PY

@@ -1,0 +1,233 @@
+//! Plane geometry in the paper's frame: x East, y North, heading θ from East,
+//! counter-clockwise, in radians; positions in metres.
+//!
+//! This is the only place that implements eq. (6) (bank, then fly straight) and eqs.
+//! (7)–(9) (the intruder's position in own body frame and the L/R/N observation). The
+//! solver, the simulator and the flight daemon all call these functions, so the sensor the
+//! policy was solved for is the sensor it flies with.
+
+use std::f64::consts::PI;
+
+use serde::{Deserialize, Serialize};
+
+/// Position and heading of one aircraft.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Pose {
+    pub x_m: f64,
+    pub y_m: f64,
+    /// Heading from East, counter-clockwise.
+    pub heading_rad: f64,
+}
+
+/// Wraps an angle to (−π, π].
+pub fn wrap_angle(a: f64) -> f64 {
+    // Hot path: headings are always within one turn of the interval.
+    if a > -PI && a <= PI {
+        return a;
+    }
+    if a > PI && a <= 3.0 * PI {
+        return a - 2.0 * PI;
+    }
+    if a > -3.0 * PI && a <= -PI {
+        return a + 2.0 * PI;
+    }
+    let w = a.rem_euclid(2.0 * PI);
+    if w > PI {
+        w - 2.0 * PI
+    } else {
+        w
+    }
+}
+
+impl Pose {
+    pub fn new(x_m: f64, y_m: f64, heading_rad: f64) -> Pose {
+        Pose { x_m, y_m, heading_rad }
+    }
+
+    /// Eq. (6): change heading by `turn_rad` (ω·Δt_h), then fly `distance_m` (u·Δt_f).
+    pub fn advance(&self, turn_rad: f64, distance_m: f64) -> Pose {
+        let heading_rad = wrap_angle(self.heading_rad + turn_rad);
+        Pose {
+            x_m: self.x_m + distance_m * heading_rad.cos(),
+            y_m: self.y_m + distance_m * heading_rad.sin(),
+            heading_rad,
+        }
+    }
+
+    pub fn distance_to(&self, x_m: f64, y_m: f64) -> f64 {
+        self.distance_squared_to(x_m, y_m).sqrt()
+    }
+
+    /// Squared distance: for comparisons against a radius without a square root.
+    pub fn distance_squared_to(&self, x_m: f64, y_m: f64) -> f64 {
+        let (dx, dy) = (x_m - self.x_m, y_m - self.y_m);
+        dx * dx + dy * dy
+    }
+
+    /// Direction from this pose to a point, from East counter-clockwise.
+    pub fn bearing_to(&self, x_m: f64, y_m: f64) -> f64 {
+        (y_m - self.y_m).atan2(x_m - self.x_m)
+    }
+
+    /// Eq. (7): a point in this aircraft's body frame, as (x′ to the right, y′ ahead).
+    pub fn body_frame(&self, x_m: f64, y_m: f64) -> (f64, f64) {
+        let (dx, dy) = (x_m - self.x_m, y_m - self.y_m);
+        let (s, c) = self.heading_rad.sin_cos();
+        (dx * s - dy * c, dx * c + dy * s)
+    }
+
+    /// Of the three turns `{+bank, 0, −bank}`, the one that leaves the heading closest to the
+    /// bearing of the point (straight on ties): "fly towards" with the paper's discrete turns.
+    /// With the heading error e in (−π, π], that is left when e > bank/2 and right when
+    /// e < −bank/2 (for bank < π).
+    pub fn turn_towards(&self, x_m: f64, y_m: f64, bank_rad: f64) -> Turn {
+        let error = wrap_angle(self.bearing_to(x_m, y_m) - self.heading_rad);
+        if error > bank_rad / 2.0 {
+            Turn::Left
+        } else if error < -bank_rad / 2.0 {
+            Turn::Right
+        } else {
+            Turn::Straight
+        }
+    }
+}
+
+/// One of the paper's three actions ω ∈ {+ω_m, 0, −ω_m}: left is counter-clockwise.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Turn {
+    Left = 0,
+    Straight = 1,
+    Right = 2,
+}
+
+impl Turn {
+    pub const ALL: [Turn; 3] = [Turn::Left, Turn::Straight, Turn::Right];
+
+    /// +1 for left (counter-clockwise), 0, −1 for right.
+    pub fn sign(self) -> f64 {
+        match self {
+            Turn::Left => 1.0,
+            Turn::Straight => 0.0,
+            Turn::Right => -1.0,
+        }
+    }
+    pub fn index(self) -> usize {
+        self as usize
+    }
+    pub fn from_index(i: usize) -> Option<Turn> {
+        Turn::ALL.get(i).copied()
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Turn::Left => "left",
+            Turn::Straight => "straight",
+            Turn::Right => "right",
+        }
+    }
+    /// The turn away from an intruder seen on `side` (the paper's rule-based reaction).
+    pub fn away_from(side: Observation) -> Option<Turn> {
+        match side {
+            Observation::Left => Some(Turn::Right),
+            Observation::Right => Some(Turn::Left),
+            Observation::None => None,
+        }
+    }
+}
+
+/// The sensor's output, eq. (9).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Observation {
+    /// Not detected: behind, or farther than the detection range.
+    #[serde(rename = "N")]
+    None = 0,
+    #[serde(rename = "L")]
+    Left = 1,
+    #[serde(rename = "R")]
+    Right = 2,
+}
+
+impl Observation {
+    pub const ALL: [Observation; 3] = [Observation::None, Observation::Left, Observation::Right];
+    pub fn index(self) -> usize {
+        self as usize
+    }
+    pub fn from_index(i: usize) -> Option<Observation> {
+        Observation::ALL.get(i).copied()
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Observation::None => "N",
+            Observation::Left => "L",
+            Observation::Right => "R",
+        }
+    }
+    pub fn is_detection(self) -> bool {
+        self != Observation::None
+    }
+}
+
+/// Eqs. (7)–(9): what own aircraft at `own` observes of an intruder at (x, y) with
+/// detection range `range_m`.
+pub fn observe(own: &Pose, x_m: f64, y_m: f64, range_m: f64) -> Observation {
+    let (xr, yr) = own.body_frame(x_m, y_m);
+    if yr < 0.0 || xr * xr + yr * yr > range_m * range_m {
+        Observation::None
+    } else if xr < 0.0 {
+        Observation::Left
+    } else {
+        Observation::Right
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::FRAC_PI_2;
+
+    const NORTH: f64 = FRAC_PI_2;
+
+    #[test]
+    fn body_frame_puts_east_on_the_right_when_flying_north() {
+        let own = Pose::new(0.0, 0.0, NORTH);
+        let (x, y) = own.body_frame(3.0, 4.0);
+        assert!((x - 3.0).abs() < 1e-12 && (y - 4.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn observation_follows_equation_nine() {
+        let own = Pose::new(0.0, 0.0, NORTH);
+        assert_eq!(observe(&own, -1.0, 5.0, 10.0), Observation::Left);
+        assert_eq!(observe(&own, 1.0, 5.0, 10.0), Observation::Right);
+        assert_eq!(observe(&own, 0.0, 5.0, 10.0), Observation::Right, "x' = 0 counts as right");
+        assert_eq!(observe(&own, 0.0, 10.0, 10.0), Observation::Right, "d = r is detected");
+        assert_eq!(observe(&own, 0.0, 10.01, 10.0), Observation::None);
+        assert_eq!(observe(&own, 1.0, -0.01, 10.0), Observation::None, "behind is not detected");
+    }
+
+    #[test]
+    fn advance_banks_first_then_flies() {
+        let p = Pose::new(0.0, 0.0, NORTH).advance(PI / 6.0, 1.0);
+        assert!((p.heading_rad - (NORTH + PI / 6.0)).abs() < 1e-12);
+        assert!((p.x_m - (NORTH + PI / 6.0).cos()).abs() < 1e-12);
+        assert!(p.x_m < 0.0, "a left turn from North goes West");
+    }
+
+    #[test]
+    fn turn_towards_picks_the_closer_heading() {
+        let own = Pose::new(0.0, 0.0, NORTH);
+        assert_eq!(own.turn_towards(0.0, 10.0, PI / 6.0), Turn::Straight);
+        assert_eq!(own.turn_towards(-10.0, 1.0, PI / 6.0), Turn::Left);
+        assert_eq!(own.turn_towards(10.0, 1.0, PI / 6.0), Turn::Right);
+        assert_eq!(own.turn_towards(0.5, 10.0, PI / 6.0), Turn::Straight);
+        assert_eq!(own.turn_towards(0.1, -10.0, PI / 6.0), Turn::Right, "behind, slightly right");
+        assert_eq!(own.turn_towards(-0.1, -10.0, PI / 6.0), Turn::Left, "behind, slightly left");
+    }
+
+    #[test]
+    fn wrap_keeps_angles_in_half_open_interval() {
+        assert!((wrap_angle(3.0 * PI) - PI).abs() < 1e-12);
+        assert!((wrap_angle(-PI) - PI).abs() < 1e-12);
+        assert!((wrap_angle(0.5) - 0.5).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,312 @@
+//! The encounter model's parameters (`config/model.toml`), their validation and their
+//! fingerprint.
+//!
+//! Defaults are the paper's values (§3, §4.1); where the paper is silent the choice is
+//! explained in `docs/model.md`. A policy file stores these parameters and their
+//! fingerprint, so a policy can be checked against the model it is meant to fly.
+
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use crate::config::{ConfigError, Source};
+
+/// How the intruder chooses its turn each step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum IntruderBehaviour {
+    /// Left, straight or right with probability 1/3 each (the paper's model).
+    Random,
+    /// Never turns.
+    Straight,
+    /// Always turns the same way (chosen at random per encounter): flies a circle.
+    Circling,
+    /// Turns towards own aircraft (pure pursuit).
+    Intercepting,
+}
+
+/// Eq. (6) with the experiments' step.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Dynamics {
+    /// ω_m·Δt_h: heading change of one bank action (π/6).
+    pub bank_angle_rad: f64,
+    /// u: the common horizontal speed of both aircraft.
+    pub speed_mps: f64,
+    /// Δt_f: time flown straight after banking (u·Δt_f = 1 m).
+    pub flight_time_s: f64,
+    /// Time between two observations/decisions (the sensor reports once per second).
+    pub decision_period_s: f64,
+}
+
+/// Eqs. (7)–(9).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Sensor {
+    /// r: the intruder is seen when within this distance and not behind.
+    pub detection_range_m: f64,
+}
+
+/// Table 1 and γ.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Rewards {
+    /// Near mid-air collision: horizontal distance at or below this.
+    pub nmac_radius_m: f64,
+    pub nmac_reward: f64,
+    pub bank_reward: f64,
+    pub destination_reward: f64,
+    pub discount: f64,
+}
+
+/// Own aircraft's mission.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Mission {
+    /// Destination distance North of home (30 m in §4.1).
+    pub length_m: f64,
+    /// Arrival when within this distance of the destination (PX4's NAV_ACC_RAD default).
+    pub destination_radius_m: f64,
+    /// Episodes end after this many steps from first detection.
+    pub max_steps: u32,
+}
+
+/// The intruder.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Intruder {
+    pub behaviour: IntruderBehaviour,
+}
+
+/// Which distribution b0, the belief at first detection, is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum InitialBeliefKind {
+    /// The reference implementation's b0: own `destination_ahead_m` short of the
+    /// destination, heading to it; the intruder uniform (by area) in the detection
+    /// half-disc beyond `min_range_m`, with a uniform heading.
+    Sector,
+    /// Simulated first detections: an intruder starts uniformly in a disc of
+    /// `spawn_radius_m` around the mission's midpoint and both fly until it is detected.
+    Approach,
+}
+
+/// How b0 is generated.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct InitialBelief {
+    pub kind: InitialBeliefKind,
+    /// `sector`: distance from own aircraft to the destination at detection.
+    pub destination_ahead_m: f64,
+    /// `sector`: the intruder is at least this far at detection.
+    pub min_range_m: f64,
+    /// `approach`: radius of the spawn disc around the mission's midpoint.
+    pub spawn_radius_m: f64,
+    /// `approach`: steps flown before an intruder that was never detected is discarded.
+    pub max_approach_steps: u32,
+}
+
+/// All parameters of the encounter model.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct ModelParams {
+    pub dynamics: Dynamics,
+    pub sensor: Sensor,
+    pub reward: Rewards,
+    pub mission: Mission,
+    pub intruder: Intruder,
+    pub initial_belief: InitialBelief,
+}
+
+impl Default for Dynamics {
+    fn default() -> Self {
+        Dynamics { bank_angle_rad: std::f64::consts::FRAC_PI_6, speed_mps: 1.0, flight_time_s: 1.0, decision_period_s: 1.0 }
+    }
+}
+impl Default for Sensor {
+    fn default() -> Self {
+        Sensor { detection_range_m: 10.0 }
+    }
+}
+impl Default for Rewards {
+    fn default() -> Self {
+        Rewards { nmac_radius_m: 2.0, nmac_reward: -100.0, bank_reward: -1.0, destination_reward: 100.0, discount: 0.95 }
+    }
+}
+impl Default for Mission {
+    fn default() -> Self {
+        Mission { length_m: 30.0, destination_radius_m: 2.0, max_steps: 60 }
+    }
+}
+impl Default for Intruder {
+    fn default() -> Self {
+        Intruder { behaviour: IntruderBehaviour::Random }
+    }
+}
+impl Default for InitialBelief {
+    fn default() -> Self {
+        InitialBelief { kind: InitialBeliefKind::Sector, destination_ahead_m: 20.0, min_range_m: 2.0, spawn_radius_m: 25.0, max_approach_steps: 40 }
+    }
+}
+
+/// A parameter that failed validation: its section, key and what was expected.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Invalid {
+    pub section: &'static str,
+    pub key: &'static str,
+    pub message: String,
+}
+
+impl Invalid {
+    /// The error located in the file the parameters came from.
+    pub fn locate(self, source: &Source) -> ConfigError {
+        source.invalid(self.section, self.key, self.message)
+    }
+}
+
+impl std::fmt::Display for Invalid {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "[{}] {}: {}", self.section, self.key, self.message)
+    }
+}
+
+fn positive(section: &'static str, key: &'static str, v: f64) -> Result<(), Invalid> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(Invalid { section, key, message: format!("{key} = {v} must be a positive, finite number") })
+    }
+}
+
+fn finite(section: &'static str, key: &'static str, v: f64) -> Result<(), Invalid> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(Invalid { section, key, message: format!("{key} = {v} must be a finite number") })
+    }
+}
+
+impl ModelParams {
+    /// Checks every parameter's range; the first violation is returned.
+    pub fn validate(&self) -> Result<(), Invalid> {
+        let d = &self.dynamics;
+        positive("dynamics", "bank_angle_rad", d.bank_angle_rad)?;
+        if d.bank_angle_rad >= std::f64::consts::PI {
+            return Err(Invalid { section: "dynamics", key: "bank_angle_rad", message: format!("bank_angle_rad = {} must be below π (a half turn)", d.bank_angle_rad) });
+        }
+        positive("dynamics", "speed_mps", d.speed_mps)?;
+        positive("dynamics", "flight_time_s", d.flight_time_s)?;
+        positive("dynamics", "decision_period_s", d.decision_period_s)?;
+        positive("sensor", "detection_range_m", self.sensor.detection_range_m)?;
+        let r = &self.reward;
+        positive("reward", "nmac_radius_m", r.nmac_radius_m)?;
+        if r.nmac_radius_m >= self.sensor.detection_range_m {
+            return Err(Invalid {
+                section: "reward",
+                key: "nmac_radius_m",
+                message: format!("nmac_radius_m = {} must be below sensor.detection_range_m = {}", r.nmac_radius_m, self.sensor.detection_range_m),
+            });
+        }
+        finite("reward", "nmac_reward", r.nmac_reward)?;
+        finite("reward", "bank_reward", r.bank_reward)?;
+        finite("reward", "destination_reward", r.destination_reward)?;
+        if !(r.discount.is_finite() && (0.0..1.0).contains(&r.discount)) {
+            return Err(Invalid { section: "reward", key: "discount", message: format!("discount = {} is out of range: expected 0 ≤ discount < 1", r.discount) });
+        }
+        let m = &self.mission;
+        positive("mission", "length_m", m.length_m)?;
+        positive("mission", "destination_radius_m", m.destination_radius_m)?;
+        if m.destination_radius_m >= m.length_m {
+            return Err(Invalid {
+                section: "mission",
+                key: "destination_radius_m",
+                message: format!("destination_radius_m = {} must be below length_m = {} (home would already be at the destination)", m.destination_radius_m, m.length_m),
+            });
+        }
+        if m.max_steps == 0 {
+            return Err(Invalid { section: "mission", key: "max_steps", message: "max_steps must be at least 1".into() });
+        }
+        let b = &self.initial_belief;
+        positive("initial_belief", "destination_ahead_m", b.destination_ahead_m)?;
+        if b.destination_ahead_m > m.length_m || b.destination_ahead_m <= m.destination_radius_m {
+            return Err(Invalid {
+                section: "initial_belief",
+                key: "destination_ahead_m",
+                message: format!(
+                    "destination_ahead_m = {} must lie between mission.destination_radius_m = {} and mission.length_m = {}",
+                    b.destination_ahead_m, m.destination_radius_m, m.length_m
+                ),
+            });
+        }
+        if !(b.min_range_m.is_finite() && b.min_range_m >= 0.0 && b.min_range_m < self.sensor.detection_range_m) {
+            return Err(Invalid {
+                section: "initial_belief",
+                key: "min_range_m",
+                message: format!("min_range_m = {} must be ≥ 0 and below sensor.detection_range_m = {}", b.min_range_m, self.sensor.detection_range_m),
+            });
+        }
+        positive("initial_belief", "spawn_radius_m", b.spawn_radius_m)?;
+        if b.max_approach_steps == 0 {
+            return Err(Invalid { section: "initial_belief", key: "max_approach_steps", message: "max_approach_steps must be at least 1".into() });
+        }
+        Ok(())
+    }
+
+    /// SHA-256 of the parameters' canonical JSON: equal parameters, equal fingerprint.
+    pub fn fingerprint(&self) -> String {
+        let json = serde_json::to_string(self).expect("parameters serialise");
+        let digest = Sha256::digest(json.as_bytes());
+        let hex: String = digest.iter().map(|b| format!("{b:02x}")).collect();
+        format!("sha256:{hex}")
+    }
+
+    /// Distance flown per step (u·Δt_f).
+    pub fn step_length_m(&self) -> f64 {
+        self.dynamics.speed_mps * self.dynamics.flight_time_s
+    }
+
+    /// Reads, parses and validates a model file.
+    pub fn load(path: &std::path::Path) -> Result<ModelParams, ConfigError> {
+        let (params, source): (ModelParams, Source) = crate::config::load(path)?;
+        params.validate().map_err(|e| e.locate(&source))?;
+        Ok(params)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_the_papers_values_and_valid() {
+        let p = ModelParams::default();
+        assert!(p.validate().is_ok());
+        assert_eq!(p.sensor.detection_range_m, 10.0);
+        assert_eq!(p.reward.nmac_radius_m, 2.0);
+        assert_eq!(p.reward.discount, 0.95);
+        assert_eq!(p.step_length_m(), 1.0);
+        assert!((p.dynamics.bank_angle_rad - std::f64::consts::PI / 6.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn fingerprint_changes_with_any_parameter() {
+        let a = ModelParams::default();
+        let mut b = a.clone();
+        b.reward.discount = 0.9;
+        assert_eq!(a.fingerprint(), ModelParams::default().fingerprint());
+        assert_ne!(a.fingerprint(), b.fingerprint());
+        assert!(a.fingerprint().starts_with("sha256:") && a.fingerprint().len() == 71);
+    }
+
+    #[test]
+    fn out_of_range_values_are_named() {
+        let mut p = ModelParams::default();
+        p.reward.discount = 1.0;
+        assert_eq!(p.validate().unwrap_err().key, "discount");
+        let mut p = ModelParams::default();
+        p.sensor.detection_range_m = 0.0;
+        assert_eq!(p.validate().unwrap_err().key, "detection_range_m");
+        let mut p = ModelParams::default();
+        p.dynamics.speed_mps = f64::NAN;
+        assert!(p.validate().unwrap_err().message.contains("positive, finite"));
+    }
+}

@@ -66,12 +66,24 @@ impl Pomdp for Tiger {
         let uniform = (bits >> 11) as f64 / (1u64 << 53) as f64;
         if action == LISTEN {
             let heard_left = (*state == Side::Left) == (uniform < self.accuracy);
-            return Step { state: *state, observation: if heard_left { HEAR_LEFT } else { 1 }, reward: -1.0 };
+            return Step {
+                state: *state,
+                observation: if heard_left { HEAR_LEFT } else { 1 },
+                reward: -1.0,
+            };
         }
         let opened_tiger = (action == OPEN_LEFT) == (*state == Side::Left);
-        let next = if bits & 1 == 0 { Side::Left } else { Side::Right };
+        let next = if bits & 1 == 0 {
+            Side::Left
+        } else {
+            Side::Right
+        };
         let observation = if bits & 2 == 0 { HEAR_LEFT } else { 1 };
-        Step { state: next, observation, reward: if opened_tiger { -100.0 } else { 10.0 } }
+        Step {
+            state: next,
+            observation,
+            reward: if opened_tiger { -100.0 } else { 10.0 },
+        }
     }
     fn is_terminal(&self, _: &Side) -> bool {
         false
@@ -88,7 +100,14 @@ impl Pomdp for Tiger {
 fn main() {
     let json = std::env::args().any(|a| a == "--json");
     let tiger = Tiger { accuracy: 0.85 };
-    let params = SolverParams { particles: 1500, max_iterations: 60, max_belief_depth: 6, rollout_tolerance: 5.0, candidate_pool: 4, ..SolverParams::default() };
+    let params = SolverParams {
+        particles: 1500,
+        max_iterations: 60,
+        max_belief_depth: 6,
+        rollout_tolerance: 5.0,
+        candidate_pool: 4,
+        ..SolverParams::default()
+    };
     let started = Instant::now();
     let mut trace = |p: &Progress| {
         if !json && p.iteration % 25 == 0 {
@@ -142,7 +161,9 @@ fn release_depth(t: &Tiger, g: &px4_cas::pomdp::graph::PolicyGraph) {
         let mut m = g.begin(t, &s);
         let mut d = 0;
         while d < 300 {
-            if m == px4_cas::pomdp::graph::Cursor::Default { break; }
+            if m == px4_cas::pomdp::graph::Cursor::Default {
+                break;
+            }
             let a = g.act(t, m, &s);
             let st = t.step(&s, a, &mut rng);
             m = g.observe(t, m, st.observation);
@@ -156,11 +177,35 @@ fn release_depth(t: &Tiger, g: &px4_cas::pomdp::graph::PolicyGraph) {
 #[allow(dead_code)]
 fn show(t: &Tiger, g: &px4_cas::pomdp::graph::PolicyGraph) {
     use px4_cas::pomdp::evaluate::Controller;
-    for seq in [vec![], vec![0], vec![1], vec![0,0], vec![0,1], vec![1,0], vec![0,1,0], vec![0,1,0,0], vec![0,0,9,0], vec![0,0,9,0,0],vec![0,0,9,0,1,0,0], vec![0,0,9,0,0,9,1,1,9,0,0,9,0,0,9,0,0,9,0,0,9,0,0,9,0,0,9,0,0]] {
+    for seq in [
+        vec![],
+        vec![0],
+        vec![1],
+        vec![0, 0],
+        vec![0, 1],
+        vec![1, 0],
+        vec![0, 1, 0],
+        vec![0, 1, 0, 0],
+        vec![0, 0, 9, 0],
+        vec![0, 0, 9, 0, 0],
+        vec![0, 0, 9, 0, 1, 0, 0],
+        vec![
+            0, 0, 9, 0, 0, 9, 1, 1, 9, 0, 0, 9, 0, 0, 9, 0, 0, 9, 0, 0, 9, 0, 0, 9, 0, 0, 9, 0, 0,
+        ],
+    ] {
         let mut m = g.begin(t, &Side::Left);
         let mut acts = vec![];
-        for &o in &seq { if o == 9 { continue; } m = g.observe(t, m, o); }
-        acts.push(format!("{:?}->{}", m, t.action_name(g.act(t, m, &Side::Left))));
+        for &o in &seq {
+            if o == 9 {
+                continue;
+            }
+            m = g.observe(t, m, o);
+        }
+        acts.push(format!(
+            "{:?}->{}",
+            m,
+            t.action_name(g.act(t, m, &Side::Left))
+        ));
         eprintln!("{seq:?}: {acts:?}");
     }
 }

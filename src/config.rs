@@ -51,23 +51,45 @@ impl Source {
             key: None,
             message: format!("cannot read the file: {e}"),
         })?;
-        Ok(Source { path: path.to_path_buf(), text })
+        Ok(Source {
+            path: path.to_path_buf(),
+            text,
+        })
     }
 
     /// Parses the document into `T`, rejecting syntax errors, unknown keys and wrong types.
     pub fn parse<T: DeserializeOwned>(&self) -> Result<T, ConfigError> {
         toml::from_str(&self.text).map_err(|e| {
-            let line = e.span().map(|s| self.text[..s.start.min(self.text.len())].matches('\n').count() + 1);
+            let line = e.span().map(|s| {
+                self.text[..s.start.min(self.text.len())]
+                    .matches('\n')
+                    .count()
+                    + 1
+            });
             let key = line.and_then(|l| self.key_at(l));
-            ConfigError { path: self.path.clone(), line, key, message: e.message().trim().to_string() }
+            ConfigError {
+                path: self.path.clone(),
+                line,
+                key,
+                message: e.message().trim().to_string(),
+            }
         })
     }
 
     /// An error about `section.key` (`section` may be empty for top-level keys), located at
     /// the line that sets it if the file does.
     pub fn invalid(&self, section: &str, key: &str, message: impl Into<String>) -> ConfigError {
-        let dotted = if section.is_empty() { key.to_string() } else { format!("{section}.{key}") };
-        ConfigError { path: self.path.clone(), line: self.line_of(section, key), key: Some(dotted), message: message.into() }
+        let dotted = if section.is_empty() {
+            key.to_string()
+        } else {
+            format!("{section}.{key}")
+        };
+        ConfigError {
+            path: self.path.clone(),
+            line: self.line_of(section, key),
+            key: Some(dotted),
+            message: message.into(),
+        }
     }
 
     /// The `section.key` set on 1-based line `line`.
@@ -96,7 +118,10 @@ impl Source {
             let t = l.trim();
             if let Some(s) = t.strip_prefix('[').and_then(|t| t.strip_suffix(']')) {
                 current = s.trim().to_string();
-            } else if current == section && t.split('=').next().map(str::trim) == Some(key) && t.contains('=') {
+            } else if current == section
+                && t.split('=').next().map(str::trim) == Some(key)
+                && t.contains('=')
+            {
                 return Some(i + 1);
             }
         }
@@ -130,22 +155,36 @@ mod tests {
     }
 
     fn source(text: &str) -> Source {
-        Source { path: PathBuf::from("demo.toml"), text: text.to_string() }
+        Source {
+            path: PathBuf::from("demo.toml"),
+            text: text.to_string(),
+        }
     }
 
     #[test]
     fn unknown_key_is_named_with_its_line() {
-        let err = source("top = 1\n[section]\nradius_m = 2.0\nradius = 3.0\n").parse::<Demo>().unwrap_err();
+        let err = source("top = 1\n[section]\nradius_m = 2.0\nradius = 3.0\n")
+            .parse::<Demo>()
+            .unwrap_err();
         assert_eq!(err.line, Some(4));
         assert_eq!(err.key.as_deref(), Some("section.radius"));
         assert!(err.message.contains("unknown field `radius`"), "{err}");
-        assert!(err.to_string().starts_with("demo.toml:4: key `section.radius`:"), "{err}");
+        assert!(
+            err.to_string()
+                .starts_with("demo.toml:4: key `section.radius`:"),
+            "{err}"
+        );
     }
 
     #[test]
     fn wrong_type_is_named_with_its_line() {
-        let err = source("[section]\nradius_m = \"ten\"\n").parse::<Demo>().unwrap_err();
-        assert_eq!((err.line, err.key.as_deref()), (Some(2), Some("section.radius_m")));
+        let err = source("[section]\nradius_m = \"ten\"\n")
+            .parse::<Demo>()
+            .unwrap_err();
+        assert_eq!(
+            (err.line, err.key.as_deref()),
+            (Some(2), Some("section.radius_m"))
+        );
         assert!(err.message.contains("expected f64"), "{err}");
     }
 
@@ -153,7 +192,10 @@ mod tests {
     fn validation_errors_find_the_line_that_set_the_key() {
         let s = source("top = 1\n[section]\n# comment\nradius_m = -2.0\n");
         let err = s.invalid("section", "radius_m", "must be positive");
-        assert_eq!(err.to_string(), "demo.toml:4: key `section.radius_m`: must be positive");
+        assert_eq!(
+            err.to_string(),
+            "demo.toml:4: key `section.radius_m`: must be positive"
+        );
         assert_eq!(s.invalid("", "top", "x").line, Some(1));
         assert_eq!(s.invalid("section", "absent", "x").line, None);
     }

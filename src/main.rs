@@ -7,7 +7,11 @@ mod cmd;
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
-#[command(name = "px4-cas", version, about = "Collision avoidance for small PX4 drones: solve, check and fly an MCVI policy graph")]
+#[command(
+    name = "px4-cas",
+    version,
+    about = "Collision avoidance for small PX4 drones: solve, check and fly an MCVI policy graph"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

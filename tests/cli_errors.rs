@@ -5,7 +5,11 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn px4_cas(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_px4-cas")).args(args).current_dir(env!("CARGO_MANIFEST_DIR")).output().expect("px4-cas runs")
+    Command::new(env!("CARGO_BIN_EXE_px4-cas"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("px4-cas runs")
 }
 
 fn stderr(o: &Output) -> String {
@@ -15,7 +19,10 @@ fn stderr(o: &Output) -> String {
 /// Fails with a message (not a panic) that contains every `needle`.
 fn assert_fails_with(o: &Output, needles: &[&str]) {
     let err = stderr(o);
-    assert!(!o.status.success(), "expected failure, got success; stderr: {err}");
+    assert!(
+        !o.status.success(),
+        "expected failure, got success; stderr: {err}"
+    );
     assert_eq!(o.status.code(), Some(1), "exit code; stderr: {err}");
     assert!(!err.contains("panicked"), "panicked: {err}");
     for n in needles {
@@ -30,28 +37,60 @@ fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
 }
 
 fn shipped_model() -> String {
-    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("config/model.toml")).unwrap()
+    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("config/model.toml"))
+        .unwrap()
 }
 
 fn default_policy() -> String {
-    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("policies/default.json")).unwrap()
+    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("policies/default.json"))
+        .unwrap()
 }
 
 #[test]
 fn unknown_model_key_names_file_line_and_key() {
     let dir = tempfile::tempdir().unwrap();
-    let text = shipped_model().replace("detection_range_m = 10.0", "detection_range_m = 10.0\ndetection_radius = 3.0");
-    let line = text.lines().position(|l| l.starts_with("detection_radius")).unwrap() + 1;
+    let text = shipped_model().replace(
+        "detection_range_m = 10.0",
+        "detection_range_m = 10.0\ndetection_radius = 3.0",
+    );
+    let line = text
+        .lines()
+        .position(|l| l.starts_with("detection_radius"))
+        .unwrap()
+        + 1;
     let m = write(dir.path(), "model.toml", &text);
-    let o = px4_cas(&["solve", "--model", m.to_str().unwrap(), "--out", dir.path().join("p.json").to_str().unwrap()]);
-    assert_fails_with(&o, &[&format!("model.toml:{line}"), "sensor.detection_radius", "unknown field"]);
+    let o = px4_cas(&[
+        "solve",
+        "--model",
+        m.to_str().unwrap(),
+        "--out",
+        dir.path().join("p.json").to_str().unwrap(),
+    ]);
+    assert_fails_with(
+        &o,
+        &[
+            &format!("model.toml:{line}"),
+            "sensor.detection_radius",
+            "unknown field",
+        ],
+    );
 }
 
 #[test]
 fn wrong_type_names_the_key_and_the_expected_type() {
     let dir = tempfile::tempdir().unwrap();
-    let m = write(dir.path(), "model.toml", &shipped_model().replace("discount = 0.95", "discount = \"high\""));
-    let o = px4_cas(&["policy", "check", "policies/default.json", "--model", m.to_str().unwrap()]);
+    let m = write(
+        dir.path(),
+        "model.toml",
+        &shipped_model().replace("discount = 0.95", "discount = \"high\""),
+    );
+    let o = px4_cas(&[
+        "policy",
+        "check",
+        "policies/default.json",
+        "--model",
+        m.to_str().unwrap(),
+    ]);
     assert_fails_with(&o, &["model.toml:", "reward.discount", "expected f64"]);
 }
 
@@ -60,18 +99,56 @@ fn out_of_range_parameters_are_refused_with_the_expected_range() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("p.json");
     let cases = [
-        ("discount = 0.95", "discount = 1.0", "reward.discount", "0 ≤ discount < 1"),
-        ("discount = 0.95", "discount = -0.1", "reward.discount", "0 ≤ discount < 1"),
-        ("detection_range_m = 10.0", "detection_range_m = 0.0", "sensor.detection_range_m", "positive"),
-        ("nmac_radius_m = 2.0", "nmac_radius_m = -2.0", "reward.nmac_radius_m", "positive"),
+        (
+            "discount = 0.95",
+            "discount = 1.0",
+            "reward.discount",
+            "0 ≤ discount < 1",
+        ),
+        (
+            "discount = 0.95",
+            "discount = -0.1",
+            "reward.discount",
+            "0 ≤ discount < 1",
+        ),
+        (
+            "detection_range_m = 10.0",
+            "detection_range_m = 0.0",
+            "sensor.detection_range_m",
+            "positive",
+        ),
+        (
+            "nmac_radius_m = 2.0",
+            "nmac_radius_m = -2.0",
+            "reward.nmac_radius_m",
+            "positive",
+        ),
     ];
     for (from, to, key, expected) in cases {
         let m = write(dir.path(), "model.toml", &shipped_model().replace(from, to));
-        let o = px4_cas(&["solve", "--model", m.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        let o = px4_cas(&[
+            "solve",
+            "--model",
+            m.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
         assert_fails_with(&o, &[key, expected]);
     }
-    let s = write(dir.path(), "solver.toml", &std::fs::read_to_string("config/solver.toml").unwrap().replace("particles = ", "particles = 0 #"));
-    let o = px4_cas(&["solve", "--solver", s.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let s = write(
+        dir.path(),
+        "solver.toml",
+        &std::fs::read_to_string("config/solver.toml")
+            .unwrap()
+            .replace("particles = ", "particles = 0 #"),
+    );
+    let o = px4_cas(&[
+        "solve",
+        "--solver",
+        s.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert_fails_with(&o, &["solver.toml:", "particles", "at least 1"]);
     assert!(!out.exists(), "nothing written on bad input");
 }
@@ -81,24 +158,61 @@ fn truncated_policy_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let text = default_policy();
     let p = write(dir.path(), "p.json", &text[..text.len() / 2]);
-    assert_fails_with(&px4_cas(&["policy", "check", p.to_str().unwrap()]), &["p.json", "truncated"]);
+    assert_fails_with(
+        &px4_cas(&["policy", "check", p.to_str().unwrap()]),
+        &["p.json", "truncated"],
+    );
 }
 
 #[test]
 fn corrupted_policy_is_refused() {
     let dir = tempfile::tempdir().unwrap();
-    let p = write(dir.path(), "p.json", &default_policy().replacen("\"nodes\"", "\"nodez\"", 1));
-    assert_fails_with(&px4_cas(&["policy", "info", p.to_str().unwrap()]), &["p.json", "not a valid policy file", "line"]);
-    let p = write(dir.path(), "q.json", &default_policy().replacen("\"detection_range_m\": 10.0", "\"detection_range_m\": 12.0", 1));
-    assert_fails_with(&px4_cas(&["policy", "eval", p.to_str().unwrap()]), &["q.json", "do not match model.fingerprint"]);
+    let p = write(
+        dir.path(),
+        "p.json",
+        &default_policy().replacen("\"nodes\"", "\"nodez\"", 1),
+    );
+    assert_fails_with(
+        &px4_cas(&["policy", "info", p.to_str().unwrap()]),
+        &["p.json", "not a valid policy file", "line"],
+    );
+    let p = write(
+        dir.path(),
+        "q.json",
+        &default_policy().replacen(
+            "\"detection_range_m\": 10.0",
+            "\"detection_range_m\": 12.0",
+            1,
+        ),
+    );
+    assert_fails_with(
+        &px4_cas(&["policy", "eval", p.to_str().unwrap()]),
+        &["q.json", "do not match model.fingerprint"],
+    );
 }
 
 #[test]
 fn policy_for_another_model_is_refused() {
     let dir = tempfile::tempdir().unwrap();
-    let m = write(dir.path(), "model.toml", &shipped_model().replace("detection_range_m = 10.0", "detection_range_m = 15.0"));
-    let o = px4_cas(&["policy", "check", "policies/default.json", "--model", m.to_str().unwrap()]);
-    assert_fails_with(&o, &["solved for another model", "sensor.detection_range_m (10.0 vs 15.0)"]);
+    let m = write(
+        dir.path(),
+        "model.toml",
+        &shipped_model().replace("detection_range_m = 10.0", "detection_range_m = 15.0"),
+    );
+    let o = px4_cas(&[
+        "policy",
+        "check",
+        "policies/default.json",
+        "--model",
+        m.to_str().unwrap(),
+    ]);
+    assert_fails_with(
+        &o,
+        &[
+            "solved for another model",
+            "sensor.detection_range_m (10.0 vs 15.0)",
+        ],
+    );
 }
 
 #[test]
@@ -108,15 +222,28 @@ fn dangling_edge_is_refused() {
     let n = v["nodes"].as_array().unwrap().len();
     v["nodes"][1]["next"][1] = serde_json::json!(n + 7);
     let p = write(dir.path(), "p.json", &serde_json::to_string(&v).unwrap());
-    assert_fails_with(&px4_cas(&["policy", "check", p.to_str().unwrap()]), &["node 1, observation 1", "does not exist"]);
+    assert_fails_with(
+        &px4_cas(&["policy", "check", p.to_str().unwrap()]),
+        &["node 1, observation 1", "does not exist"],
+    );
     v["nodes"][1]["next"] = serde_json::json!([0, 0]);
     let p = write(dir.path(), "q.json", &serde_json::to_string(&v).unwrap());
-    assert_fails_with(&px4_cas(&["policy", "check", p.to_str().unwrap()]), &["one successor each"]);
+    assert_fails_with(
+        &px4_cas(&["policy", "check", p.to_str().unwrap()]),
+        &["one successor each"],
+    );
 }
 
 #[test]
 fn newer_format_version_is_refused() {
     let dir = tempfile::tempdir().unwrap();
-    let p = write(dir.path(), "p.json", &default_policy().replacen("\"version\": 1", "\"version\": 2", 1));
-    assert_fails_with(&px4_cas(&["policy", "check", p.to_str().unwrap()]), &["version 2 is not supported"]);
+    let p = write(
+        dir.path(),
+        "p.json",
+        &default_policy().replacen("\"version\": 1", "\"version\": 2", 1),
+    );
+    assert_fails_with(
+        &px4_cas(&["policy", "check", p.to_str().unwrap()]),
+        &["version 2 is not supported"],
+    );
 }

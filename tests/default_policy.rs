@@ -13,9 +13,12 @@ fn root() -> &'static Path {
 
 #[test]
 fn default_policy_matches_the_shipped_model() {
-    let policy = EncounterPolicy::load(&root().join("policies/default.json")).expect("default policy loads");
+    let policy =
+        EncounterPolicy::load(&root().join("policies/default.json")).expect("default policy loads");
     let params = ModelParams::load(&root().join("config/model.toml")).expect("shipped model loads");
-    policy.check_model(&params, Path::new("config/model.toml")).expect("fingerprint matches config/model.toml");
+    policy
+        .check_model(&params, Path::new("config/model.toml"))
+        .expect("fingerprint matches config/model.toml");
 }
 
 #[test]
@@ -31,11 +34,22 @@ fn resolving_with_the_recorded_seed_reproduces_the_default_policy() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("again.json");
     let status = Command::new(env!("CARGO_BIN_EXE_px4-cas"))
-        .args(["solve", "--model", "config/model.toml", "--solver", "config/solver.toml", "--out", out.to_str().unwrap()])
+        .args([
+            "solve",
+            "--model",
+            "config/model.toml",
+            "--solver",
+            "config/solver.toml",
+            "--out",
+            out.to_str().unwrap(),
+        ])
         .current_dir(root())
         .status()
         .unwrap();
     assert!(status.success());
     let shipped = std::fs::read(root().join("policies/default.json")).unwrap();
-    assert!(std::fs::read(&out).unwrap() == shipped, "re-solved policy differs from policies/default.json");
+    assert!(
+        std::fs::read(&out).unwrap() == shipped,
+        "re-solved policy differs from policies/default.json"
+    );
 }

@@ -4,7 +4,17 @@ use std::process::Command;
 
 fn solve(threads: usize, out: &std::path::Path, solver: &std::path::Path) {
     let status = Command::new(env!("CARGO_BIN_EXE_px4-cas"))
-        .args(["solve", "--solver", solver.to_str().unwrap(), "--seed", "7", "--threads", &threads.to_string(), "--out", out.to_str().unwrap()])
+        .args([
+            "solve",
+            "--solver",
+            solver.to_str().unwrap(),
+            "--seed",
+            "7",
+            "--threads",
+            &threads.to_string(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .status()
         .unwrap();
@@ -14,7 +24,8 @@ fn solve(threads: usize, out: &std::path::Path, solver: &std::path::Path) {
 #[test]
 fn one_and_two_threads_write_identical_policies() {
     let dir = tempfile::tempdir().unwrap();
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/solver.toml")).unwrap();
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/solver.toml"))
+        .unwrap();
     let small: String = text
         .lines()
         .map(|l| match l.split('=').next().map(str::trim) {

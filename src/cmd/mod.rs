@@ -17,7 +17,10 @@ const DEFAULT_MODEL: &str = include_str!("../../config/model.toml");
 const DEFAULT_SOLVER: &str = include_str!("../../config/solver.toml");
 
 fn embedded(name: &str, text: &str) -> Source {
-    Source { path: PathBuf::from(format!("<embedded {name}>")), text: text.to_string() }
+    Source {
+        path: PathBuf::from(format!("<embedded {name}>")),
+        text: text.to_string(),
+    }
 }
 
 /// The model parameters from `path`, or the embedded `config/model.toml`.
@@ -38,13 +41,18 @@ pub fn solver_params(path: Option<&Path>) -> Result<SolverParams, ConfigError> {
         None => embedded("config/solver.toml", DEFAULT_SOLVER),
     };
     let params: SolverParams = source.parse()?;
-    params.validate().map_err(|(key, message)| source.invalid("", key, message))?;
+    params
+        .validate()
+        .map_err(|(key, message)| source.invalid("", key, message))?;
     Ok(params)
 }
 
 /// Prints a JSON value on stdout.
 pub fn print_json(value: &serde_json::Value) -> Result<()> {
-    println!("{}", serde_json::to_string_pretty(value).context("serialising the summary")?);
+    println!(
+        "{}",
+        serde_json::to_string_pretty(value).context("serialising the summary")?
+    );
     Ok(())
 }
 
@@ -52,7 +60,10 @@ pub fn print_json(value: &serde_json::Value) -> Result<()> {
 pub fn set_threads(threads: Option<usize>) -> Result<()> {
     if let Some(n) = threads {
         anyhow::ensure!(n >= 1, "--threads must be at least 1 (got {n})");
-        rayon::ThreadPoolBuilder::new().num_threads(n).build_global().context("configuring the thread pool")?;
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .context("configuring the thread pool")?;
     }
     Ok(())
 }

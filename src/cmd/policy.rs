@@ -65,7 +65,14 @@ pub fn run(command: Command) -> Result<()> {
         Command::Check { file, model, json } => check(file, model, json),
         Command::Info { file, json } => info(file, json),
         Command::Dot { file, json } => dot(file, json),
-        Command::Eval { file, model, runs, seed, threads, json } => eval(file, model, runs, seed, threads, json),
+        Command::Eval {
+            file,
+            model,
+            runs,
+            seed,
+            threads,
+            json,
+        } => eval(file, model, runs, seed, threads, json),
     }
 }
 
@@ -73,7 +80,9 @@ fn load(file: &std::path::Path, model: Option<&std::path::Path>) -> Result<Encou
     let policy = EncounterPolicy::load(file)?;
     if let Some(path) = model {
         let params = super::model_params(Some(path))?;
-        policy.check_model(&params, path).map_err(|e| anyhow!("{}: {e}", file.display()))?;
+        policy
+            .check_model(&params, path)
+            .map_err(|e| anyhow!("{}: {e}", file.display()))?;
     }
     Ok(policy)
 }
@@ -89,7 +98,10 @@ fn check(file: PathBuf, model: Option<PathBuf>, json: bool) -> Result<()> {
             "model_checked": model.is_some(),
         }))
     } else {
-        let against = model.map_or("not compared with a model file (pass --model)".to_string(), |m| format!("matches {}", m.display()));
+        let against = model.map_or(
+            "not compared with a model file (pass --model)".to_string(),
+            |m| format!("matches {}", m.display()),
+        );
         eprintln!("{}: ok — {} nodes, every edge valid and every observation covered; model fingerprint {against}", file.display(), policy.graph.len());
         Ok(())
     }
@@ -104,7 +116,11 @@ fn info(file: PathBuf, json: bool) -> Result<()> {
     }
     let start = match policy.graph.start() {
         Start::Node(id) => json!({ "node": id }),
-        Start::ByObservation(e) => json!(e.iter().enumerate().filter_map(|(o, id)| id.map(|id| (f.observations[o].clone(), json!(id)))).collect::<serde_json::Map<_, _>>()),
+        Start::ByObservation(e) => json!(e
+            .iter()
+            .enumerate()
+            .filter_map(|(o, id)| id.map(|id| (f.observations[o].clone(), json!(id))))
+            .collect::<serde_json::Map<_, _>>()),
     };
     let summary = json!({
         "file": file,
@@ -120,10 +136,26 @@ fn info(file: PathBuf, json: bool) -> Result<()> {
     if json {
         return super::print_json(&summary);
     }
-    eprintln!("{}: {} v{}, model {:?} {}", file.display(), f.format, f.version, f.model.name, f.model.fingerprint);
-    eprintln!("  solver: seed {}, {} particles, {} trials ({:?})", f.solver.seed, f.solver.particles, f.bounds.iterations, f.bounds.stop);
-    eprintln!("  bounds at b0 (solver's estimate): lower {:.3}, upper {:.3}", f.bounds.lower_bound, f.bounds.upper_bound);
-    eprintln!("  {} nodes (node 0 = release to the default policy); start {start}", policy.graph.len());
+    eprintln!(
+        "{}: {} v{}, model {:?} {}",
+        file.display(),
+        f.format,
+        f.version,
+        f.model.name,
+        f.model.fingerprint
+    );
+    eprintln!(
+        "  solver: seed {}, {} particles, {} trials ({:?})",
+        f.solver.seed, f.solver.particles, f.bounds.iterations, f.bounds.stop
+    );
+    eprintln!(
+        "  bounds at b0 (solver's estimate): lower {:.3}, upper {:.3}",
+        f.bounds.lower_bound, f.bounds.upper_bound
+    );
+    eprintln!(
+        "  {} nodes (node 0 = release to the default policy); start {start}",
+        policy.graph.len()
+    );
     for (name, count) in f.actions.iter().zip(&actions) {
         eprintln!("    {name:>9}: {count} nodes");
     }
@@ -133,9 +165,17 @@ fn info(file: PathBuf, json: bool) -> Result<()> {
 fn dot(file: PathBuf, json: bool) -> Result<()> {
     let policy = load(&file, None)?;
     let m = &policy.model;
-    let text = policy.graph.to_dot(|a| m.action_name(a), |o| m.observation_name(o));
+    let text = policy
+        .graph
+        .to_dot(|a| m.action_name(a), |o| m.observation_name(o));
     if json {
-        let edges: usize = policy.graph.nodes().iter().flatten().map(|n| n.next.len()).sum();
+        let edges: usize = policy
+            .graph
+            .nodes()
+            .iter()
+            .flatten()
+            .map(|n| n.next.len())
+            .sum();
         super::print_json(&json!({ "nodes": policy.graph.len(), "edges": edges, "dot": text }))
     } else {
         print!("{text}");
@@ -143,8 +183,18 @@ fn dot(file: PathBuf, json: bool) -> Result<()> {
     }
 }
 
-fn eval(file: PathBuf, model: Option<PathBuf>, runs: usize, seed: u64, threads: Option<usize>, json: bool) -> Result<()> {
-    anyhow::ensure!(runs >= 2, "--runs must be at least 2 to give a confidence interval (got {runs})");
+fn eval(
+    file: PathBuf,
+    model: Option<PathBuf>,
+    runs: usize,
+    seed: u64,
+    threads: Option<usize>,
+    json: bool,
+) -> Result<()> {
+    anyhow::ensure!(
+        runs >= 2,
+        "--runs must be at least 2 to give a confidence interval (got {runs})"
+    );
     super::set_threads(threads)?;
     let policy = load(&file, model.as_deref())?;
     let m = &policy.model;
@@ -156,9 +206,17 @@ fn eval(file: PathBuf, model: Option<PathBuf>, runs: usize, seed: u64, threads: 
     let baseline = |name: &str, o: &[px4_cas::pomdp::evaluate::Outcome]| {
         let b = Summary::of(o);
         let d = paired_difference(&mcvi, o);
-        (name.to_string(), json!({ "value": b.value.mean, "ci95": b.value.ci95, "nmac_rate": b.failure_rate, "nmacs": b.failures, "policy_minus_this": { "mean": d.mean, "ci95": d.ci95 } }))
+        (
+            name.to_string(),
+            json!({ "value": b.value.mean, "ci95": b.value.ci95, "nmac_rate": b.failure_rate, "nmacs": b.failures, "policy_minus_this": { "mean": d.mean, "ci95": d.ci95 } }),
+        )
     };
-    let baselines: serde_json::Map<String, serde_json::Value> = [baseline("rule_based", &rule), baseline("unequipped", &unequipped)].into_iter().collect();
+    let baselines: serde_json::Map<String, serde_json::Value> = [
+        baseline("rule_based", &rule),
+        baseline("unequipped", &unequipped),
+    ]
+    .into_iter()
+    .collect();
     if json {
         return super::print_json(&json!({
             "value": s.value.mean,
@@ -170,13 +228,23 @@ fn eval(file: PathBuf, model: Option<PathBuf>, runs: usize, seed: u64, threads: 
             "baselines": baselines,
         }));
     }
-    eprintln!("{} over {runs} encounters from b0 (seed {seed}):", file.display());
-    eprintln!("  {:<12} value {:>8.3} ± {:.3}   NMAC rate {:.4}", "policy", s.value.mean, s.value.ci95, s.failure_rate);
+    eprintln!(
+        "{} over {runs} encounters from b0 (seed {seed}):",
+        file.display()
+    );
+    eprintln!(
+        "  {:<12} value {:>8.3} ± {:.3}   NMAC rate {:.4}",
+        "policy", s.value.mean, s.value.ci95, s.failure_rate
+    );
     for (name, b) in &baselines {
         eprintln!(
             "  {:<12} value {:>8.3} ± {:.3}   NMAC rate {:.4}   policy − {name}: {:+.3} ± {:.3}",
-            name, b["value"].as_f64().unwrap_or(f64::NAN), b["ci95"].as_f64().unwrap_or(f64::NAN), b["nmac_rate"].as_f64().unwrap_or(f64::NAN),
-            b["policy_minus_this"]["mean"].as_f64().unwrap_or(f64::NAN), b["policy_minus_this"]["ci95"].as_f64().unwrap_or(f64::NAN)
+            name,
+            b["value"].as_f64().unwrap_or(f64::NAN),
+            b["ci95"].as_f64().unwrap_or(f64::NAN),
+            b["nmac_rate"].as_f64().unwrap_or(f64::NAN),
+            b["policy_minus_this"]["mean"].as_f64().unwrap_or(f64::NAN),
+            b["policy_minus_this"]["ci95"].as_f64().unwrap_or(f64::NAN)
         );
     }
     Ok(())

@@ -59,7 +59,10 @@ pub fn run(args: Args) -> Result<()> {
         solver.seed = seed;
     }
     if let Some(t) = args.time_limit_s {
-        anyhow::ensure!(t.is_finite() && t > 0.0, "--time-limit must be a positive number of seconds (got {t})");
+        anyhow::ensure!(
+            t.is_finite() && t > 0.0,
+            "--time-limit must be a positive number of seconds (got {t})"
+        );
         solver.time_limit_s = t;
     }
     super::set_threads(args.threads)?;
@@ -73,7 +76,11 @@ pub fn run(args: Args) -> Result<()> {
     }
     let bar = if std::io::stderr().is_terminal() && !args.json {
         let bar = ProgressBar::new(solver.max_iterations as u64);
-        bar.set_style(ProgressStyle::with_template("{elapsed:>4} [{bar:30}] {pos}/{len} trials  {msg}").expect("valid template").progress_chars("=> "));
+        bar.set_style(
+            ProgressStyle::with_template("{elapsed:>4} [{bar:30}] {pos}/{len} trials  {msg}")
+                .expect("valid template")
+                .progress_chars("=> "),
+        );
         Some(bar)
     } else {
         None
@@ -86,15 +93,27 @@ pub fn run(args: Args) -> Result<()> {
     let mut observer = |p: &Progress| {
         let seconds = started.elapsed().as_secs_f64();
         if seconds >= next_report_s {
-            history.push(Sample { seconds, iteration: p.iteration, lower_bound: p.lower_bound, upper_bound: p.upper_bound, nodes: p.nodes });
+            history.push(Sample {
+                seconds,
+                iteration: p.iteration,
+                lower_bound: p.lower_bound,
+                upper_bound: p.upper_bound,
+                nodes: p.nodes,
+            });
             next_report_s = seconds + 1.0;
             if bar.is_none() && !quiet {
-                eprintln!("{seconds:>6.1} s  trial {:>5}  lower {:>9.3}  upper {:>9.3}  nodes {}", p.iteration, p.lower_bound, p.upper_bound, p.nodes);
+                eprintln!(
+                    "{seconds:>6.1} s  trial {:>5}  lower {:>9.3}  upper {:>9.3}  nodes {}",
+                    p.iteration, p.lower_bound, p.upper_bound, p.nodes
+                );
             }
         }
         if let Some(bar) = &bar {
             bar.set_position(p.iteration as u64);
-            bar.set_message(format!("lower {:.2}  upper {:.2}  nodes {}", p.lower_bound, p.upper_bound, p.nodes));
+            bar.set_message(format!(
+                "lower {:.2}  upper {:.2}  nodes {}",
+                p.lower_bound, p.upper_bound, p.nodes
+            ));
         }
         if interrupted.load(Ordering::SeqCst) || seconds >= time_limit_s {
             Control::Stop
@@ -108,10 +127,17 @@ pub fn run(args: Args) -> Result<()> {
         bar.finish_and_clear();
     }
     let p = &solution.progress;
-    history.push(Sample { seconds, iteration: p.iteration, lower_bound: p.lower_bound, upper_bound: p.upper_bound, nodes: solution.graph.len() });
+    history.push(Sample {
+        seconds,
+        iteration: p.iteration,
+        lower_bound: p.lower_bound,
+        upper_bound: p.upper_bound,
+        nodes: solution.graph.len(),
+    });
 
     let file = PolicyFile::new(&model, model_record(&params), solver.clone(), &solution);
-    file.write(&args.out).with_context(|| format!("writing the policy to {}", args.out.display()))?;
+    file.write(&args.out)
+        .with_context(|| format!("writing the policy to {}", args.out.display()))?;
     if args.json {
         super::print_json(&json!({
             "lower_bound": p.lower_bound,

@@ -23,7 +23,9 @@ impl Controller<EncounterModel> for RuleBased {
         model.observation(initial)
     }
     fn act(&self, model: &EncounterModel, last: Observation, state: &EncounterState) -> usize {
-        Turn::away_from(last).unwrap_or_else(|| model.towards_destination(&state.own)).index()
+        Turn::away_from(last)
+            .unwrap_or_else(|| model.towards_destination(&state.own))
+            .index()
     }
     fn observe(&self, _: &EncounterModel, _: Observation, observation: usize) -> Observation {
         Observation::from_index(observation).unwrap_or(Observation::None)

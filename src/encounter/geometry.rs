@@ -41,7 +41,11 @@ pub fn wrap_angle(a: f64) -> f64 {
 
 impl Pose {
     pub fn new(x_m: f64, y_m: f64, heading_rad: f64) -> Pose {
-        Pose { x_m, y_m, heading_rad }
+        Pose {
+            x_m,
+            y_m,
+            heading_rad,
+        }
     }
 
     /// Eq. (6): change heading by `turn_rad` (ω·Δt_h), then fly `distance_m` (u·Δt_f).
@@ -199,10 +203,22 @@ mod tests {
         let own = Pose::new(0.0, 0.0, NORTH);
         assert_eq!(observe(&own, -1.0, 5.0, 10.0), Observation::Left);
         assert_eq!(observe(&own, 1.0, 5.0, 10.0), Observation::Right);
-        assert_eq!(observe(&own, 0.0, 5.0, 10.0), Observation::Right, "x' = 0 counts as right");
-        assert_eq!(observe(&own, 0.0, 10.0, 10.0), Observation::Right, "d = r is detected");
+        assert_eq!(
+            observe(&own, 0.0, 5.0, 10.0),
+            Observation::Right,
+            "x' = 0 counts as right"
+        );
+        assert_eq!(
+            observe(&own, 0.0, 10.0, 10.0),
+            Observation::Right,
+            "d = r is detected"
+        );
         assert_eq!(observe(&own, 0.0, 10.01, 10.0), Observation::None);
-        assert_eq!(observe(&own, 1.0, -0.01, 10.0), Observation::None, "behind is not detected");
+        assert_eq!(
+            observe(&own, 1.0, -0.01, 10.0),
+            Observation::None,
+            "behind is not detected"
+        );
     }
 
     #[test]
@@ -220,8 +236,16 @@ mod tests {
         assert_eq!(own.turn_towards(-10.0, 1.0, PI / 6.0), Turn::Left);
         assert_eq!(own.turn_towards(10.0, 1.0, PI / 6.0), Turn::Right);
         assert_eq!(own.turn_towards(0.5, 10.0, PI / 6.0), Turn::Straight);
-        assert_eq!(own.turn_towards(0.1, -10.0, PI / 6.0), Turn::Right, "behind, slightly right");
-        assert_eq!(own.turn_towards(-0.1, -10.0, PI / 6.0), Turn::Left, "behind, slightly left");
+        assert_eq!(
+            own.turn_towards(0.1, -10.0, PI / 6.0),
+            Turn::Right,
+            "behind, slightly right"
+        );
+        assert_eq!(
+            own.turn_towards(-0.1, -10.0, PI / 6.0),
+            Turn::Left,
+            "behind, slightly left"
+        );
     }
 
     #[test]

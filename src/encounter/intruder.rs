@@ -10,7 +10,14 @@ use super::params::IntruderBehaviour;
 
 /// The intruder's turn this step, from its behaviour, both poses and one random draw.
 /// `circling` is the direction a circling intruder keeps turning.
-pub fn intruder_turn(behaviour: IntruderBehaviour, intruder: &Pose, own: &Pose, circling: Turn, bank_rad: f64, draw: u64) -> Turn {
+pub fn intruder_turn(
+    behaviour: IntruderBehaviour,
+    intruder: &Pose,
+    own: &Pose,
+    circling: Turn,
+    bank_rad: f64,
+    draw: u64,
+) -> Turn {
     match behaviour {
         IntruderBehaviour::Random => Turn::ALL[(draw % 3) as usize],
         IntruderBehaviour::Straight => Turn::Straight,
@@ -29,17 +36,48 @@ mod tests {
         let p = Pose::new(0.0, 0.0, 0.0);
         let mut counts = [0; 3];
         for draw in 0..3000u64 {
-            counts[intruder_turn(IntruderBehaviour::Random, &p, &p, Turn::Left, FRAC_PI_6, draw.wrapping_mul(0x9E37_79B9_7F4A_7C15)).index()] += 1;
+            counts[intruder_turn(
+                IntruderBehaviour::Random,
+                &p,
+                &p,
+                Turn::Left,
+                FRAC_PI_6,
+                draw.wrapping_mul(0x9E37_79B9_7F4A_7C15),
+            )
+            .index()] += 1;
         }
-        assert!(counts.iter().all(|&c| (900..1100).contains(&c)), "{counts:?}");
+        assert!(
+            counts.iter().all(|&c| (900..1100).contains(&c)),
+            "{counts:?}"
+        );
     }
 
     #[test]
     fn interceptor_turns_towards_own_aircraft() {
         let intruder = Pose::new(0.0, 10.0, -FRAC_PI_2);
         let own_to_the_east = Pose::new(10.0, 0.0, FRAC_PI_2);
-        assert_eq!(intruder_turn(IntruderBehaviour::Intercepting, &intruder, &own_to_the_east, Turn::Left, FRAC_PI_6, 0), Turn::Left);
+        assert_eq!(
+            intruder_turn(
+                IntruderBehaviour::Intercepting,
+                &intruder,
+                &own_to_the_east,
+                Turn::Left,
+                FRAC_PI_6,
+                0
+            ),
+            Turn::Left
+        );
         let own_ahead = Pose::new(0.0, 0.0, FRAC_PI_2);
-        assert_eq!(intruder_turn(IntruderBehaviour::Intercepting, &intruder, &own_ahead, Turn::Left, FRAC_PI_6, 0), Turn::Straight);
+        assert_eq!(
+            intruder_turn(
+                IntruderBehaviour::Intercepting,
+                &intruder,
+                &own_ahead,
+                Turn::Left,
+                FRAC_PI_6,
+                0
+            ),
+            Turn::Straight
+        );
     }
 }

@@ -51,7 +51,11 @@ impl EncounterModel {
         params.validate()?;
         let step_m = params.step_length_m();
         let destination = (0.0, params.mission.length_m);
-        Ok(EncounterModel { params, step_m, destination })
+        Ok(EncounterModel {
+            params,
+            step_m,
+            destination,
+        })
     }
 
     pub fn params(&self) -> &ModelParams {
@@ -65,7 +69,12 @@ impl EncounterModel {
 
     /// Eqs. (7)–(9) in state `s`.
     pub fn observation(&self, s: &EncounterState) -> Observation {
-        observe(&s.own, s.intruder.x_m, s.intruder.y_m, self.params.sensor.detection_range_m)
+        observe(
+            &s.own,
+            s.intruder.x_m,
+            s.intruder.y_m,
+            self.params.sensor.detection_range_m,
+        )
     }
 
     /// Horizontal distance between the aircraft.
@@ -86,13 +95,24 @@ impl EncounterModel {
 
     /// "Fly towards the destination" with the paper's discrete turns.
     pub fn towards_destination(&self, own: &Pose) -> Turn {
-        own.turn_towards(self.destination.0, self.destination.1, self.params.dynamics.bank_angle_rad)
+        own.turn_towards(
+            self.destination.0,
+            self.destination.1,
+            self.params.dynamics.bank_angle_rad,
+        )
     }
 
     /// Moves both aircraft one step: own with `own_turn`, the intruder by its behaviour.
     pub fn advance(&self, s: &EncounterState, own_turn: Turn, draw: u64) -> EncounterState {
         let bank = self.params.dynamics.bank_angle_rad;
-        let theirs = intruder_turn(self.params.intruder.behaviour, &s.intruder, &s.own, s.circling, bank, draw);
+        let theirs = intruder_turn(
+            self.params.intruder.behaviour,
+            &s.intruder,
+            &s.own,
+            s.circling,
+            bank,
+            draw,
+        );
         EncounterState {
             own: s.own.advance(own_turn.sign() * bank, self.step_m),
             intruder: s.intruder.advance(theirs.sign() * bank, self.step_m),
@@ -122,14 +142,24 @@ impl EncounterModel {
     fn sector(&self, rng: &mut Rng) -> EncounterState {
         let b = &self.params.initial_belief;
         let r_max = self.params.sensor.detection_range_m;
-        let radius = rng.gen_range(b.min_range_m * b.min_range_m..=r_max * r_max).sqrt();
+        let radius = rng
+            .gen_range(b.min_range_m * b.min_range_m..=r_max * r_max)
+            .sqrt();
         // Bearing from own heading: within ±90° is the front half-disc (y′ ≥ 0).
         let bearing = FRAC_PI_2 + rng.gen_range(-FRAC_PI_2..=FRAC_PI_2);
         let heading = rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI);
-        let circling = if rng.gen_bool(0.5) { Turn::Left } else { Turn::Right };
+        let circling = if rng.gen_bool(0.5) {
+            Turn::Left
+        } else {
+            Turn::Right
+        };
         let own = Pose::new(0.0, self.destination.1 - b.destination_ahead_m, FRAC_PI_2);
         EncounterState {
-            intruder: Pose::new(own.x_m + radius * bearing.cos(), own.y_m + radius * bearing.sin(), heading),
+            intruder: Pose::new(
+                own.x_m + radius * bearing.cos(),
+                own.y_m + radius * bearing.sin(),
+                heading,
+            ),
             own,
             speed_mps: self.params.dynamics.speed_mps,
             steps: 0,
@@ -146,10 +176,18 @@ impl EncounterModel {
         let radius = b.spawn_radius_m * rng.gen::<f64>().sqrt();
         let angle = rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI);
         let heading = rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI);
-        let circling = if rng.gen_bool(0.5) { Turn::Left } else { Turn::Right };
+        let circling = if rng.gen_bool(0.5) {
+            Turn::Left
+        } else {
+            Turn::Right
+        };
         let mut s = EncounterState {
             own: Pose::new(0.0, 0.0, FRAC_PI_2),
-            intruder: Pose::new(radius * angle.cos(), self.destination.1 / 2.0 + radius * angle.sin(), heading),
+            intruder: Pose::new(
+                radius * angle.cos(),
+                self.destination.1 / 2.0 + radius * angle.sin(),
+                heading,
+            ),
             speed_mps: self.params.dynamics.speed_mps,
             steps: 0,
             circling,
@@ -197,14 +235,19 @@ impl Pomdp for EncounterModel {
         Turn::from_index(action).map_or("?", Turn::name).to_string()
     }
     fn observation_name(&self, observation: usize) -> String {
-        Observation::from_index(observation).map_or("?", Observation::name).to_string()
+        Observation::from_index(observation)
+            .map_or("?", Observation::name)
+            .to_string()
     }
     fn discount(&self) -> f64 {
         self.params.reward.discount
     }
     fn max_abs_reward(&self) -> f64 {
         let r = &self.params.reward;
-        r.nmac_reward.abs().max(r.bank_reward.abs()).max(r.destination_reward.abs())
+        r.nmac_reward
+            .abs()
+            .max(r.bank_reward.abs())
+            .max(r.destination_reward.abs())
     }
 
     /// b0 is the state at first detection (see `docs/model.md`): either the reference's
@@ -212,14 +255,20 @@ impl Pomdp for EncounterModel {
     fn sample_initial_state(&self, rng: &mut Rng) -> EncounterState {
         match self.params.initial_belief.kind {
             InitialBeliefKind::Sector => self.sector(rng),
-            InitialBeliefKind::Approach => (0..MAX_SPAWN_ATTEMPTS).find_map(|_| self.try_spawn(rng)).unwrap_or_else(|| self.head_on_at_detection()),
+            InitialBeliefKind::Approach => (0..MAX_SPAWN_ATTEMPTS)
+                .find_map(|_| self.try_spawn(rng))
+                .unwrap_or_else(|| self.head_on_at_detection()),
         }
     }
 
     fn step(&self, s: &EncounterState, action: usize, rng: &mut Rng) -> Step<EncounterState> {
         let turn = Turn::from_index(action).unwrap_or(Turn::Straight);
         let next = self.advance(s, turn, rng.gen());
-        Step { observation: self.observation(&next).index(), reward: self.reward(&next, turn), state: next }
+        Step {
+            observation: self.observation(&next).index(),
+            reward: self.reward(&next, turn),
+            state: next,
+        }
     }
 
     fn is_terminal(&self, s: &EncounterState) -> bool {
@@ -233,7 +282,8 @@ impl Pomdp for EncounterModel {
             return 0.0;
         }
         let m = &self.params.mission;
-        let to_go = s.own.distance_to(self.destination.0, self.destination.1) - m.destination_radius_m;
+        let to_go =
+            s.own.distance_to(self.destination.0, self.destination.1) - m.destination_radius_m;
         let steps = (to_go / self.step_m).ceil().max(1.0);
         let reward = self.params.reward.destination_reward;
         if steps > f64::from(m.max_steps - s.steps) || reward <= 0.0 {
@@ -291,7 +341,10 @@ mod tests {
             let s = m.sample_initial_state(&mut stream(1, Purpose::InitialBelief, &[i]));
             assert!(m.initial_observation(&s).is_some(), "detected at b0");
             assert_eq!(s.steps, 0);
-            assert!(s.own.x_m.abs() < 1e-9 && (s.own.heading_rad - FRAC_PI_2).abs() < 1e-9, "own flew straight North");
+            assert!(
+                s.own.x_m.abs() < 1e-9 && (s.own.heading_rad - FRAC_PI_2).abs() < 1e-9,
+                "own flew straight North"
+            );
             assert!(!m.is_terminal(&s));
         }
     }
@@ -299,15 +352,59 @@ mod tests {
     #[test]
     fn rewards_follow_table_one() {
         let m = model();
-        let s = EncounterState { own: Pose::new(0.0, 0.0, FRAC_PI_2), intruder: Pose::new(0.0, 9.0, -FRAC_PI_2), speed_mps: 1.0, steps: 0, circling: Turn::Left };
+        let s = EncounterState {
+            own: Pose::new(0.0, 0.0, FRAC_PI_2),
+            intruder: Pose::new(0.0, 9.0, -FRAC_PI_2),
+            speed_mps: 1.0,
+            steps: 0,
+            circling: Turn::Left,
+        };
         let mut straight_intruder = m.clone();
         straight_intruder.params.intruder.behaviour = params::IntruderBehaviour::Straight;
-        assert_eq!(straight_intruder.step(&s, Turn::Straight.index(), &mut stream(0, Purpose::Evaluation, &[0])).reward, 0.0);
-        assert_eq!(straight_intruder.step(&s, Turn::Left.index(), &mut stream(0, Purpose::Evaluation, &[0])).reward, -1.0);
-        let close = EncounterState { intruder: Pose::new(0.0, 3.5, -FRAC_PI_2), ..s };
-        assert_eq!(straight_intruder.step(&close, Turn::Left.index(), &mut stream(0, Purpose::Evaluation, &[0])).reward, -100.0);
-        let arriving = EncounterState { own: Pose::new(0.0, 27.5, FRAC_PI_2), intruder: Pose::new(20.0, 0.0, 0.0), ..s };
-        let step = straight_intruder.step(&arriving, Turn::Straight.index(), &mut stream(0, Purpose::Evaluation, &[0]));
+        assert_eq!(
+            straight_intruder
+                .step(
+                    &s,
+                    Turn::Straight.index(),
+                    &mut stream(0, Purpose::Evaluation, &[0])
+                )
+                .reward,
+            0.0
+        );
+        assert_eq!(
+            straight_intruder
+                .step(
+                    &s,
+                    Turn::Left.index(),
+                    &mut stream(0, Purpose::Evaluation, &[0])
+                )
+                .reward,
+            -1.0
+        );
+        let close = EncounterState {
+            intruder: Pose::new(0.0, 3.5, -FRAC_PI_2),
+            ..s
+        };
+        assert_eq!(
+            straight_intruder
+                .step(
+                    &close,
+                    Turn::Left.index(),
+                    &mut stream(0, Purpose::Evaluation, &[0])
+                )
+                .reward,
+            -100.0
+        );
+        let arriving = EncounterState {
+            own: Pose::new(0.0, 27.5, FRAC_PI_2),
+            intruder: Pose::new(20.0, 0.0, 0.0),
+            ..s
+        };
+        let step = straight_intruder.step(
+            &arriving,
+            Turn::Straight.index(),
+            &mut stream(0, Purpose::Evaluation, &[0]),
+        );
         assert_eq!(step.reward, 100.0);
         assert!(m.is_terminal(&step.state));
     }
@@ -315,7 +412,13 @@ mod tests {
     #[test]
     fn upper_bound_is_never_below_what_flying_straight_home_earns() {
         let m = model();
-        let s = EncounterState { own: Pose::new(0.0, 10.0, FRAC_PI_2), intruder: Pose::new(50.0, 0.0, 0.0), speed_mps: 1.0, steps: 0, circling: Turn::Left };
+        let s = EncounterState {
+            own: Pose::new(0.0, 10.0, FRAC_PI_2),
+            intruder: Pose::new(50.0, 0.0, 0.0),
+            speed_mps: 1.0,
+            steps: 0,
+            circling: Turn::Left,
+        };
         // 20 m to go, radius 2 m: 18 steps, the last one paid.
         let expected = 100.0 * 0.95f64.powi(17);
         assert!((m.upper_bound(&s) - expected).abs() < 1e-9);

@@ -119,32 +119,57 @@ pub struct ModelParams {
 
 impl Default for Dynamics {
     fn default() -> Self {
-        Dynamics { bank_angle_rad: std::f64::consts::FRAC_PI_6, speed_mps: 1.0, flight_time_s: 1.0, decision_period_s: 1.0 }
+        Dynamics {
+            bank_angle_rad: std::f64::consts::FRAC_PI_6,
+            speed_mps: 1.0,
+            flight_time_s: 1.0,
+            decision_period_s: 1.0,
+        }
     }
 }
 impl Default for Sensor {
     fn default() -> Self {
-        Sensor { detection_range_m: 10.0 }
+        Sensor {
+            detection_range_m: 10.0,
+        }
     }
 }
 impl Default for Rewards {
     fn default() -> Self {
-        Rewards { nmac_radius_m: 2.0, nmac_reward: -100.0, bank_reward: -1.0, destination_reward: 100.0, discount: 0.95 }
+        Rewards {
+            nmac_radius_m: 2.0,
+            nmac_reward: -100.0,
+            bank_reward: -1.0,
+            destination_reward: 100.0,
+            discount: 0.95,
+        }
     }
 }
 impl Default for Mission {
     fn default() -> Self {
-        Mission { length_m: 30.0, destination_radius_m: 2.0, max_steps: 60 }
+        Mission {
+            length_m: 30.0,
+            destination_radius_m: 2.0,
+            max_steps: 60,
+        }
     }
 }
 impl Default for Intruder {
     fn default() -> Self {
-        Intruder { behaviour: IntruderBehaviour::Random }
+        Intruder {
+            behaviour: IntruderBehaviour::Random,
+        }
     }
 }
 impl Default for InitialBelief {
     fn default() -> Self {
-        InitialBelief { kind: InitialBeliefKind::Sector, destination_ahead_m: 20.0, min_range_m: 2.0, spawn_radius_m: 25.0, max_approach_steps: 40 }
+        InitialBelief {
+            kind: InitialBeliefKind::Sector,
+            destination_ahead_m: 20.0,
+            min_range_m: 2.0,
+            spawn_radius_m: 25.0,
+            max_approach_steps: 40,
+        }
     }
 }
 
@@ -173,7 +198,11 @@ fn positive(section: &'static str, key: &'static str, v: f64) -> Result<(), Inva
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(Invalid { section, key, message: format!("{key} = {v} must be a positive, finite number") })
+        Err(Invalid {
+            section,
+            key,
+            message: format!("{key} = {v} must be a positive, finite number"),
+        })
     }
 }
 
@@ -181,7 +210,11 @@ fn finite(section: &'static str, key: &'static str, v: f64) -> Result<(), Invali
     if v.is_finite() {
         Ok(())
     } else {
-        Err(Invalid { section, key, message: format!("{key} = {v} must be a finite number") })
+        Err(Invalid {
+            section,
+            key,
+            message: format!("{key} = {v} must be a finite number"),
+        })
     }
 }
 
@@ -191,7 +224,14 @@ impl ModelParams {
         let d = &self.dynamics;
         positive("dynamics", "bank_angle_rad", d.bank_angle_rad)?;
         if d.bank_angle_rad >= std::f64::consts::PI {
-            return Err(Invalid { section: "dynamics", key: "bank_angle_rad", message: format!("bank_angle_rad = {} must be below π (a half turn)", d.bank_angle_rad) });
+            return Err(Invalid {
+                section: "dynamics",
+                key: "bank_angle_rad",
+                message: format!(
+                    "bank_angle_rad = {} must be below π (a half turn)",
+                    d.bank_angle_rad
+                ),
+            });
         }
         positive("dynamics", "speed_mps", d.speed_mps)?;
         positive("dynamics", "flight_time_s", d.flight_time_s)?;
@@ -203,14 +243,24 @@ impl ModelParams {
             return Err(Invalid {
                 section: "reward",
                 key: "nmac_radius_m",
-                message: format!("nmac_radius_m = {} must be below sensor.detection_range_m = {}", r.nmac_radius_m, self.sensor.detection_range_m),
+                message: format!(
+                    "nmac_radius_m = {} must be below sensor.detection_range_m = {}",
+                    r.nmac_radius_m, self.sensor.detection_range_m
+                ),
             });
         }
         finite("reward", "nmac_reward", r.nmac_reward)?;
         finite("reward", "bank_reward", r.bank_reward)?;
         finite("reward", "destination_reward", r.destination_reward)?;
         if !(r.discount.is_finite() && (0.0..1.0).contains(&r.discount)) {
-            return Err(Invalid { section: "reward", key: "discount", message: format!("discount = {} is out of range: expected 0 ≤ discount < 1", r.discount) });
+            return Err(Invalid {
+                section: "reward",
+                key: "discount",
+                message: format!(
+                    "discount = {} is out of range: expected 0 ≤ discount < 1",
+                    r.discount
+                ),
+            });
         }
         let m = &self.mission;
         positive("mission", "length_m", m.length_m)?;
@@ -223,10 +273,18 @@ impl ModelParams {
             });
         }
         if m.max_steps == 0 {
-            return Err(Invalid { section: "mission", key: "max_steps", message: "max_steps must be at least 1".into() });
+            return Err(Invalid {
+                section: "mission",
+                key: "max_steps",
+                message: "max_steps must be at least 1".into(),
+            });
         }
         let b = &self.initial_belief;
-        positive("initial_belief", "destination_ahead_m", b.destination_ahead_m)?;
+        positive(
+            "initial_belief",
+            "destination_ahead_m",
+            b.destination_ahead_m,
+        )?;
         if b.destination_ahead_m > m.length_m || b.destination_ahead_m <= m.destination_radius_m {
             return Err(Invalid {
                 section: "initial_belief",
@@ -237,16 +295,26 @@ impl ModelParams {
                 ),
             });
         }
-        if !(b.min_range_m.is_finite() && b.min_range_m >= 0.0 && b.min_range_m < self.sensor.detection_range_m) {
+        if !(b.min_range_m.is_finite()
+            && b.min_range_m >= 0.0
+            && b.min_range_m < self.sensor.detection_range_m)
+        {
             return Err(Invalid {
                 section: "initial_belief",
                 key: "min_range_m",
-                message: format!("min_range_m = {} must be ≥ 0 and below sensor.detection_range_m = {}", b.min_range_m, self.sensor.detection_range_m),
+                message: format!(
+                    "min_range_m = {} must be ≥ 0 and below sensor.detection_range_m = {}",
+                    b.min_range_m, self.sensor.detection_range_m
+                ),
             });
         }
         positive("initial_belief", "spawn_radius_m", b.spawn_radius_m)?;
         if b.max_approach_steps == 0 {
-            return Err(Invalid { section: "initial_belief", key: "max_approach_steps", message: "max_approach_steps must be at least 1".into() });
+            return Err(Invalid {
+                section: "initial_belief",
+                key: "max_approach_steps",
+                message: "max_approach_steps must be at least 1".into(),
+            });
         }
         Ok(())
     }
@@ -307,6 +375,10 @@ mod tests {
         assert_eq!(p.validate().unwrap_err().key, "detection_range_m");
         let mut p = ModelParams::default();
         p.dynamics.speed_mps = f64::NAN;
-        assert!(p.validate().unwrap_err().message.contains("positive, finite"));
+        assert!(p
+            .validate()
+            .unwrap_err()
+            .message
+            .contains("positive, finite"));
     }
 }

@@ -24,7 +24,11 @@ pub struct EncounterPolicy {
 
 /// The model record for `params`.
 pub fn model_record(params: &ModelParams) -> ModelRecord {
-    ModelRecord { name: MODEL_NAME.to_string(), fingerprint: params.fingerprint(), params: serde_json::to_value(params).expect("parameters serialise") }
+    ModelRecord {
+        name: MODEL_NAME.to_string(),
+        fingerprint: params.fingerprint(),
+        params: serde_json::to_value(params).expect("parameters serialise"),
+    }
 }
 
 impl EncounterPolicy {
@@ -34,11 +38,18 @@ impl EncounterPolicy {
     /// actions and observations are the model's.
     pub fn load(path: &Path) -> Result<EncounterPolicy, PolicyError> {
         let file = PolicyFile::read(path)?;
-        let err = |message: String| PolicyError { path: path.to_path_buf(), message };
+        let err = |message: String| PolicyError {
+            path: path.to_path_buf(),
+            message,
+        };
         if file.model.name != MODEL_NAME {
-            return Err(err(format!("the policy is for model {:?}, not {MODEL_NAME:?}", file.model.name)));
+            return Err(err(format!(
+                "the policy is for model {:?}, not {MODEL_NAME:?}",
+                file.model.name
+            )));
         }
-        let params: ModelParams = serde_json::from_value(file.model.params.clone()).map_err(|e| err(format!("model.params: {e}")))?;
+        let params: ModelParams = serde_json::from_value(file.model.params.clone())
+            .map_err(|e| err(format!("model.params: {e}")))?;
         if params.fingerprint() != file.model.fingerprint {
             return Err(err(format!(
                 "model.params do not match model.fingerprint (the file was edited or corrupted): params hash to {}, the file says {}",
@@ -57,7 +68,11 @@ impl EncounterPolicy {
         if params.fingerprint() == self.file.model.fingerprint {
             return Ok(());
         }
-        let differences = differing_keys(&self.file.model.params, &serde_json::to_value(params).expect("parameters serialise"), "");
+        let differences = differing_keys(
+            &self.file.model.params,
+            &serde_json::to_value(params).expect("parameters serialise"),
+            "",
+        );
         Err(format!(
             "the policy was solved for another model than {}: fingerprints {} (policy) and {} (model) differ in {}. Re-solve with `px4-cas solve --model {}` or pass the model the policy was made for",
             model_path.display(),
@@ -78,7 +93,11 @@ fn differing_keys(a: &serde_json::Value, b: &serde_json::Value, prefix: &str) ->
             keys.dedup();
             keys.into_iter()
                 .flat_map(|k| {
-                    let p = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+                    let p = if prefix.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{prefix}.{k}")
+                    };
                     match (x.get(k), y.get(k)) {
                         (Some(u), Some(v)) => differing_keys(u, v, &p),
                         _ => vec![p],

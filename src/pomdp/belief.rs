@@ -57,7 +57,9 @@ pub struct BeliefTree<S> {
 
 impl<S: Clone + Send + Sync> BeliefTree<S> {
     pub fn new() -> Self {
-        BeliefTree { beliefs: Vec::new() }
+        BeliefTree {
+            beliefs: Vec::new(),
+        }
     }
     pub fn len(&self) -> usize {
         self.beliefs.len()
@@ -77,9 +79,23 @@ impl<S: Clone + Send + Sync> BeliefTree<S> {
 
     /// Adds a belief whose lower bound is `lower` (the release node's value) and whose
     /// upper bound is the mean of the problem's heuristic.
-    pub fn add<P: Pomdp<State = S>>(&mut self, pomdp: &P, particles: Vec<S>, depth: usize, lower: f64) -> BeliefId {
-        let upper = particles.iter().map(|s| pomdp.upper_bound(s)).sum::<f64>() / particles.len().max(1) as f64;
-        self.beliefs.push(Belief { particles, depth, upper, lower, best: RELEASE, branches: None });
+    pub fn add<P: Pomdp<State = S>>(
+        &mut self,
+        pomdp: &P,
+        particles: Vec<S>,
+        depth: usize,
+        lower: f64,
+    ) -> BeliefId {
+        let upper = particles.iter().map(|s| pomdp.upper_bound(s)).sum::<f64>()
+            / particles.len().max(1) as f64;
+        self.beliefs.push(Belief {
+            particles,
+            depth,
+            upper,
+            lower,
+            best: RELEASE,
+            branches: None,
+        });
         self.beliefs.len() - 1
     }
 
@@ -100,7 +116,9 @@ impl<S: Clone + Send + Sync> BeliefTree<S> {
         if self.beliefs[id].branches.is_none() {
             return;
         }
-        let best = (0..num_actions).map(|a| self.upper_q(id, a, discount)).fold(f64::NEG_INFINITY, f64::max);
+        let best = (0..num_actions)
+            .map(|a| self.upper_q(id, a, discount))
+            .fold(f64::NEG_INFINITY, f64::max);
         let b = &mut self.beliefs[id];
         b.upper = b.upper.min(best).max(b.lower);
     }
@@ -115,7 +133,7 @@ impl<S: Clone + Send + Sync> Default for BeliefTree<S> {
 /// How a belief's children are made.
 pub struct Expansion {
     pub seed: u64,
-    /// Target particles per child belief.
+    /// Particles per child belief: larger groups are truncated, smaller ones refilled.
     pub particles: usize,
     /// Refill draws per missing particle before giving up on a rare observation.
     pub refill_factor: usize,
@@ -123,12 +141,28 @@ pub struct Expansion {
 
 /// The particles of each child of `parent` under `action`: (reward mean, per-observation
 /// probability, per-observation particles).
-pub fn split<P: Pomdp>(pomdp: &P, parent: &[P::State], parent_id: BeliefId, action: usize, how: &Expansion) -> (f64, Vec<f64>, Vec<Vec<P::State>>) {
+pub fn split<P: Pomdp>(
+    pomdp: &P,
+    parent: &[P::State],
+    parent_id: BeliefId,
+    action: usize,
+    how: &Expansion,
+) -> (f64, Vec<f64>, Vec<Vec<P::State>>) {
     let no = pomdp.num_observations();
     let steps: Vec<Step<P::State>> = parent
         .par_iter()
         .enumerate()
-        .map(|(i, s)| pomdp.step(s, action, &mut stream(how.seed, Purpose::Expansion, &[parent_id as u64, action as u64, i as u64])))
+        .map(|(i, s)| {
+            pomdp.step(
+                s,
+                action,
+                &mut stream(
+                    how.seed,
+                    Purpose::Expansion,
+                    &[parent_id as u64, action as u64, i as u64],
+                ),
+            )
+        })
         .collect();
     let k = parent.len().max(1) as f64;
     let reward = steps.iter().map(|s| s.reward).sum::<f64>() / k;
@@ -140,10 +174,15 @@ pub fn split<P: Pomdp>(pomdp: &P, parent: &[P::State], parent_id: BeliefId, acti
     }
     let probability: Vec<f64> = groups.iter().map(|g| g.len() as f64 / k).collect();
     for (o, group) in groups.iter_mut().enumerate() {
+        group.truncate(how.particles);
         if group.is_empty() || group.len() >= how.particles {
             continue;
         }
-        let mut rng = stream(how.seed, Purpose::BeliefRefill, &[parent_id as u64, action as u64, o as u64]);
+        let mut rng = stream(
+            how.seed,
+            Purpose::BeliefRefill,
+            &[parent_id as u64, action as u64, o as u64],
+        );
         let budget = how.refill_factor * (how.particles - group.len());
         for _ in 0..budget {
             let j = rng.gen_range(0..parent.len());

@@ -60,7 +60,10 @@ pub fn run<P: Pomdp, C: Controller<P>>(
     max_steps: usize,
 ) -> Outcome {
     let gamma = pomdp.discount();
-    let mut out = Outcome { failure: pomdp.is_failure(state), ..Outcome::default() };
+    let mut out = Outcome {
+        failure: pomdp.is_failure(state),
+        ..Outcome::default()
+    };
     let mut s = state.clone();
     let mut m = memory;
     let mut weight = 1.0;
@@ -90,27 +93,49 @@ impl Estimate {
     pub fn of(xs: &[f64]) -> Estimate {
         let n = xs.len() as f64;
         if xs.is_empty() {
-            return Estimate { mean: f64::NAN, ci95: f64::NAN };
+            return Estimate {
+                mean: f64::NAN,
+                ci95: f64::NAN,
+            };
         }
         let mean = xs.iter().sum::<f64>() / n;
         if xs.len() < 2 {
-            return Estimate { mean, ci95: f64::INFINITY };
+            return Estimate {
+                mean,
+                ci95: f64::INFINITY,
+            };
         }
         let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0);
-        Estimate { mean, ci95: 1.96 * (var / n).sqrt() }
+        Estimate {
+            mean,
+            ci95: 1.96 * (var / n).sqrt(),
+        }
     }
 }
 
 /// Per-episode outcomes of one controller over `runs` episodes. Episode `i` draws its
 /// initial state and its transitions from streams keyed by `(seed, i)` only, so every
 /// controller evaluated with the same seed meets the same encounters (paired runs).
-pub fn outcomes<P: Pomdp, C: Controller<P>>(pomdp: &P, controller: &C, runs: usize, seed: u64, max_steps: usize) -> Vec<Outcome> {
+pub fn outcomes<P: Pomdp, C: Controller<P>>(
+    pomdp: &P,
+    controller: &C,
+    runs: usize,
+    seed: u64,
+    max_steps: usize,
+) -> Vec<Outcome> {
     (0..runs as u64)
         .into_par_iter()
         .map(|i| {
             let s0 = pomdp.sample_initial_state(&mut stream(seed, Purpose::Evaluation, &[i, 0]));
             let memory = controller.begin(pomdp, &s0);
-            run(pomdp, controller, &s0, memory, &mut stream(seed, Purpose::Evaluation, &[i, 1]), max_steps)
+            run(
+                pomdp,
+                controller,
+                &s0,
+                memory,
+                &mut stream(seed, Purpose::Evaluation, &[i, 1]),
+                max_steps,
+            )
         })
         .collect()
 }
@@ -144,7 +169,13 @@ pub fn paired_difference(a: &[Outcome], b: &[Outcome]) -> Estimate {
 }
 
 /// Evaluates `controller` from b0 by independent simulation.
-pub fn evaluate<P: Pomdp, C: Controller<P>>(pomdp: &P, controller: &C, runs: usize, seed: u64, max_steps: usize) -> Summary {
+pub fn evaluate<P: Pomdp, C: Controller<P>>(
+    pomdp: &P,
+    controller: &C,
+    runs: usize,
+    seed: u64,
+    max_steps: usize,
+) -> Summary {
     Summary::of(&outcomes(pomdp, controller, runs, seed, max_steps))
 }
 

@@ -64,13 +64,21 @@ impl Cursor {
 impl PolicyGraph {
     /// A graph holding only the release node, started at it.
     pub fn new(num_observations: usize, start: Start) -> Self {
-        PolicyGraph { num_observations, nodes: vec![None], start }
+        PolicyGraph {
+            num_observations,
+            nodes: vec![None],
+            start,
+        }
     }
 
     /// Builds a graph from parts, as read from a file; [`PolicyGraph::validate`] is the
     /// caller's job.
     pub fn from_parts(num_observations: usize, nodes: Vec<Option<Node>>, start: Start) -> Self {
-        PolicyGraph { num_observations, nodes, start }
+        PolicyGraph {
+            num_observations,
+            nodes,
+            start,
+        }
     }
 
     pub fn num_observations(&self) -> usize {
@@ -117,9 +125,11 @@ impl PolicyGraph {
     pub fn enter(&self, initial_observation: Option<usize>) -> Cursor {
         match (&self.start, initial_observation) {
             (Start::Node(id), _) => Cursor::at(*id),
-            (Start::ByObservation(entries), Some(o)) => {
-                entries.get(o).copied().flatten().map_or(Cursor::Default, Cursor::at)
-            }
+            (Start::ByObservation(entries), Some(o)) => entries
+                .get(o)
+                .copied()
+                .flatten()
+                .map_or(Cursor::Default, Cursor::at),
             (Start::ByObservation(_), None) => Cursor::Default,
         }
     }
@@ -127,7 +137,9 @@ impl PolicyGraph {
     /// The action to take at `cursor` in `state`.
     pub fn action<P: Pomdp>(&self, pomdp: &P, cursor: Cursor, state: &P::State) -> usize {
         match cursor {
-            Cursor::Node(id) => self.node(id).map_or_else(|| pomdp.default_action(state), |n| n.action),
+            Cursor::Node(id) => self
+                .node(id)
+                .map_or_else(|| pomdp.default_action(state), |n| n.action),
             Cursor::Default => pomdp.default_action(state),
         }
     }
@@ -146,9 +158,11 @@ impl PolicyGraph {
                 }
             }
             Cursor::Default => match &self.start {
-                Start::ByObservation(entries) if !pomdp.releases_control(observation) => {
-                    entries.get(observation).copied().flatten().map_or(Cursor::Default, Cursor::at)
-                }
+                Start::ByObservation(entries) if !pomdp.releases_control(observation) => entries
+                    .get(observation)
+                    .copied()
+                    .flatten()
+                    .map_or(Cursor::Default, Cursor::at),
                 _ => Cursor::Default,
             },
         }
@@ -182,13 +196,22 @@ impl PolicyGraph {
         let map = |id: NodeId| new_id[id as usize].expect("reachable node was numbered");
         let nodes = order
             .iter()
-            .map(|&id| self.node(id).map(|n| Node { action: n.action, next: n.next.iter().map(|&s| map(s)).collect() }))
+            .map(|&id| {
+                self.node(id).map(|n| Node {
+                    action: n.action,
+                    next: n.next.iter().map(|&s| map(s)).collect(),
+                })
+            })
             .collect();
         let start = match &self.start {
             Start::Node(id) => Start::Node(map(*id)),
             Start::ByObservation(e) => Start::ByObservation(e.iter().map(|o| o.map(map)).collect()),
         };
-        PolicyGraph { num_observations: self.num_observations, nodes, start }
+        PolicyGraph {
+            num_observations: self.num_observations,
+            nodes,
+            start,
+        }
     }
 
     /// Checks that every edge and start points at a node, every node has an action below
@@ -203,7 +226,10 @@ impl PolicyGraph {
                 return Err(format!("node {i} is terminal, but only node 0 may be"));
             };
             if node.action >= num_actions {
-                return Err(format!("node {i} has action {} but the model has {num_actions} actions", node.action));
+                return Err(format!(
+                    "node {i} has action {} but the model has {num_actions} actions",
+                    node.action
+                ));
             }
             if node.next.len() != self.num_observations {
                 return Err(format!(
@@ -217,14 +243,24 @@ impl PolicyGraph {
             }
         }
         match &self.start {
-            Start::Node(id) if *id as usize >= n => Err(format!("start node {id} does not exist (nodes 0..{})", n - 1)),
+            Start::Node(id) if *id as usize >= n => Err(format!(
+                "start node {id} does not exist (nodes 0..{})",
+                n - 1
+            )),
             Start::ByObservation(e) if e.len() != self.num_observations => Err(format!(
                 "start has {} entries but the model has {} observations",
                 e.len(),
                 self.num_observations
             )),
-            Start::ByObservation(e) => match e.iter().enumerate().find(|(_, s)| s.is_some_and(|s| s as usize >= n)) {
-                Some((o, s)) => Err(format!("start entry for observation {o} is node {}, which does not exist", s.unwrap_or(0))),
+            Start::ByObservation(e) => match e
+                .iter()
+                .enumerate()
+                .find(|(_, s)| s.is_some_and(|s| s as usize >= n))
+            {
+                Some((o, s)) => Err(format!(
+                    "start entry for observation {o} is node {}, which does not exist",
+                    s.unwrap_or(0)
+                )),
                 None => Ok(()),
             },
             Start::Node(_) => Ok(()),
@@ -232,21 +268,35 @@ impl PolicyGraph {
     }
 
     /// Graphviz rendering, with action and observation names from the problem.
-    pub fn to_dot(&self, action_name: impl Fn(usize) -> String, observation_name: impl Fn(usize) -> String) -> String {
-        let mut out = String::from("digraph policy {\n  rankdir=LR;\n  node [shape=box, fontname=\"Helvetica\"];\n");
+    pub fn to_dot(
+        &self,
+        action_name: impl Fn(usize) -> String,
+        observation_name: impl Fn(usize) -> String,
+    ) -> String {
+        let mut out = String::from(
+            "digraph policy {\n  rankdir=LR;\n  node [shape=box, fontname=\"Helvetica\"];\n",
+        );
         out.push_str("  n0 [label=\"0: release\\n(default policy)\", shape=doubleoctagon];\n");
         for (i, node) in self.nodes.iter().enumerate().skip(1) {
             if let Some(node) = node {
-                out.push_str(&format!("  n{i} [label=\"{i}: {}\"];\n", action_name(node.action)));
+                out.push_str(&format!(
+                    "  n{i} [label=\"{i}: {}\"];\n",
+                    action_name(node.action)
+                ));
             }
         }
         match &self.start {
-            Start::Node(id) => out.push_str(&format!("  start [shape=point];\n  start -> n{id};\n")),
+            Start::Node(id) => {
+                out.push_str(&format!("  start [shape=point];\n  start -> n{id};\n"))
+            }
             Start::ByObservation(e) => {
                 out.push_str("  start [shape=point];\n");
                 for (o, id) in e.iter().enumerate() {
                     if let Some(id) = id {
-                        out.push_str(&format!("  start -> n{id} [label=\"{}\", style=dashed];\n", observation_name(o)));
+                        out.push_str(&format!(
+                            "  start -> n{id} [label=\"{}\", style=dashed];\n",
+                            observation_name(o)
+                        ));
                     }
                 }
             }
@@ -254,7 +304,10 @@ impl PolicyGraph {
         for (i, node) in self.nodes.iter().enumerate() {
             if let Some(node) = node {
                 for (o, s) in node.next.iter().enumerate() {
-                    out.push_str(&format!("  n{i} -> n{s} [label=\"{}\"];\n", observation_name(o)));
+                    out.push_str(&format!(
+                        "  n{i} -> n{s} [label=\"{}\"];\n",
+                        observation_name(o)
+                    ));
                 }
             }
         }
@@ -270,9 +323,18 @@ mod tests {
     fn chain() -> PolicyGraph {
         // 1 -(0)-> 2 -(any)-> release; node 3 unreachable.
         let mut g = PolicyGraph::new(2, Start::Node(0));
-        let a = g.insert(Node { action: 1, next: vec![RELEASE, RELEASE] });
-        let b = g.insert(Node { action: 0, next: vec![a, RELEASE] });
-        g.insert(Node { action: 1, next: vec![b, b] });
+        let a = g.insert(Node {
+            action: 1,
+            next: vec![RELEASE, RELEASE],
+        });
+        let b = g.insert(Node {
+            action: 0,
+            next: vec![a, RELEASE],
+        });
+        g.insert(Node {
+            action: 1,
+            next: vec![b, b],
+        });
         g.set_start(Start::Node(b));
         g
     }
@@ -281,7 +343,13 @@ mod tests {
     fn identical_nodes_are_reused() {
         let mut g = chain();
         let before = g.len();
-        assert_eq!(g.insert(Node { action: 1, next: vec![RELEASE, RELEASE] }), 1);
+        assert_eq!(
+            g.insert(Node {
+                action: 1,
+                next: vec![RELEASE, RELEASE]
+            }),
+            1
+        );
         assert_eq!(g.len(), before);
     }
 
@@ -296,12 +364,45 @@ mod tests {
 
     #[test]
     fn validation_names_the_dangling_edge() {
-        let g = PolicyGraph::from_parts(2, vec![None, Some(Node { action: 0, next: vec![0, 5] })], Start::Node(1));
+        let g = PolicyGraph::from_parts(
+            2,
+            vec![
+                None,
+                Some(Node {
+                    action: 0,
+                    next: vec![0, 5],
+                }),
+            ],
+            Start::Node(1),
+        );
         let err = g.validate(2).unwrap_err();
-        assert!(err.contains("node 1, observation 1: edge to node 5"), "{err}");
-        let g = PolicyGraph::from_parts(2, vec![None, Some(Node { action: 0, next: vec![0] })], Start::Node(1));
+        assert!(
+            err.contains("node 1, observation 1: edge to node 5"),
+            "{err}"
+        );
+        let g = PolicyGraph::from_parts(
+            2,
+            vec![
+                None,
+                Some(Node {
+                    action: 0,
+                    next: vec![0],
+                }),
+            ],
+            Start::Node(1),
+        );
         assert!(g.validate(2).unwrap_err().contains("one successor each"));
-        let g = PolicyGraph::from_parts(2, vec![None, Some(Node { action: 4, next: vec![0, 0] })], Start::Node(1));
+        let g = PolicyGraph::from_parts(
+            2,
+            vec![
+                None,
+                Some(Node {
+                    action: 4,
+                    next: vec![0, 0],
+                }),
+            ],
+            Start::Node(1),
+        );
         assert!(g.validate(2).unwrap_err().contains("action 4"));
     }
 }

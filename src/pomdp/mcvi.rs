@@ -31,7 +31,10 @@ use crate::rng::{stream, Purpose};
 pub struct SolverParams {
     /// Root of every random stream.
     pub seed: u64,
-    /// Particles per belief.
+    /// Particles drawn from b0 (split among the entry beliefs). More here buys accuracy
+    /// where it matters most: the first decisions after detection.
+    pub initial_particles: usize,
+    /// Particles per belief below b0 (children are refilled or truncated to this).
     pub particles: usize,
     /// Stop after this many trials.
     pub max_iterations: usize,
@@ -56,6 +59,7 @@ impl Default for SolverParams {
     fn default() -> Self {
         SolverParams {
             seed: 1,
+            initial_particles: 1024,
             particles: 256,
             max_iterations: 200,
             time_limit_s: 55.0,
@@ -76,17 +80,66 @@ impl SolverParams {
             if ok {
                 Ok(())
             } else {
-                Err((key, format!("{key} = {value} is out of range: expected {expected}")))
+                Err((
+                    key,
+                    format!("{key} = {value} is out of range: expected {expected}"),
+                ))
             }
         };
-        check(self.particles >= 1, "particles", "at least 1 particle per belief", self.particles.to_string())?;
-        check(self.max_iterations >= 1, "max_iterations", "at least 1", self.max_iterations.to_string())?;
-        check(self.time_limit_s > 0.0 && self.time_limit_s.is_finite(), "time_limit_s", "a positive number of seconds", self.time_limit_s.to_string())?;
-        check(self.target_gap >= 0.0 && self.target_gap.is_finite(), "target_gap", "a finite number ≥ 0", self.target_gap.to_string())?;
-        check(self.max_belief_depth >= 1, "max_belief_depth", "at least 1", self.max_belief_depth.to_string())?;
-        check(self.rollout_tolerance > 0.0 && self.rollout_tolerance.is_finite(), "rollout_tolerance", "a positive number", self.rollout_tolerance.to_string())?;
-        check(self.max_rollout_steps >= 1, "max_rollout_steps", "at least 1", self.max_rollout_steps.to_string())?;
-        check(self.refill_factor >= 1, "refill_factor", "at least 1", self.refill_factor.to_string())
+        check(
+            self.initial_particles >= 1,
+            "initial_particles",
+            "at least 1 particle",
+            self.initial_particles.to_string(),
+        )?;
+        check(
+            self.particles >= 1,
+            "particles",
+            "at least 1 particle per belief",
+            self.particles.to_string(),
+        )?;
+        check(
+            self.max_iterations >= 1,
+            "max_iterations",
+            "at least 1",
+            self.max_iterations.to_string(),
+        )?;
+        check(
+            self.time_limit_s > 0.0 && self.time_limit_s.is_finite(),
+            "time_limit_s",
+            "a positive number of seconds",
+            self.time_limit_s.to_string(),
+        )?;
+        check(
+            self.target_gap >= 0.0 && self.target_gap.is_finite(),
+            "target_gap",
+            "a finite number ≥ 0",
+            self.target_gap.to_string(),
+        )?;
+        check(
+            self.max_belief_depth >= 1,
+            "max_belief_depth",
+            "at least 1",
+            self.max_belief_depth.to_string(),
+        )?;
+        check(
+            self.rollout_tolerance > 0.0 && self.rollout_tolerance.is_finite(),
+            "rollout_tolerance",
+            "a positive number",
+            self.rollout_tolerance.to_string(),
+        )?;
+        check(
+            self.max_rollout_steps >= 1,
+            "max_rollout_steps",
+            "at least 1",
+            self.max_rollout_steps.to_string(),
+        )?;
+        check(
+            self.refill_factor >= 1,
+            "refill_factor",
+            "at least 1",
+            self.refill_factor.to_string(),
+        )
     }
 }
 
@@ -148,7 +201,9 @@ struct Entry {
     belief: BeliefId,
 }
 
-struct Solver<'a, P: Pomdp> {
+/// The solver's state: graph, belief tree and entries. [`solve`] drives it; it is public
+/// so benchmarks and tools can run single trials and backups.
+pub struct Mcvi<'a, P: Pomdp> {
     pomdp: &'a P,
     params: &'a SolverParams,
     horizon: usize,
@@ -161,7 +216,7 @@ struct Solver<'a, P: Pomdp> {
 
 /// Solves `pomdp` with `params`, reporting to `observer` after every trial.
 pub fn solve<P: Pomdp>(pomdp: &P, params: &SolverParams, observer: &mut dyn Observer) -> Solution {
-    let mut solver = Solver::new(pomdp, params);
+    let mut solver = Mcvi::new(pomdp, params);
     let mut iteration = 0;
     let stop = loop {
         let progress = solver.progress(iteration);
@@ -179,20 +234,47 @@ pub fn solve<P: Pomdp>(pomdp: &P, params: &SolverParams, observer: &mut dyn Obse
     };
     let progress = solver.progress(iteration);
     observer.trial(&progress);
-    Solution { graph: solver.graph.pruned(), progress, stop }
+    Solution {
+        graph: solver.graph(),
+        progress,
+        stop,
+    }
 }
 
-impl<'a, P: Pomdp> Solver<'a, P> {
-    fn new(pomdp: &'a P, params: &'a SolverParams) -> Self {
+impl<'a, P: Pomdp> Mcvi<'a, P> {
+    /// Samples b0, splits it into entry beliefs and gives them first bounds.
+    pub fn new(pomdp: &'a P, params: &'a SolverParams) -> Self {
         let no = pomdp.num_observations();
-        let particles: Vec<P::State> = (0..params.particles as u64)
+        let particles: Vec<P::State> = (0..params.initial_particles as u64)
             .into_par_iter()
-            .map(|i| pomdp.sample_initial_state(&mut stream(params.seed, Purpose::InitialBelief, &[i])))
+            .map(|i| {
+                pomdp.sample_initial_state(&mut stream(params.seed, Purpose::InitialBelief, &[i]))
+            })
             .collect();
-        let by_observation = particles.iter().any(|s| pomdp.initial_observation(s).is_some());
-        let start = if by_observation { Start::ByObservation(vec![None; no]) } else { Start::Node(RELEASE) };
-        let horizon = effective_horizon(pomdp.discount(), pomdp.max_abs_reward(), params.rollout_tolerance, params.max_rollout_steps);
-        let mut solver = Solver { pomdp, params, horizon, graph: PolicyGraph::new(no, start), tree: BeliefTree::new(), entries: Vec::new(), backups: 0, trials: 0 };
+        let by_observation = particles
+            .iter()
+            .any(|s| pomdp.initial_observation(s).is_some());
+        let start = if by_observation {
+            Start::ByObservation(vec![None; no])
+        } else {
+            Start::Node(RELEASE)
+        };
+        let horizon = effective_horizon(
+            pomdp.discount(),
+            pomdp.max_abs_reward(),
+            params.rollout_tolerance,
+            params.max_rollout_steps,
+        );
+        let mut solver = Mcvi {
+            pomdp,
+            params,
+            horizon,
+            graph: PolicyGraph::new(no, start),
+            tree: BeliefTree::new(),
+            entries: Vec::new(),
+            backups: 0,
+            trials: 0,
+        };
 
         let total = particles.len() as f64;
         let mut groups: Vec<(Option<usize>, Vec<P::State>)> = Vec::new();
@@ -207,14 +289,26 @@ impl<'a, P: Pomdp> Solver<'a, P> {
         for (observation, group) in groups {
             let weight = group.len() as f64 / total;
             let belief = solver.add_belief(group, 0);
-            solver.entries.push(Entry { observation, weight, belief });
+            solver.entries.push(Entry {
+                observation,
+                weight,
+                belief,
+            });
         }
         solver
     }
 
     /// The value of continuing at `cursor` from each state, summed, on stream `purpose`.
     fn rollout(&self, cursor: Cursor, state: &P::State, purpose: Purpose, key: &[u64]) -> f64 {
-        run(self.pomdp, &self.graph, state, cursor, &mut stream(self.params.seed, purpose, key), self.horizon).value
+        run(
+            self.pomdp,
+            &self.graph,
+            state,
+            cursor,
+            &mut stream(self.params.seed, purpose, key),
+            self.horizon,
+        )
+        .value
     }
 
     fn add_belief(&mut self, particles: Vec<P::State>, depth: usize) -> BeliefId {
@@ -222,7 +316,14 @@ impl<'a, P: Pomdp> Solver<'a, P> {
         let values: Vec<f64> = particles
             .par_iter()
             .enumerate()
-            .map(|(i, s)| self.rollout(Cursor::Default, s, Purpose::BeliefLowerBound, &[id, i as u64]))
+            .map(|(i, s)| {
+                self.rollout(
+                    Cursor::Default,
+                    s,
+                    Purpose::BeliefLowerBound,
+                    &[id, i as u64],
+                )
+            })
             .collect();
         let lower = values.iter().sum::<f64>() / values.len().max(1) as f64;
         self.tree.add(self.pomdp, particles, depth, lower)
@@ -235,7 +336,8 @@ impl<'a, P: Pomdp> Solver<'a, P> {
         })
     }
 
-    fn progress(&self, iteration: usize) -> Progress {
+    /// Bounds and sizes now, labelled with `iteration`.
+    pub fn progress(&self, iteration: usize) -> Progress {
         let (lower_bound, upper_bound) = self.root_bounds();
         Progress {
             iteration,
@@ -251,20 +353,33 @@ impl<'a, P: Pomdp> Solver<'a, P> {
         if self.tree.get(id).branches.is_some() {
             return;
         }
-        let how = Expansion { seed: self.params.seed, particles: self.params.particles, refill_factor: self.params.refill_factor };
+        let how = Expansion {
+            seed: self.params.seed,
+            particles: self.params.particles,
+            refill_factor: self.params.refill_factor,
+        };
         let depth = self.tree.get(id).depth + 1;
         let mut branches = Vec::with_capacity(self.pomdp.num_actions());
         for a in 0..self.pomdp.num_actions() {
-            let (reward, probability, groups) = split(self.pomdp, &self.tree.get(id).particles, id, a, &how);
-            let child = groups.into_iter().map(|g| (!g.is_empty()).then(|| self.add_belief(g, depth))).collect();
-            branches.push(Branch { reward, probability, child });
+            let (reward, probability, groups) =
+                split(self.pomdp, &self.tree.get(id).particles, id, a, &how);
+            let child = groups
+                .into_iter()
+                .map(|g| (!g.is_empty()).then(|| self.add_belief(g, depth)))
+                .collect();
+            branches.push(Branch {
+                reward,
+                probability,
+                child,
+            });
         }
         self.tree.get_mut(id).branches = Some(branches);
-        self.tree.update_upper(id, self.pomdp.discount(), self.pomdp.num_actions());
+        self.tree
+            .update_upper(id, self.pomdp.discount(), self.pomdp.num_actions());
     }
 
     /// One trial: descend from the entry with the largest weighted gap, then back up.
-    fn trial(&mut self) {
+    pub fn trial(&mut self) {
         let gamma = self.pomdp.discount();
         let Some(entry) = self
             .entries
@@ -310,7 +425,11 @@ impl<'a, P: Pomdp> Solver<'a, P> {
                 .filter_map(|(c, p)| c.map(|c| (c, p * self.tree.get(c).gap())))
                 .max_by(|x, y| x.1.total_cmp(&y.1).then(y.0.cmp(&x.0)));
             match next {
-                Some((c, weighted_gap)) if weighted_gap > threshold * 1e-3 && self.tree.get(c).gap() > threshold => path.push(c),
+                Some((c, weighted_gap))
+                    if weighted_gap > threshold * 1e-3 && self.tree.get(c).gap() > threshold =>
+                {
+                    path.push(c)
+                }
                 _ => break,
             }
         }
@@ -345,14 +464,34 @@ impl<'a, P: Pomdp> Solver<'a, P> {
     fn candidates(&self, id: BeliefId) -> Vec<NodeId> {
         let mut c: Vec<NodeId> = vec![RELEASE];
         if let Some(branches) = &self.tree.get(id).branches {
-            c.extend(branches.iter().flat_map(|b| b.child.iter().flatten()).map(|&ch| self.tree.get(ch).best));
+            c.extend(
+                branches
+                    .iter()
+                    .flat_map(|b| b.child.iter().flatten())
+                    .map(|&ch| self.tree.get(ch).best),
+            );
         }
         c.extend(self.entries.iter().map(|e| self.tree.get(e.belief).best));
         let newest = self.graph.len() as NodeId;
-        c.extend(newest.saturating_sub(self.params.candidate_pool as NodeId).max(1)..newest);
+        c.extend(
+            newest
+                .saturating_sub(self.params.candidate_pool as NodeId)
+                .max(1)..newest,
+        );
         c.sort_unstable();
         c.dedup();
         c
+    }
+
+    /// Backs up the belief of entry `i` (0-based, in observation order).
+    pub fn backup_entry(&mut self, i: usize) {
+        let b = self.entries[i % self.entries.len()].belief;
+        self.backup(b);
+    }
+
+    /// The graph as it stands, pruned to nodes reachable from the start.
+    pub fn graph(&self) -> PolicyGraph {
+        self.graph.pruned()
     }
 
     /// The Monte Carlo backup at belief `id`: a new node (action + successor per
@@ -368,7 +507,13 @@ impl<'a, P: Pomdp> Solver<'a, P> {
                 particles
                     .par_iter()
                     .enumerate()
-                    .map(|(i, s)| self.pomdp.step(s, a, &mut stream(self.params.seed, Purpose::BackupStep, &[key, i as u64])))
+                    .map(|(i, s)| {
+                        self.pomdp.step(
+                            s,
+                            a,
+                            &mut stream(self.params.seed, Purpose::BackupStep, &[key, i as u64]),
+                        )
+                    })
                     .collect()
             })
             .collect();
@@ -376,14 +521,21 @@ impl<'a, P: Pomdp> Solver<'a, P> {
         // sums[a * |C| + c][o]: summed value of continuing at candidate c after action a, over
         // the particles that saw o. Every candidate uses particle i's stream (common random
         // numbers), so differences between candidates are not sampling noise.
-        let tasks: Vec<(usize, NodeId)> = (0..na).flat_map(|a| candidates.iter().map(move |&c| (a, c))).collect();
+        let tasks: Vec<(usize, NodeId)> = (0..na)
+            .flat_map(|a| candidates.iter().map(move |&c| (a, c)))
+            .collect();
         let sums: Vec<Vec<f64>> = tasks
             .par_iter()
             .map(|&(a, c)| {
                 let mut sum = vec![0.0; no];
                 for (i, step) in steps[a].iter().enumerate() {
                     if !self.pomdp.is_terminal(&step.state) {
-                        sum[step.observation] += self.rollout(Cursor::at(c), &step.state, Purpose::BackupSelect, &[key, i as u64]);
+                        sum[step.observation] += self.rollout(
+                            Cursor::at(c),
+                            &step.state,
+                            Purpose::BackupSelect,
+                            &[key, i as u64],
+                        );
                     }
                 }
                 sum
@@ -395,7 +547,13 @@ impl<'a, P: Pomdp> Solver<'a, P> {
         for a in 0..na {
             let reward = steps[a].iter().map(|s| s.reward).sum::<f64>() / k as f64;
             let row = &sums[a * candidates.len()..(a + 1) * candidates.len()];
-            let seen: Vec<bool> = (0..no).map(|o| steps[a].iter().any(|s| s.observation == o && !self.pomdp.is_terminal(&s.state))).collect();
+            let seen: Vec<bool> = (0..no)
+                .map(|o| {
+                    steps[a]
+                        .iter()
+                        .any(|s| s.observation == o && !self.pomdp.is_terminal(&s.state))
+                })
+                .collect();
             // An observation no particle produced still gets the candidate that is best
             // over all of this action's particles.
             let blind = argmax(row.iter().map(|s| s.iter().sum::<f64>()));
@@ -426,8 +584,13 @@ impl<'a, P: Pomdp> Solver<'a, P> {
         // then report the winner's value on a stream that took no part in any choice, so the
         // lower bound is an unbiased estimate and not the maximum of noisy ones.
         let incumbent = self.tree.get(id).best;
-        let [challenger, defender] = [node_id, incumbent].map(|n| self.mean_value(id, n, &[key, 0]));
-        let winner = if challenger > defender { node_id } else { incumbent };
+        let [challenger, defender] =
+            [node_id, incumbent].map(|n| self.mean_value(id, n, &[key, 0]));
+        let winner = if challenger > defender {
+            node_id
+        } else {
+            incumbent
+        };
         if winner != node_id && created {
             self.graph.pop_last();
         }

@@ -97,13 +97,23 @@ impl std::error::Error for PolicyError {}
 
 impl PolicyFile {
     /// The file for a solution of `pomdp`, whose parameters are `model`.
-    pub fn new<P: Pomdp>(pomdp: &P, model: ModelRecord, solver: SolverParams, solution: &Solution) -> PolicyFile {
+    pub fn new<P: Pomdp>(
+        pomdp: &P,
+        model: ModelRecord,
+        solver: SolverParams,
+        solution: &Solution,
+    ) -> PolicyFile {
         let g = &solution.graph;
         let nodes = g
             .nodes()
             .iter()
             .enumerate()
-            .map(|(i, n)| NodeRecord { id: i as NodeId, terminal: n.is_none(), action: n.as_ref().map(|n| n.action), next: n.as_ref().map(|n| n.next.clone()) })
+            .map(|(i, n)| NodeRecord {
+                id: i as NodeId,
+                terminal: n.is_none(),
+                action: n.as_ref().map(|n| n.action),
+                next: n.as_ref().map(|n| n.next.clone()),
+            })
             .collect();
         PolicyFile {
             format: FORMAT.to_string(),
@@ -117,8 +127,12 @@ impl PolicyFile {
                 backups: solution.progress.backups,
                 stop: solution.stop,
             },
-            actions: (0..pomdp.num_actions()).map(|a| pomdp.action_name(a)).collect(),
-            observations: (0..pomdp.num_observations()).map(|o| pomdp.observation_name(o)).collect(),
+            actions: (0..pomdp.num_actions())
+                .map(|a| pomdp.action_name(a))
+                .collect(),
+            observations: (0..pomdp.num_observations())
+                .map(|o| pomdp.observation_name(o))
+                .collect(),
             start: match g.start() {
                 Start::Node(id) => StartRecord::Node(*id),
                 Start::ByObservation(e) => StartRecord::ByObservation(e.clone()),
@@ -143,11 +157,22 @@ impl PolicyFile {
 
     /// Reads and parses `path`, checking the format, the version and the graph's shape.
     pub fn read(path: &Path) -> Result<PolicyFile, PolicyError> {
-        let err = |message: String| PolicyError { path: path.to_path_buf(), message };
+        let err = |message: String| PolicyError {
+            path: path.to_path_buf(),
+            message,
+        };
         let bytes = std::fs::read(path).map_err(|e| err(format!("cannot read the file: {e}")))?;
         let file: PolicyFile = serde_json::from_slice(&bytes).map_err(|e| {
-            let hint = if e.is_eof() { " (the file is truncated)" } else { "" };
-            err(format!("not a valid policy file: line {}, column {}: {e}{hint}", e.line(), e.column()))
+            let hint = if e.is_eof() {
+                " (the file is truncated)"
+            } else {
+                ""
+            };
+            err(format!(
+                "not a valid policy file: line {}, column {}: {e}{hint}",
+                e.line(),
+                e.column()
+            ))
         })?;
         file.check_shape().map_err(err)?;
         Ok(file)
@@ -155,10 +180,16 @@ impl PolicyFile {
 
     fn check_shape(&self) -> Result<(), String> {
         if self.format != FORMAT {
-            return Err(format!("`format` is {:?}; expected {FORMAT:?}", self.format));
+            return Err(format!(
+                "`format` is {:?}; expected {FORMAT:?}",
+                self.format
+            ));
         }
         if self.version != VERSION {
-            return Err(format!("policy format version {} is not supported: this px4-cas reads version {VERSION}", self.version));
+            return Err(format!(
+                "policy format version {} is not supported: this px4-cas reads version {VERSION}",
+                self.version
+            ));
         }
         self.graph()?.validate(self.actions.len())
     }
@@ -168,31 +199,59 @@ impl PolicyFile {
         let mut nodes: Vec<Option<Node>> = Vec::with_capacity(self.nodes.len());
         for (i, n) in self.nodes.iter().enumerate() {
             if n.id as usize != i {
-                return Err(format!("nodes[{i}] has id {}; ids must be 0, 1, 2, … in order", n.id));
+                return Err(format!(
+                    "nodes[{i}] has id {}; ids must be 0, 1, 2, … in order",
+                    n.id
+                ));
             }
             nodes.push(match (n.terminal, n.action, &n.next) {
                 (true, None, None) => None,
-                (false, Some(action), Some(next)) => Some(Node { action, next: next.clone() }),
-                (true, _, _) => return Err(format!("node {i} is terminal but has an action or successors")),
-                (false, _, _) => return Err(format!("node {i} is not terminal, so it needs both `action` and `next`")),
+                (false, Some(action), Some(next)) => Some(Node {
+                    action,
+                    next: next.clone(),
+                }),
+                (true, _, _) => {
+                    return Err(format!(
+                        "node {i} is terminal but has an action or successors"
+                    ))
+                }
+                (false, _, _) => {
+                    return Err(format!(
+                        "node {i} is not terminal, so it needs both `action` and `next`"
+                    ))
+                }
             });
         }
         let start = match &self.start {
             StartRecord::Node(id) => Start::Node(*id),
             StartRecord::ByObservation(e) => Start::ByObservation(e.clone()),
         };
-        Ok(PolicyGraph::from_parts(self.observations.len(), nodes, start))
+        Ok(PolicyGraph::from_parts(
+            self.observations.len(),
+            nodes,
+            start,
+        ))
     }
 
     /// Checks that the file was solved for a problem with `pomdp`'s actions and observations.
     pub fn check_names<P: Pomdp>(&self, pomdp: &P) -> Result<(), String> {
-        let actions: Vec<String> = (0..pomdp.num_actions()).map(|a| pomdp.action_name(a)).collect();
-        let observations: Vec<String> = (0..pomdp.num_observations()).map(|o| pomdp.observation_name(o)).collect();
+        let actions: Vec<String> = (0..pomdp.num_actions())
+            .map(|a| pomdp.action_name(a))
+            .collect();
+        let observations: Vec<String> = (0..pomdp.num_observations())
+            .map(|o| pomdp.observation_name(o))
+            .collect();
         if actions != self.actions {
-            return Err(format!("actions are {:?}; the model has {:?}", self.actions, actions));
+            return Err(format!(
+                "actions are {:?}; the model has {:?}",
+                self.actions, actions
+            ));
         }
         if observations != self.observations {
-            return Err(format!("observations are {:?}; the model has {:?}", self.observations, observations));
+            return Err(format!(
+                "observations are {:?}; the model has {:?}",
+                self.observations, observations
+            ));
         }
         Ok(())
     }

@@ -204,20 +204,31 @@ mod tests {
         assert_eq!(observe(&own, -1.0, 5.0, 10.0), Observation::Left);
         assert_eq!(observe(&own, 1.0, 5.0, 10.0), Observation::Right);
         assert_eq!(
-            observe(&own, 0.0, 5.0, 10.0),
+            observe(&own, 1.0, -0.01, 10.0),
+            Observation::None,
+            "behind is not detected"
+        );
+        assert_eq!(
+            observe(&own, 0.0, 10.01, 10.0),
+            Observation::None,
+            "beyond the range"
+        );
+        // Heading East: sin θ = 0 and cos θ = 1 exactly, so the boundaries are exact.
+        let east = Pose::new(0.0, 0.0, 0.0);
+        assert_eq!(
+            observe(&east, 5.0, 0.0, 10.0),
             Observation::Right,
             "x' = 0 counts as right"
         );
         assert_eq!(
-            observe(&own, 0.0, 10.0, 10.0),
+            observe(&east, 10.0, 0.0, 10.0),
             Observation::Right,
             "d = r is detected"
         );
-        assert_eq!(observe(&own, 0.0, 10.01, 10.0), Observation::None);
         assert_eq!(
-            observe(&own, 1.0, -0.01, 10.0),
-            Observation::None,
-            "behind is not detected"
+            observe(&east, 0.0, 3.0, 10.0),
+            Observation::Left,
+            "y' = 0 is in front, North is left"
         );
     }
 

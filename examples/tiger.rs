@@ -18,7 +18,6 @@ use rand::Rng as _;
 
 const LISTEN: usize = 0;
 const OPEN_LEFT: usize = 1;
-const OPEN_RIGHT: usize = 2;
 const HEAR_LEFT: usize = 0;
 
 struct Tiger {
@@ -41,6 +40,7 @@ impl Pomdp for Tiger {
         2
     }
     fn action_name(&self, action: usize) -> String {
+        // Action 2 is open-right.
         ["listen", "open-left", "open-right"][action].to_string()
     }
     fn observation_name(&self, observation: usize) -> String {
@@ -101,6 +101,7 @@ fn main() {
     let json = std::env::args().any(|a| a == "--json");
     let tiger = Tiger { accuracy: 0.85 };
     let params = SolverParams {
+        initial_particles: 1024,
         particles: 1500,
         max_iterations: 60,
         max_belief_depth: 6,
@@ -110,7 +111,7 @@ fn main() {
     };
     let started = Instant::now();
     let mut trace = |p: &Progress| {
-        if !json && p.iteration % 25 == 0 {
+        if !json && p.iteration % 10 == 0 {
             eprintln!("{:.1}s iteration {:>4}  lower {:>8.3}  upper {:>8.3}  nodes {} beliefs {} backups {}", started.elapsed().as_secs_f64(), p.iteration, p.lower_bound, p.upper_bound, p.nodes, p.beliefs, p.backups);
         }
         if started.elapsed().as_secs_f64() > params.time_limit_s {
@@ -121,10 +122,7 @@ fn main() {
     };
     let solution = solve(&tiger, &params, &mut trace);
     let seconds = started.elapsed().as_secs_f64();
-    release_depth(&tiger, &solution.graph);
-    show(&tiger, &solution.graph);
     let eval = evaluate(&tiger, &solution.graph, 100_000, 2026, 300);
-    let _ = OPEN_RIGHT;
     if json {
         println!(
             "{}",
@@ -149,63 +147,5 @@ fn main() {
             eval.value.ci95,
             eval.runs
         );
-    }
-}
-#[allow(dead_code)]
-fn release_depth(t: &Tiger, g: &px4_cas::pomdp::graph::PolicyGraph) {
-    use px4_cas::pomdp::evaluate::Controller;
-    let mut hist = vec![0usize; 7];
-    for i in 0..2000u64 {
-        let mut rng = px4_cas::rng::stream(9, px4_cas::rng::Purpose::Evaluation, &[i]);
-        let mut s = t.sample_initial_state(&mut rng);
-        let mut m = g.begin(t, &s);
-        let mut d = 0;
-        while d < 300 {
-            if m == px4_cas::pomdp::graph::Cursor::Default {
-                break;
-            }
-            let a = g.act(t, m, &s);
-            let st = t.step(&s, a, &mut rng);
-            m = g.observe(t, m, st.observation);
-            s = st.state;
-            d += 1;
-        }
-        hist[(d / 50).min(6)] += 1;
-    }
-    eprintln!("release depth histogram (per 50 steps): {hist:?}");
-}
-#[allow(dead_code)]
-fn show(t: &Tiger, g: &px4_cas::pomdp::graph::PolicyGraph) {
-    use px4_cas::pomdp::evaluate::Controller;
-    for seq in [
-        vec![],
-        vec![0],
-        vec![1],
-        vec![0, 0],
-        vec![0, 1],
-        vec![1, 0],
-        vec![0, 1, 0],
-        vec![0, 1, 0, 0],
-        vec![0, 0, 9, 0],
-        vec![0, 0, 9, 0, 0],
-        vec![0, 0, 9, 0, 1, 0, 0],
-        vec![
-            0, 0, 9, 0, 0, 9, 1, 1, 9, 0, 0, 9, 0, 0, 9, 0, 0, 9, 0, 0, 9, 0, 0, 9, 0, 0, 9, 0, 0,
-        ],
-    ] {
-        let mut m = g.begin(t, &Side::Left);
-        let mut acts = vec![];
-        for &o in &seq {
-            if o == 9 {
-                continue;
-            }
-            m = g.observe(t, m, o);
-        }
-        acts.push(format!(
-            "{:?}->{}",
-            m,
-            t.action_name(g.act(t, m, &Side::Left))
-        ));
-        eprintln!("{seq:?}: {acts:?}");
     }
 }

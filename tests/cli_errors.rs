@@ -46,6 +46,20 @@ fn default_policy() -> String {
         .unwrap()
 }
 
+/// `px4-cas policy check policies/default.json --model M`, M being the shipped model with
+/// `from` replaced by `to`.
+fn check_default_policy_against_model_with(from: &str, to: &str) -> Output {
+    let dir = tempfile::tempdir().unwrap();
+    let m = write(dir.path(), "model.toml", &shipped_model().replace(from, to));
+    px4_cas(&[
+        "policy",
+        "check",
+        "policies/default.json",
+        "--model",
+        m.to_str().unwrap(),
+    ])
+}
+
 #[test]
 fn unknown_model_key_names_file_line_and_key() {
     let dir = tempfile::tempdir().unwrap();
@@ -78,19 +92,7 @@ fn unknown_model_key_names_file_line_and_key() {
 
 #[test]
 fn wrong_type_names_the_key_and_the_expected_type() {
-    let dir = tempfile::tempdir().unwrap();
-    let m = write(
-        dir.path(),
-        "model.toml",
-        &shipped_model().replace("discount = 0.95", "discount = \"high\""),
-    );
-    let o = px4_cas(&[
-        "policy",
-        "check",
-        "policies/default.json",
-        "--model",
-        m.to_str().unwrap(),
-    ]);
+    let o = check_default_policy_against_model_with("discount = 0.95", "discount = \"high\"");
     assert_fails_with(&o, &["model.toml:", "reward.discount", "expected f64"]);
 }
 
@@ -193,19 +195,10 @@ fn corrupted_policy_is_refused() {
 
 #[test]
 fn policy_for_another_model_is_refused() {
-    let dir = tempfile::tempdir().unwrap();
-    let m = write(
-        dir.path(),
-        "model.toml",
-        &shipped_model().replace("detection_range_m = 10.0", "detection_range_m = 15.0"),
+    let o = check_default_policy_against_model_with(
+        "detection_range_m = 10.0",
+        "detection_range_m = 15.0",
     );
-    let o = px4_cas(&[
-        "policy",
-        "check",
-        "policies/default.json",
-        "--model",
-        m.to_str().unwrap(),
-    ]);
     assert_fails_with(
         &o,
         &[

@@ -194,28 +194,34 @@ impl std::fmt::Display for Invalid {
     }
 }
 
-fn positive(section: &'static str, key: &'static str, v: f64) -> Result<(), Invalid> {
-    if v.is_finite() && v > 0.0 {
+/// `Ok` if `ok`, otherwise the error for `section.key` with `message`.
+fn require(
+    ok: bool,
+    section: &'static str,
+    key: &'static str,
+    message: impl FnOnce() -> String,
+) -> Result<(), Invalid> {
+    if ok {
         Ok(())
     } else {
         Err(Invalid {
             section,
             key,
-            message: format!("{key} = {v} must be a positive, finite number"),
+            message: message(),
         })
     }
 }
 
+fn positive(section: &'static str, key: &'static str, v: f64) -> Result<(), Invalid> {
+    require(v.is_finite() && v > 0.0, section, key, || {
+        format!("{key} = {v} must be a positive, finite number")
+    })
+}
+
 fn finite(section: &'static str, key: &'static str, v: f64) -> Result<(), Invalid> {
-    if v.is_finite() {
-        Ok(())
-    } else {
-        Err(Invalid {
-            section,
-            key,
-            message: format!("{key} = {v} must be a finite number"),
-        })
-    }
+    require(v.is_finite(), section, key, || {
+        format!("{key} = {v} must be a finite number")
+    })
 }
 
 impl ModelParams {
@@ -223,100 +229,96 @@ impl ModelParams {
     pub fn validate(&self) -> Result<(), Invalid> {
         let d = &self.dynamics;
         positive("dynamics", "bank_angle_rad", d.bank_angle_rad)?;
-        if d.bank_angle_rad >= std::f64::consts::PI {
-            return Err(Invalid {
-                section: "dynamics",
-                key: "bank_angle_rad",
-                message: format!(
+        require(
+            d.bank_angle_rad < std::f64::consts::PI,
+            "dynamics",
+            "bank_angle_rad",
+            || {
+                format!(
                     "bank_angle_rad = {} must be below π (a half turn)",
                     d.bank_angle_rad
-                ),
-            });
-        }
+                )
+            },
+        )?;
         positive("dynamics", "speed_mps", d.speed_mps)?;
         positive("dynamics", "flight_time_s", d.flight_time_s)?;
         positive("dynamics", "decision_period_s", d.decision_period_s)?;
-        positive("sensor", "detection_range_m", self.sensor.detection_range_m)?;
+        let range = self.sensor.detection_range_m;
+        positive("sensor", "detection_range_m", range)?;
         let r = &self.reward;
         positive("reward", "nmac_radius_m", r.nmac_radius_m)?;
-        if r.nmac_radius_m >= self.sensor.detection_range_m {
-            return Err(Invalid {
-                section: "reward",
-                key: "nmac_radius_m",
-                message: format!(
-                    "nmac_radius_m = {} must be below sensor.detection_range_m = {}",
-                    r.nmac_radius_m, self.sensor.detection_range_m
-                ),
-            });
-        }
+        require(r.nmac_radius_m < range, "reward", "nmac_radius_m", || {
+            format!(
+                "nmac_radius_m = {} must be below sensor.detection_range_m = {range}",
+                r.nmac_radius_m
+            )
+        })?;
         finite("reward", "nmac_reward", r.nmac_reward)?;
         finite("reward", "bank_reward", r.bank_reward)?;
         finite("reward", "destination_reward", r.destination_reward)?;
-        if !(r.discount.is_finite() && (0.0..1.0).contains(&r.discount)) {
-            return Err(Invalid {
-                section: "reward",
-                key: "discount",
-                message: format!(
+        require(
+            r.discount.is_finite() && (0.0..1.0).contains(&r.discount),
+            "reward",
+            "discount",
+            || {
+                format!(
                     "discount = {} is out of range: expected 0 ≤ discount < 1",
                     r.discount
-                ),
-            });
-        }
+                )
+            },
+        )?;
         let m = &self.mission;
         positive("mission", "length_m", m.length_m)?;
         positive("mission", "destination_radius_m", m.destination_radius_m)?;
-        if m.destination_radius_m >= m.length_m {
-            return Err(Invalid {
-                section: "mission",
-                key: "destination_radius_m",
-                message: format!("destination_radius_m = {} must be below length_m = {} (home would already be at the destination)", m.destination_radius_m, m.length_m),
-            });
-        }
-        if m.max_steps == 0 {
-            return Err(Invalid {
-                section: "mission",
-                key: "max_steps",
-                message: "max_steps must be at least 1".into(),
-            });
-        }
+        require(
+            m.destination_radius_m < m.length_m,
+            "mission",
+            "destination_radius_m",
+            || {
+                format!(
+                "destination_radius_m = {} must be below length_m = {} (home would already be at the destination)",
+                m.destination_radius_m, m.length_m
+            )
+            },
+        )?;
+        require(m.max_steps >= 1, "mission", "max_steps", || {
+            "max_steps must be at least 1".into()
+        })?;
         let b = &self.initial_belief;
         positive(
             "initial_belief",
             "destination_ahead_m",
             b.destination_ahead_m,
         )?;
-        if b.destination_ahead_m > m.length_m || b.destination_ahead_m <= m.destination_radius_m {
-            return Err(Invalid {
-                section: "initial_belief",
-                key: "destination_ahead_m",
-                message: format!(
+        require(
+            b.destination_ahead_m <= m.length_m && b.destination_ahead_m > m.destination_radius_m,
+            "initial_belief",
+            "destination_ahead_m",
+            || {
+                format!(
                     "destination_ahead_m = {} must lie between mission.destination_radius_m = {} and mission.length_m = {}",
                     b.destination_ahead_m, m.destination_radius_m, m.length_m
-                ),
-            });
-        }
-        if !(b.min_range_m.is_finite()
-            && b.min_range_m >= 0.0
-            && b.min_range_m < self.sensor.detection_range_m)
-        {
-            return Err(Invalid {
-                section: "initial_belief",
-                key: "min_range_m",
-                message: format!(
-                    "min_range_m = {} must be ≥ 0 and below sensor.detection_range_m = {}",
-                    b.min_range_m, self.sensor.detection_range_m
-                ),
-            });
-        }
+                )
+            },
+        )?;
+        require(
+            b.min_range_m.is_finite() && b.min_range_m >= 0.0 && b.min_range_m < range,
+            "initial_belief",
+            "min_range_m",
+            || {
+                format!(
+                    "min_range_m = {} must be ≥ 0 and below sensor.detection_range_m = {range}",
+                    b.min_range_m
+                )
+            },
+        )?;
         positive("initial_belief", "spawn_radius_m", b.spawn_radius_m)?;
-        if b.max_approach_steps == 0 {
-            return Err(Invalid {
-                section: "initial_belief",
-                key: "max_approach_steps",
-                message: "max_approach_steps must be at least 1".into(),
-            });
-        }
-        Ok(())
+        require(
+            b.max_approach_steps >= 1,
+            "initial_belief",
+            "max_approach_steps",
+            || "max_approach_steps must be at least 1".into(),
+        )
     }
 
     /// SHA-256 of the parameters' canonical JSON: equal parameters, equal fingerprint.

@@ -424,6 +424,9 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
                 .zip(&branch.probability)
                 .filter_map(|(c, p)| c.map(|c| (c, p * self.tree.get(c).gap())))
                 .max_by(|x, y| x.1.total_cmp(&y.1).then(y.0.cmp(&x.0)));
+            // Descend while the child's own gap exceeds the depth-scaled target (HSVI's
+            // ε·γ^−t), and skip children so improbable that even their whole gap, weighted
+            // by their probability, is a thousandth of it.
             match next {
                 Some((c, weighted_gap))
                     if weighted_gap > threshold * 1e-3 && self.tree.get(c).gap() > threshold =>

@@ -217,22 +217,20 @@ pub struct Mcvi<'a, P: Pomdp> {
 /// Solves `pomdp` with `params`, reporting to `observer` after every trial.
 pub fn solve<P: Pomdp>(pomdp: &P, params: &SolverParams, observer: &mut dyn Observer) -> Solution {
     let mut solver = Mcvi::new(pomdp, params);
-    let mut iteration = 0;
     let stop = loop {
-        let progress = solver.progress(iteration);
+        let progress = solver.progress();
         if progress.upper_bound - progress.lower_bound <= params.target_gap {
             break StopReason::TargetGap;
         }
-        if iteration >= params.max_iterations {
+        if progress.iteration >= params.max_iterations {
             break StopReason::Iterations;
         }
-        if iteration > 0 && observer.trial(&progress) == Control::Stop {
+        if progress.iteration > 0 && observer.trial(&progress) == Control::Stop {
             break StopReason::Interrupted;
         }
         solver.trial();
-        iteration += 1;
     };
-    let progress = solver.progress(iteration);
+    let progress = solver.progress();
     observer.trial(&progress);
     Solution {
         graph: solver.graph(),
@@ -336,11 +334,11 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         })
     }
 
-    /// Bounds and sizes now, labelled with `iteration`.
-    pub fn progress(&self, iteration: usize) -> Progress {
+    /// Bounds and sizes after the trials run so far.
+    pub fn progress(&self) -> Progress {
         let (lower_bound, upper_bound) = self.root_bounds();
         Progress {
-            iteration,
+            iteration: self.trials as usize,
             lower_bound,
             upper_bound,
             nodes: self.graph.len(),

@@ -44,3 +44,32 @@ fn one_and_two_threads_write_identical_policies() {
     assert!(x == y, "policies differ between 1 and 2 threads");
     assert!(String::from_utf8(x).unwrap().contains("\"seed\": 7"));
 }
+
+#[test]
+fn evaluation_prints_the_contract_and_does_not_depend_on_threads() {
+    let eval = |threads: &str| {
+        let o = Command::new(env!("CARGO_BIN_EXE_px4-cas"))
+            .args([
+                "policy",
+                "eval",
+                "policies/default.json",
+                "--runs",
+                "400",
+                "--threads",
+                threads,
+                "--json",
+            ])
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice::<serde_json::Value>(&o.stdout).unwrap()
+    };
+    let (one, two) = (eval("1"), eval("2"));
+    assert_eq!(one, two);
+    for key in ["value", "ci95", "runs", "nmac_rate", "nmac_steps_per_run"] {
+        assert!(one.get(key).is_some(), "eval --json lacks {key}");
+    }
+    assert_eq!(one["runs"], 400);
+    assert!(one["baselines"]["rule_based"]["policy_minus_this"]["mean"].is_f64());
+}

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use anyhow::{anyhow, Result};
 use px4_cas::encounter::baselines::{RuleBased, Unequipped};
 use px4_cas::encounter::policy::EncounterPolicy;
-use px4_cas::pomdp::evaluate::{outcomes, paired_difference, Summary};
+use px4_cas::pomdp::evaluate::{outcomes, paired_difference, Estimate, Summary};
 use px4_cas::pomdp::graph::Start;
 use px4_cas::pomdp::Pomdp;
 use serde_json::json;
@@ -200,51 +200,50 @@ fn eval(
     let m = &policy.model;
     let max_steps = m.params().mission.max_steps as usize + 1;
     let mcvi = outcomes(m, &policy.graph, runs, seed, max_steps);
-    let rule = outcomes(m, &RuleBased, runs, seed, max_steps);
-    let unequipped = outcomes(m, &Unequipped, runs, seed, max_steps);
     let s = Summary::of(&mcvi);
-    let baseline = |name: &str, o: &[px4_cas::pomdp::evaluate::Outcome]| {
-        let b = Summary::of(o);
-        let d = paired_difference(&mcvi, o);
+    let baselines: Vec<(&str, Summary, Estimate)> = [
+        ("rule_based", outcomes(m, &RuleBased, runs, seed, max_steps)),
         (
-            name.to_string(),
-            json!({ "value": b.value.mean, "ci95": b.value.ci95, "nmac_rate": b.failure_rate, "nmacs": b.failures, "policy_minus_this": { "mean": d.mean, "ci95": d.ci95 } }),
-        )
-    };
-    let baselines: serde_json::Map<String, serde_json::Value> = [
-        baseline("rule_based", &rule),
-        baseline("unequipped", &unequipped),
+            "unequipped",
+            outcomes(m, &Unequipped, runs, seed, max_steps),
+        ),
     ]
     .into_iter()
+    .map(|(name, o)| (name, Summary::of(&o), paired_difference(&mcvi, &o)))
     .collect();
     if json {
-        return super::print_json(&json!({
-            "value": s.value.mean,
-            "ci95": s.value.ci95,
-            "runs": s.runs,
-            "nmac_rate": s.failure_rate,
-            "nmacs": s.failures,
-            "seed": seed,
-            "baselines": baselines,
-        }));
+        let row = |b: &Summary| json!({ "value": b.value.mean, "ci95": b.value.ci95, "nmac_rate": b.failure_rate, "nmacs": b.failures, "nmac_steps_per_run": b.failure_steps });
+        let mut out = row(&s);
+        out["runs"] = json!(s.runs);
+        out["seed"] = json!(seed);
+        out["baselines"] = baselines
+            .iter()
+            .map(|(name, b, d)| {
+                let mut r = row(b);
+                r["policy_minus_this"] = json!({ "mean": d.mean, "ci95": d.ci95 });
+                (name.to_string(), r)
+            })
+            .collect::<serde_json::Map<_, _>>()
+            .into();
+        return super::print_json(&out);
     }
     eprintln!(
         "{} over {runs} encounters from b0 (seed {seed}):",
         file.display()
     );
-    eprintln!(
-        "  {:<12} value {:>8.3} ± {:.3}   NMAC rate {:.4}",
-        "policy", s.value.mean, s.value.ci95, s.failure_rate
-    );
-    for (name, b) in &baselines {
+    let line = |name: &str, b: &Summary| {
+        format!(
+            "  {name:<12} value {:>8.3} ± {:.3}   NMAC rate {:.4}   NMAC steps/run {:.3}",
+            b.value.mean, b.value.ci95, b.failure_rate, b.failure_steps
+        )
+    };
+    eprintln!("{}", line("policy", &s));
+    for (name, b, d) in &baselines {
         eprintln!(
-            "  {:<12} value {:>8.3} ± {:.3}   NMAC rate {:.4}   policy − {name}: {:+.3} ± {:.3}",
-            name,
-            b["value"].as_f64().unwrap_or(f64::NAN),
-            b["ci95"].as_f64().unwrap_or(f64::NAN),
-            b["nmac_rate"].as_f64().unwrap_or(f64::NAN),
-            b["policy_minus_this"]["mean"].as_f64().unwrap_or(f64::NAN),
-            b["policy_minus_this"]["ci95"].as_f64().unwrap_or(f64::NAN)
+            "{}   policy − {name}: {:+.3} ± {:.3}",
+            line(name, b),
+            d.mean,
+            d.ci95
         );
     }
     Ok(())

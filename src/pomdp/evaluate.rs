@@ -45,6 +45,8 @@ pub struct Outcome {
     pub value: f64,
     /// Whether any visited state was a failure (NMAC).
     pub failure: bool,
+    /// How many steps ended in a failure state (what a per-step failure penalty prices).
+    pub failure_steps: usize,
     /// Steps taken.
     pub steps: usize,
 }
@@ -72,7 +74,10 @@ pub fn run<P: Pomdp, C: Controller<P>>(
         let a = controller.act(pomdp, m, &s);
         let step = pomdp.step(&s, a, &mut step_stream(base, out.steps as u64));
         out.value += weight * step.reward;
-        out.failure |= pomdp.is_failure(&step.state);
+        if pomdp.is_failure(&step.state) {
+            out.failure = true;
+            out.failure_steps += 1;
+        }
         weight *= gamma;
         m = controller.observe(pomdp, m, step.observation);
         s = step.state;
@@ -147,6 +152,8 @@ pub struct Summary {
     pub runs: usize,
     pub failures: usize,
     pub failure_rate: f64,
+    /// Mean failure steps per episode.
+    pub failure_steps: f64,
 }
 
 impl Summary {
@@ -158,6 +165,8 @@ impl Summary {
             runs: outcomes.len(),
             failures,
             failure_rate: failures as f64 / outcomes.len().max(1) as f64,
+            failure_steps: outcomes.iter().map(|o| o.failure_steps).sum::<usize>() as f64
+                / outcomes.len().max(1) as f64,
         }
     }
 }

@@ -7,7 +7,7 @@
 use std::path::PathBuf;
 
 use anyhow::{anyhow, Result};
-use px4_cas::encounter::baselines::{RuleBased, Unequipped};
+use px4_cas::cas::{RuleBased, Unequipped};
 use px4_cas::encounter::policy::EncounterPolicy;
 use px4_cas::pomdp::evaluate::{outcomes, paired_difference, Estimate, Summary};
 use px4_cas::pomdp::graph::Start;

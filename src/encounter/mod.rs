@@ -7,7 +7,6 @@
 //! rewards follow Table 1. b0 is the belief *at first detection*: see
 //! [`EncounterModel::sample_initial_state`] and `docs/model.md` for why and how.
 
-pub mod baselines;
 pub mod geometry;
 pub mod intruder;
 pub mod params;

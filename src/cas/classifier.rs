@@ -1,0 +1,141 @@
+//! From own pose and intruder positions to the one observation the policy was solved for.
+//!
+//! The sensor model is eqs. (7)–(9) (`encounter::geometry::observe`, the very function the
+//! solver's model uses). With several intruders the policy still takes one observation, so
+//! one intruder must be chosen: the **nearest one inside the detection sector** (ahead and
+//! within range). It is the one that can reach own aircraft first at equal speeds, and an
+//! intruder outside the sector cannot be seen by the modelled sensor anyway. Ties go to the
+//! lowest id, so the choice never depends on the order tracks arrive in.
+
+use crate::encounter::geometry::{observe, Observation, Pose};
+
+/// An intruder's horizontal position in the paper's frame, with an identifier (the
+/// ICAO address in flight, an index in simulation).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Intruder {
+    pub id: u32,
+    pub x_m: f64,
+    pub y_m: f64,
+}
+
+/// The classification of one sensor period.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Classification {
+    pub observation: Observation,
+    /// The intruder the observation is about (`None` when nothing is detected).
+    pub threat: Option<Intruder>,
+    /// Its distance, metres.
+    pub distance_m: Option<f64>,
+}
+
+/// Classifies `intruders` as seen from `own` with detection range `range_m`.
+pub fn classify(own: &Pose, intruders: &[Intruder], range_m: f64) -> Classification {
+    let threat = intruders
+        .iter()
+        .filter(|i| observe(own, i.x_m, i.y_m, range_m).is_detection())
+        .map(|i| (own.distance_to(i.x_m, i.y_m), *i))
+        .min_by(|(da, a), (db, b)| da.total_cmp(db).then(a.id.cmp(&b.id)));
+    match threat {
+        Some((d, i)) => Classification {
+            observation: observe(own, i.x_m, i.y_m, range_m),
+            threat: Some(i),
+            distance_m: Some(d),
+        },
+        None => Classification {
+            observation: Observation::None,
+            threat: None,
+            distance_m: None,
+        },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::FRAC_PI_2;
+
+    fn own() -> Pose {
+        Pose::new(0.0, 0.0, FRAC_PI_2)
+    }
+
+    #[test]
+    fn the_nearest_detected_intruder_is_the_threat() {
+        let far_left = Intruder {
+            id: 1,
+            x_m: -3.0,
+            y_m: 8.0,
+        };
+        let near_right = Intruder {
+            id: 2,
+            x_m: 2.0,
+            y_m: 3.0,
+        };
+        let c = classify(&own(), &[far_left, near_right], 10.0);
+        assert_eq!(c.observation, Observation::Right);
+        assert_eq!(c.threat.map(|t| t.id), Some(2));
+    }
+
+    #[test]
+    fn a_nearer_intruder_behind_does_not_hide_one_ahead() {
+        let behind = Intruder {
+            id: 1,
+            x_m: 0.5,
+            y_m: -1.0,
+        };
+        let ahead = Intruder {
+            id: 2,
+            x_m: -1.0,
+            y_m: 9.0,
+        };
+        let c = classify(&own(), &[behind, ahead], 10.0);
+        assert_eq!(
+            (c.observation, c.threat.map(|t| t.id)),
+            (Observation::Left, Some(2))
+        );
+    }
+
+    #[test]
+    fn nothing_in_the_sector_is_n_whatever_the_order() {
+        let a = Intruder {
+            id: 1,
+            x_m: 0.0,
+            y_m: 11.0,
+        };
+        let b = Intruder {
+            id: 2,
+            x_m: 3.0,
+            y_m: -2.0,
+        };
+        assert_eq!(
+            classify(&own(), &[a, b], 10.0).observation,
+            Observation::None
+        );
+        assert_eq!(
+            classify(&own(), &[b, a], 10.0),
+            classify(&own(), &[a, b], 10.0)
+        );
+        assert_eq!(classify(&own(), &[], 10.0).threat, None);
+    }
+
+    #[test]
+    fn equal_distances_go_to_the_lowest_id() {
+        let a = Intruder {
+            id: 9,
+            x_m: -2.0,
+            y_m: 4.0,
+        };
+        let b = Intruder {
+            id: 3,
+            x_m: 2.0,
+            y_m: 4.0,
+        };
+        assert_eq!(
+            classify(&own(), &[a, b], 10.0).threat.map(|t| t.id),
+            Some(3)
+        );
+        assert_eq!(
+            classify(&own(), &[b, a], 10.0).threat.map(|t| t.id),
+            Some(3)
+        );
+    }
+}

@@ -1,0 +1,59 @@
+//! The MCVI executor: the paper's protocol (§4.1) for walking a policy graph in flight.
+//!
+//! On the first L or R it enters the graph at that side's entry node and follows the edges
+//! while the intruder stays detected; N, or a terminal node, releases control to "fly to the
+//! destination"; a new detection re-enters at the entry. These rules are not re-implemented
+//! here: the executor calls [`PolicyGraph::advance`], the function the solver's rollouts and
+//! `policy eval` use, so the policy flies exactly as it was optimised and evaluated.
+
+use std::sync::Arc;
+
+use super::{Avoidance, Command};
+use crate::encounter::geometry::{Observation, Turn};
+use crate::encounter::policy::EncounterPolicy;
+use crate::pomdp::graph::{Cursor, NodeId};
+
+/// Walks a checked encounter policy, one observation per sensor period.
+#[derive(Clone, Debug)]
+pub struct McviExecutor {
+    policy: Arc<EncounterPolicy>,
+    cursor: Cursor,
+}
+
+impl McviExecutor {
+    /// An executor that starts released (no intruder seen yet).
+    pub fn new(policy: Arc<EncounterPolicy>) -> McviExecutor {
+        McviExecutor {
+            policy,
+            cursor: Cursor::Default,
+        }
+    }
+
+    /// The node in charge, if the graph is engaged.
+    pub fn node(&self) -> Option<NodeId> {
+        match self.cursor {
+            Cursor::Node(id) => Some(id),
+            Cursor::Default => None,
+        }
+    }
+
+    /// Forgets the walk (e.g. when the pilot takes over): the next detection enters afresh.
+    pub fn reset(&mut self) {
+        self.cursor = Cursor::Default;
+    }
+}
+
+impl Avoidance for McviExecutor {
+    fn decide(&mut self, observation: Observation) -> Command {
+        let p = &self.policy;
+        self.cursor = p.graph.advance(&p.model, self.cursor, observation.index());
+        match self.cursor {
+            Cursor::Node(id) => p
+                .graph
+                .node(id)
+                .and_then(|n| Turn::from_index(n.action))
+                .map_or(Command::Release, Command::Bank),
+            Cursor::Default => Command::Release,
+        }
+    }
+}

@@ -1,0 +1,146 @@
+//! The decision core flies exactly what was evaluated: episodes driven through the shared
+//! classifier → controller → guidance chain, one observation per step as the simulator and
+//! the daemon will run it, give the same returns, bit for bit, as `policy eval`'s
+//! simulation of the same controller on the same encounters.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use px4_cas::cas::classifier::{classify, Intruder};
+use px4_cas::cas::executor::McviExecutor;
+use px4_cas::cas::guidance::Guidance;
+use px4_cas::cas::{Avoidance, RuleBased};
+use px4_cas::encounter::policy::EncounterPolicy;
+use px4_cas::encounter::{EncounterModel, EncounterState};
+use px4_cas::pomdp::evaluate::{run, Controller};
+use px4_cas::pomdp::Pomdp;
+use px4_cas::rng::{step_stream, stream, Purpose};
+use rand::Rng as _;
+
+const SEED: u64 = 77;
+
+fn encounter(model: &EncounterModel, i: u64) -> (EncounterState, u64) {
+    let s0 = model.sample_initial_state(&mut stream(SEED, Purpose::Evaluation, &[i, 0]));
+    (s0, stream(SEED, Purpose::Evaluation, &[i, 1]).gen())
+}
+
+/// Flies one encounter through the decision core; returns the discounted return.
+fn fly(
+    model: &EncounterModel,
+    controller: &mut dyn Avoidance,
+    s0: EncounterState,
+    base: u64,
+) -> f64 {
+    let guidance = Guidance::new(model.params());
+    let range = model.params().sensor.detection_range_m;
+    let sense = |s: &EncounterState| {
+        classify(
+            &s.own,
+            &[Intruder {
+                id: 1,
+                x_m: s.intruder.x_m,
+                y_m: s.intruder.y_m,
+            }],
+            range,
+        )
+        .observation
+    };
+    let (mut s, mut observation, mut value, mut weight) = (s0, sense(&s0), 0.0, 1.0);
+    for t in 0..=model.params().mission.max_steps as u64 {
+        if model.is_terminal(&s) {
+            break;
+        }
+        let turn = guidance.turn(&s.own, controller.decide(observation));
+        let step = model.step(&s, turn.index(), &mut step_stream(base, t));
+        assert_eq!(
+            sense(&step.state).index(),
+            step.observation,
+            "classifier and model agree"
+        );
+        let expected_own = guidance.setpoint(&s.own, px4_cas::cas::Command::Bank(turn));
+        assert_eq!(
+            step.state.own, expected_own,
+            "guidance's setpoint is where the model flies"
+        );
+        value += weight * step.reward;
+        weight *= model.discount();
+        observation = sense(&step.state);
+        s = step.state;
+    }
+    value
+}
+
+/// The same encounter as `policy eval` simulates it for `controller`.
+fn evaluated<C: Controller<EncounterModel>>(model: &EncounterModel, controller: &C, i: u64) -> f64 {
+    let s0 = model.sample_initial_state(&mut stream(SEED, Purpose::Evaluation, &[i, 0]));
+    let memory = controller.begin(model, &s0);
+    run(
+        model,
+        controller,
+        &s0,
+        memory,
+        &mut stream(SEED, Purpose::Evaluation, &[i, 1]),
+        model.params().mission.max_steps as usize + 1,
+    )
+    .value
+}
+
+#[test]
+fn the_executor_flies_the_policy_exactly_as_it_was_evaluated() {
+    let policy = Arc::new(
+        EncounterPolicy::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("policies/default.json"))
+            .unwrap(),
+    );
+    let model = policy.model.clone();
+    let mut engaged = 0;
+    for i in 0..300 {
+        let (s0, base) = encounter(&model, i);
+        let mut executor = McviExecutor::new(policy.clone());
+        let flown = fly(&model, &mut executor, s0, base);
+        assert_eq!(flown, evaluated(&model, &policy.graph, i), "encounter {i}");
+        engaged += usize::from(executor.node().is_some());
+    }
+    assert!(engaged < 300, "some encounters end released");
+}
+
+#[test]
+fn the_rule_based_controller_is_the_evaluated_one() {
+    let model = EncounterModel::new(Default::default()).unwrap();
+    for i in 0..300 {
+        let (s0, base) = encounter(&model, i);
+        assert_eq!(
+            fly(&model, &mut RuleBased, s0, base),
+            evaluated(&model, &RuleBased, i),
+            "encounter {i}"
+        );
+    }
+}
+
+#[test]
+fn the_executor_enters_on_detection_releases_on_n_and_re_enters() {
+    use px4_cas::encounter::geometry::Observation::{Left, None, Right};
+    let policy = Arc::new(
+        EncounterPolicy::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("policies/default.json"))
+            .unwrap(),
+    );
+    let entry = |o| match policy.graph.start() {
+        px4_cas::pomdp::graph::Start::ByObservation(e) => {
+            e[px4_cas::encounter::geometry::Observation::index(o)]
+        }
+        _ => panic!("encounter policies start by observation"),
+    };
+    let mut x = McviExecutor::new(policy.clone());
+    assert_eq!(x.decide(None), px4_cas::cas::Command::Release);
+    assert_eq!(x.node(), Option::None);
+    x.decide(Left);
+    assert_eq!(x.node(), entry(Left));
+    assert_eq!(x.decide(None), px4_cas::cas::Command::Release, "N releases");
+    x.decide(Right);
+    assert_eq!(
+        x.node(),
+        entry(Right),
+        "re-detection re-enters at the entry"
+    );
+    x.reset();
+    assert_eq!(x.node(), Option::None);
+}

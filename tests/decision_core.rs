@@ -12,7 +12,7 @@ use px4_cas::cas::guidance::Guidance;
 use px4_cas::cas::{Avoidance, RuleBased};
 use px4_cas::encounter::policy::EncounterPolicy;
 use px4_cas::encounter::{EncounterModel, EncounterState};
-use px4_cas::pomdp::evaluate::{run, Controller};
+use px4_cas::pomdp::evaluate::{outcomes, Controller};
 use px4_cas::pomdp::Pomdp;
 use px4_cas::rng::{step_stream, stream, Purpose};
 use rand::Rng as _;
@@ -70,19 +70,22 @@ fn fly(
     value
 }
 
-/// The same encounter as `policy eval` simulates it for `controller`.
-fn evaluated<C: Controller<EncounterModel>>(model: &EncounterModel, controller: &C, i: u64) -> f64 {
-    let s0 = model.sample_initial_state(&mut stream(SEED, Purpose::Evaluation, &[i, 0]));
-    let memory = controller.begin(model, &s0);
-    run(
+/// The returns `policy eval` simulates for `controller` on the first `n` encounters.
+fn evaluated<C: Controller<EncounterModel>>(
+    model: &EncounterModel,
+    controller: &C,
+    n: usize,
+) -> Vec<f64> {
+    outcomes(
         model,
         controller,
-        &s0,
-        memory,
-        &mut stream(SEED, Purpose::Evaluation, &[i, 1]),
+        n,
+        SEED,
         model.params().mission.max_steps as usize + 1,
     )
-    .value
+    .iter()
+    .map(|o| o.value)
+    .collect()
 }
 
 #[test]
@@ -92,12 +95,13 @@ fn the_executor_flies_the_policy_exactly_as_it_was_evaluated() {
             .unwrap(),
     );
     let model = policy.model.clone();
+    let expected = evaluated(&model, &policy.graph, 300);
     let mut engaged = 0;
     for i in 0..300 {
         let (s0, base) = encounter(&model, i);
         let mut executor = McviExecutor::new(policy.clone());
         let flown = fly(&model, &mut executor, s0, base);
-        assert_eq!(flown, evaluated(&model, &policy.graph, i), "encounter {i}");
+        assert_eq!(flown, expected[i as usize], "encounter {i}");
         engaged += usize::from(executor.node().is_some());
     }
     assert!(engaged < 300, "some encounters end released");
@@ -106,11 +110,12 @@ fn the_executor_flies_the_policy_exactly_as_it_was_evaluated() {
 #[test]
 fn the_rule_based_controller_is_the_evaluated_one() {
     let model = EncounterModel::new(Default::default()).unwrap();
+    let expected = evaluated(&model, &RuleBased, 300);
     for i in 0..300 {
         let (s0, base) = encounter(&model, i);
         assert_eq!(
             fly(&model, &mut RuleBased, s0, base),
-            evaluated(&model, &RuleBased, i),
+            expected[i as usize],
             "encounter {i}"
         );
     }

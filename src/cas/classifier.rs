@@ -54,22 +54,18 @@ mod tests {
     use super::*;
     use std::f64::consts::FRAC_PI_2;
 
+    fn at(id: u32, x_m: f64, y_m: f64) -> Intruder {
+        Intruder { id, x_m, y_m }
+    }
+
     fn own() -> Pose {
         Pose::new(0.0, 0.0, FRAC_PI_2)
     }
 
     #[test]
     fn the_nearest_detected_intruder_is_the_threat() {
-        let far_left = Intruder {
-            id: 1,
-            x_m: -3.0,
-            y_m: 8.0,
-        };
-        let near_right = Intruder {
-            id: 2,
-            x_m: 2.0,
-            y_m: 3.0,
-        };
+        let far_left = at(1, -3.0, 8.0);
+        let near_right = at(2, 2.0, 3.0);
         let c = classify(&own(), &[far_left, near_right], 10.0);
         assert_eq!(c.observation, Observation::Right);
         assert_eq!(c.threat.map(|t| t.id), Some(2));
@@ -77,16 +73,8 @@ mod tests {
 
     #[test]
     fn a_nearer_intruder_behind_does_not_hide_one_ahead() {
-        let behind = Intruder {
-            id: 1,
-            x_m: 0.5,
-            y_m: -1.0,
-        };
-        let ahead = Intruder {
-            id: 2,
-            x_m: -1.0,
-            y_m: 9.0,
-        };
+        let behind = at(1, 0.5, -1.0);
+        let ahead = at(2, -1.0, 9.0);
         let c = classify(&own(), &[behind, ahead], 10.0);
         assert_eq!(
             (c.observation, c.threat.map(|t| t.id)),
@@ -96,16 +84,8 @@ mod tests {
 
     #[test]
     fn nothing_in_the_sector_is_n_whatever_the_order() {
-        let a = Intruder {
-            id: 1,
-            x_m: 0.0,
-            y_m: 11.0,
-        };
-        let b = Intruder {
-            id: 2,
-            x_m: 3.0,
-            y_m: -2.0,
-        };
+        let a = at(1, 0.0, 11.0);
+        let b = at(2, 3.0, -2.0);
         assert_eq!(
             classify(&own(), &[a, b], 10.0).observation,
             Observation::None
@@ -119,16 +99,8 @@ mod tests {
 
     #[test]
     fn equal_distances_go_to_the_lowest_id() {
-        let a = Intruder {
-            id: 9,
-            x_m: -2.0,
-            y_m: 4.0,
-        };
-        let b = Intruder {
-            id: 3,
-            x_m: 2.0,
-            y_m: 4.0,
-        };
+        let a = at(9, -2.0, 4.0);
+        let b = at(3, 2.0, 4.0);
         assert_eq!(
             classify(&own(), &[a, b], 10.0).threat.map(|t| t.id),
             Some(3)

@@ -11,3 +11,4 @@ pub mod config;
 pub mod encounter;
 pub mod pomdp;
 pub mod rng;
+pub mod sim;

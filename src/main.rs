@@ -24,6 +24,9 @@ enum Command {
     /// Inspect, check, draw or evaluate a policy file.
     #[command(subcommand)]
     Policy(cmd::policy::Command),
+    /// Simulate encounters: the paper's experiments, campaigns, the crossing sweep.
+    #[command(subcommand)]
+    Sim(cmd::sim::Command),
 }
 
 fn main() {
@@ -31,6 +34,7 @@ fn main() {
     let result = match cli.command {
         Command::Solve(args) => cmd::solve::run(args),
         Command::Policy(command) => cmd::policy::run(command),
+        Command::Sim(command) => cmd::sim::run(command),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

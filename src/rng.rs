@@ -32,6 +32,10 @@ pub enum Purpose {
     Evaluation = 7,
     /// The one-step transitions that build a belief's children.
     Expansion = 8,
+    /// A simulated encounter's geometry (offsets, angles, phases).
+    Scenario = 9,
+    /// A simulated intruder's turn draws, one per step.
+    Intruder = 10,
 }
 
 /// SplitMix64 finaliser: a bijective mixer with full avalanche.

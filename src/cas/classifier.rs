@@ -62,6 +62,41 @@ mod tests {
         Pose::new(0.0, 0.0, FRAC_PI_2)
     }
 
+    /// One intruder, classified from `own`.
+    fn seen(own: Pose, x_m: f64, y_m: f64) -> Observation {
+        classify(&own, &[at(1, x_m, y_m)], 10.0).observation
+    }
+
+    #[test]
+    fn hand_worked_cases_of_equations_seven_to_nine() {
+        // Own at (2, 1) flying West (θ = π): sin θ = 0, cos θ = −1. Intruder at (−1, 5):
+        // x′ = Δx·sin θ − Δy·cos θ = 4, y′ = Δx·cos θ + Δy·sin θ = 3, d = 5 → ahead, right.
+        let west = Pose::new(2.0, 1.0, std::f64::consts::PI);
+        let (xr, yr) = west.body_frame(-1.0, 5.0);
+        assert!((xr - 4.0).abs() < 1e-12 && (yr - 3.0).abs() < 1e-12);
+        assert_eq!(seen(west, -1.0, 5.0), Observation::Right);
+        // Mirrored to the South of the track: left.
+        assert_eq!(seen(west, -1.0, -3.0), Observation::Left);
+        // Behind (y′ = −3): not seen, however close.
+        assert_eq!(seen(west, 5.0, 1.0), Observation::None);
+    }
+
+    #[test]
+    fn the_boundaries_of_the_detection_sector() {
+        // Flying East (θ = 0) the body frame is exact: x′ = −Δy, y′ = Δx.
+        let east = Pose::new(0.0, 0.0, 0.0);
+        assert_eq!(seen(east, 0.0, 4.0), Observation::Left, "y′ = 0 abeam: seen");
+        assert_eq!(seen(east, 0.0, -4.0), Observation::Right, "y′ = 0 on the right");
+        assert_eq!(seen(east, -1e-9, 4.0), Observation::None, "just behind");
+        assert_eq!(seen(east, 6.0, 0.0), Observation::Right, "x′ = 0 dead ahead is R");
+        assert_eq!(seen(east, 6.0, 1e-9), Observation::Left, "just left of ahead");
+        assert_eq!(seen(east, 10.0, 0.0), Observation::Right, "d = r is detected");
+        assert_eq!(seen(east, 6.0, 8.0), Observation::Left, "d = r at an angle");
+        assert_eq!(seen(east, 10.0 + 1e-9, 0.0), Observation::None, "d > r");
+        let c = classify(&east, &[at(4, 6.0, -8.0)], 10.0);
+        assert_eq!(c.distance_m, Some(10.0));
+    }
+
     #[test]
     fn the_nearest_detected_intruder_is_the_threat() {
         let far_left = at(1, -3.0, 8.0);

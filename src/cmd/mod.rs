@@ -2,19 +2,29 @@
 //! configuration (embedded defaults when no file is given) and printing results.
 
 pub mod policy;
+pub mod sim;
 pub mod solve;
 
 use std::path::{Path, PathBuf};
 
+use std::io::IsTerminal as _;
+
 use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
 use px4_cas::config::{ConfigError, Source};
 use px4_cas::encounter::params::ModelParams;
+use px4_cas::encounter::policy::EncounterPolicy;
 use px4_cas::pomdp::mcvi::SolverParams;
+use px4_cas::sim::params::SimParams;
 
 /// The shipped `config/model.toml`, used when no `--model` is given.
 const DEFAULT_MODEL: &str = include_str!("../../config/model.toml");
 /// The shipped `config/solver.toml`, used when no `--solver` is given.
 const DEFAULT_SOLVER: &str = include_str!("../../config/solver.toml");
+/// The shipped `config/sim.toml`, used when no `--sim` is given.
+const DEFAULT_SIM: &str = include_str!("../../config/sim.toml");
+/// The shipped `policies/default.json`, used when no `--policy` is given.
+const DEFAULT_POLICY: &[u8] = include_bytes!("../../policies/default.json");
 
 fn embedded(name: &str, text: &str) -> Source {
     Source {
@@ -45,6 +55,60 @@ pub fn solver_params(path: Option<&Path>) -> Result<SolverParams, ConfigError> {
         .validate()
         .map_err(|(key, message)| source.invalid("", key, message))?;
     Ok(params)
+}
+
+/// The simulator parameters from `path`, or the embedded `config/sim.toml`, checked
+/// against the model's decision period.
+pub fn sim_params(path: Option<&Path>, decision_period_s: f64) -> Result<SimParams, ConfigError> {
+    let source = match path {
+        Some(p) => Source::read(p)?,
+        None => embedded("config/sim.toml", DEFAULT_SIM),
+    };
+    let params: SimParams = source.parse()?;
+    params
+        .validate(decision_period_s)
+        .map_err(|e| e.locate(&source))?;
+    Ok(params)
+}
+
+/// The policy at `path`, or the embedded `policies/default.json`, checked against the model
+/// `params` (read from `model_path`, or the embedded model when `None`).
+pub fn load_policy(
+    path: Option<&Path>,
+    params: &ModelParams,
+    model_path: Option<&Path>,
+) -> Result<EncounterPolicy> {
+    let policy = match path {
+        Some(p) => EncounterPolicy::load(p)?,
+        None => EncounterPolicy::parse(
+            Path::new("<embedded policies/default.json>"),
+            DEFAULT_POLICY,
+        )?,
+    };
+    let model_label = model_path.map_or_else(
+        || PathBuf::from("<embedded config/model.toml>"),
+        Path::to_path_buf,
+    );
+    policy
+        .check_model(params, &model_label)
+        .map_err(anyhow::Error::msg)?;
+    Ok(policy)
+}
+
+/// A progress bar on stderr counting `len` `unit`s; hidden when stderr is not a terminal.
+pub fn progress_bar(len: u64, unit: &str) -> ProgressBar {
+    if !std::io::stderr().is_terminal() {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(len);
+    bar.set_style(
+        ProgressStyle::with_template(&format!(
+            "{{elapsed:>4}} [{{bar:30}}] {{pos}}/{{len}} {unit} ({{per_sec}}, eta {{eta}})"
+        ))
+        .expect("valid template")
+        .progress_chars("=> "),
+    );
+    bar
 }
 
 /// Prints a JSON value on stdout.

@@ -195,7 +195,7 @@ impl std::fmt::Display for Invalid {
 }
 
 /// `Ok` if `ok`, otherwise the error for `section.key` with `message`.
-fn require(
+pub(crate) fn require(
     ok: bool,
     section: &'static str,
     key: &'static str,
@@ -212,7 +212,7 @@ fn require(
     }
 }
 
-fn positive(section: &'static str, key: &'static str, v: f64) -> Result<(), Invalid> {
+pub(crate) fn positive(section: &'static str, key: &'static str, v: f64) -> Result<(), Invalid> {
     require(v.is_finite() && v > 0.0, section, key, || {
         format!("{key} = {v} must be a positive, finite number")
     })

@@ -37,7 +37,16 @@ impl EncounterPolicy {
     /// embedded parameters parse, are valid and match the embedded fingerprint; and that the
     /// actions and observations are the model's.
     pub fn load(path: &Path) -> Result<EncounterPolicy, PolicyError> {
-        let file = PolicyFile::read(path)?;
+        EncounterPolicy::from_file(path, PolicyFile::read(path)?)
+    }
+
+    /// The same checks on a policy file's contents (e.g. one embedded in the binary);
+    /// `path` names it in errors.
+    pub fn parse(path: &Path, bytes: &[u8]) -> Result<EncounterPolicy, PolicyError> {
+        EncounterPolicy::from_file(path, PolicyFile::parse(path, bytes)?)
+    }
+
+    fn from_file(path: &Path, file: PolicyFile) -> Result<EncounterPolicy, PolicyError> {
         let err = |message: String| PolicyError {
             path: path.to_path_buf(),
             message,

@@ -157,12 +157,20 @@ impl PolicyFile {
 
     /// Reads and parses `path`, checking the format, the version and the graph's shape.
     pub fn read(path: &Path) -> Result<PolicyFile, PolicyError> {
+        let bytes = std::fs::read(path).map_err(|e| PolicyError {
+            path: path.to_path_buf(),
+            message: format!("cannot read the file: {e}"),
+        })?;
+        PolicyFile::parse(path, &bytes)
+    }
+
+    /// Parses and shape-checks the contents of a policy file; `path` names it in errors.
+    pub fn parse(path: &Path, bytes: &[u8]) -> Result<PolicyFile, PolicyError> {
         let err = |message: String| PolicyError {
             path: path.to_path_buf(),
             message,
         };
-        let bytes = std::fs::read(path).map_err(|e| err(format!("cannot read the file: {e}")))?;
-        let file: PolicyFile = serde_json::from_slice(&bytes).map_err(|e| {
+        let file: PolicyFile = serde_json::from_slice(bytes).map_err(|e| {
             let hint = if e.is_eof() {
                 " (the file is truncated)"
             } else {

@@ -1,0 +1,329 @@
+//! One simulated flight: own aircraft flies the mission through the shared decision core
+//! (classifier → controller → guidance) while the scenario's intruders fly their behaviour
+//! models, sampled into the paper's metrics.
+//!
+//! Two vehicle models fly the commands. **Ideal** is the paper's discrete step (bank, then
+//! fly one step per decision, eq. 6), exactly the model the policy was solved on.
+//! **Multicopter** is a point mass tracking setpoints at `multicopter.rate_hz` like PX4's
+//! position controller: on a bank it is given a setpoint moving at mission speed along the
+//! new heading from where the vehicle really is; on release it flies straight at the
+//! destination as PX4's mission mode does. Intruders keep the discrete model (turn at each
+//! decision, then straight), interpolated between decisions.
+
+use std::f64::consts::FRAC_PI_2;
+use std::fmt;
+use std::str::FromStr;
+use std::sync::Arc;
+
+use rand::Rng as _;
+
+use super::metrics::{Metrics, MetricsAccumulator, Point};
+use super::params::SimParams;
+use super::parse_named;
+use super::scenario::{Encounter, IntruderStart};
+use super::vehicle::{PointMass, Setpoint};
+use crate::cas::classifier::{classify, Intruder};
+use crate::cas::executor::McviExecutor;
+use crate::cas::guidance::Guidance;
+use crate::cas::{Avoidance, Command, RuleBased, Unequipped};
+use crate::encounter::geometry::{Pose, Turn};
+use crate::encounter::intruder::intruder_turn;
+use crate::encounter::policy::EncounterPolicy;
+use crate::encounter::EncounterModel;
+use crate::rng::Rng;
+
+/// How own aircraft flies the commands.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum VehicleModel {
+    Ideal,
+    Multicopter,
+}
+
+/// The collision avoidance on board.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum ControllerKind {
+    Unequipped,
+    RuleBased,
+    Mcvi,
+}
+
+/// Everything a flight needs besides the encounter and the controller.
+#[derive(Clone, Debug)]
+pub struct Simulator {
+    pub model: EncounterModel,
+    pub params: SimParams,
+    pub vehicle: VehicleModel,
+    guidance: Guidance,
+    policy: Option<Arc<EncounterPolicy>>,
+}
+
+/// Sampled positions of a flight, for plots.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Trace {
+    pub own: Vec<Point>,
+    /// One track per intruder.
+    pub intruders: Vec<Vec<Point>>,
+}
+
+/// The result of one flight.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Flight {
+    pub metrics: Metrics,
+    pub trace: Option<Trace>,
+}
+
+/// An intruder in flight: its pose at the last decision and its next one.
+struct Flying {
+    start: IntruderStart,
+    pose: Pose,
+    next: Pose,
+    draws: Rng,
+}
+
+impl Flying {
+    /// Chooses the turn for the coming step and where it leads.
+    fn decide(&mut self, own: &Pose, bank_rad: f64, step_s: f64) {
+        self.pose = self.next;
+        let turn = intruder_turn(
+            self.start.behaviour,
+            &self.pose,
+            own,
+            self.start.circling,
+            bank_rad,
+            self.draws.gen(),
+        );
+        self.next = self
+            .pose
+            .advance(turn.sign() * bank_rad, self.start.speed_mps * step_s);
+    }
+
+    /// Position a fraction `f` of the way through the step.
+    fn at(&self, f: f64) -> Point {
+        (
+            self.pose.x_m + f * (self.next.x_m - self.pose.x_m),
+            self.pose.y_m + f * (self.next.y_m - self.pose.y_m),
+        )
+    }
+}
+
+/// Keeps samples when a trace is wanted.
+struct Recorder(Option<Trace>);
+
+impl Recorder {
+    fn push(&mut self, own: Point, intruders: &[Point]) {
+        if let Some(t) = &mut self.0 {
+            t.own.push(own);
+            for (track, p) in t.intruders.iter_mut().zip(intruders) {
+                track.push(*p);
+            }
+        }
+    }
+}
+
+impl Simulator {
+    /// A simulator for `model`; `policy` is needed only to fly [`ControllerKind::Mcvi`].
+    pub fn new(
+        model: EncounterModel,
+        params: SimParams,
+        vehicle: VehicleModel,
+        policy: Option<Arc<EncounterPolicy>>,
+    ) -> Simulator {
+        let guidance = Guidance::new(model.params());
+        Simulator {
+            model,
+            params,
+            vehicle,
+            guidance,
+            policy,
+        }
+    }
+
+    /// A fresh controller of `kind` (released, no intruder seen yet). `None` for MCVI
+    /// without a policy.
+    pub fn controller(&self, kind: ControllerKind) -> Option<Box<dyn Avoidance>> {
+        Some(match kind {
+            ControllerKind::Unequipped => Box::new(Unequipped),
+            ControllerKind::RuleBased => Box::new(RuleBased),
+            ControllerKind::Mcvi => Box::new(McviExecutor::new(self.policy.clone()?)),
+        })
+    }
+
+    /// Flies `encounter` with `controller`; the intruders' turns come from `draws(j)` for
+    /// intruder j, one draw per decision, so every controller meets the same intruders.
+    pub fn fly(
+        &self,
+        encounter: &Encounter,
+        draws: impl Fn(usize) -> Rng,
+        controller: &mut dyn Avoidance,
+        trace: bool,
+    ) -> Flight {
+        let p = self.model.params();
+        let period_s = p.dynamics.decision_period_s;
+        let bank = p.dynamics.bank_angle_rad;
+        let mut intruders: Vec<Flying> = encounter
+            .intruders
+            .iter()
+            .enumerate()
+            .map(|(j, s)| Flying {
+                start: *s,
+                pose: s.pose,
+                next: s.pose,
+                draws: draws(j),
+            })
+            .collect();
+        let mut positions: Vec<Point> = intruders.iter().map(|i| i.at(0.0)).collect();
+        let mut tracks: Vec<Intruder> = Vec::with_capacity(intruders.len());
+        let home = Pose::new(0.0, 0.0, FRAC_PI_2);
+        let mut acc = MetricsAccumulator::new(
+            (home.x_m, home.y_m),
+            self.model.destination(),
+            p.reward.nmac_radius_m,
+            &positions,
+        );
+        let mut recorder = Recorder(trace.then(|| Trace {
+            own: vec![(home.x_m, home.y_m)],
+            intruders: positions.iter().map(|p| vec![*p]).collect(),
+        }));
+        let mut vehicle = PointMass::cruising(0.0, 0.0, FRAC_PI_2, p.dynamics.speed_mps);
+        let ticks = self.params.ticks_per_decision(period_s);
+        let decisions = (self.params.run.max_time_s / period_s).ceil() as u32;
+        'flight: for k in 0..decisions {
+            let own = Pose::new(vehicle.x_m, vehicle.y_m, vehicle.heading_rad);
+            tracks.clear();
+            tracks.extend(intruders.iter().zip(0u32..).map(|(i, id)| Intruder {
+                id,
+                x_m: i.next.x_m,
+                y_m: i.next.y_m,
+            }));
+            let observation = classify(&own, &tracks, p.sensor.detection_range_m).observation;
+            let command = controller.decide(observation);
+            if matches!(command, Command::Bank(t) if t != Turn::Straight) {
+                acc.bank();
+            }
+            for i in &mut intruders {
+                i.decide(&own, bank, period_s);
+            }
+            let t0 = f64::from(k) * period_s;
+            match self.vehicle {
+                VehicleModel::Ideal => {
+                    let next = self.guidance.setpoint(&own, command);
+                    vehicle = PointMass {
+                        x_m: next.x_m,
+                        y_m: next.y_m,
+                        heading_rad: next.heading_rad,
+                        ..vehicle
+                    };
+                    positions.clear();
+                    positions.extend(intruders.iter().map(|i| i.at(1.0)));
+                    acc.sample((next.x_m, next.y_m), &positions);
+                    recorder.push((next.x_m, next.y_m), &positions);
+                    if self.model.at_destination(&next) {
+                        acc.arrive(t0 + period_s);
+                        break 'flight;
+                    }
+                }
+                VehicleModel::Multicopter => {
+                    let target = self.reference(&own, command);
+                    let (vx, vy) = (
+                        (target.x_m - own.x_m) / period_s,
+                        (target.y_m - own.y_m) / period_s,
+                    );
+                    for j in 1..=ticks {
+                        let f = f64::from(j) / f64::from(ticks);
+                        let sp = Setpoint {
+                            x_m: own.x_m + f * (target.x_m - own.x_m),
+                            y_m: own.y_m + f * (target.y_m - own.y_m),
+                            vx_mps: vx,
+                            vy_mps: vy,
+                            heading_rad: target.heading_rad,
+                        };
+                        vehicle.step(&self.params.point_mass, &sp, period_s / f64::from(ticks));
+                        positions.clear();
+                        positions.extend(intruders.iter().map(|i| i.at(f)));
+                        acc.sample((vehicle.x_m, vehicle.y_m), &positions);
+                        recorder.push((vehicle.x_m, vehicle.y_m), &positions);
+                        let pose = Pose::new(vehicle.x_m, vehicle.y_m, vehicle.heading_rad);
+                        if self.model.at_destination(&pose) {
+                            acc.arrive(t0 + f * period_s);
+                            break 'flight;
+                        }
+                    }
+                }
+            }
+        }
+        Flight {
+            metrics: acc.finish(),
+            trace: recorder.0,
+        }
+    }
+
+    /// Where the multicopter's setpoint is at the end of this decision period: one step
+    /// along the commanded heading, or (released) one step straight at the destination.
+    fn reference(&self, own: &Pose, command: Command) -> Pose {
+        match command {
+            Command::Bank(_) => self.guidance.setpoint(own, command),
+            Command::Release => {
+                let (x, y) = self.model.destination();
+                let bearing = own.bearing_to(x, y);
+                let to_go = own.distance_to(x, y);
+                let step = self.guidance.step_m.min(to_go);
+                Pose::new(
+                    own.x_m + step * bearing.cos(),
+                    own.y_m + step * bearing.sin(),
+                    bearing,
+                )
+            }
+        }
+    }
+}
+
+impl VehicleModel {
+    pub const ALL: [VehicleModel; 2] = [VehicleModel::Ideal, VehicleModel::Multicopter];
+    pub fn name(self) -> &'static str {
+        match self {
+            VehicleModel::Ideal => "ideal",
+            VehicleModel::Multicopter => "multicopter",
+        }
+    }
+}
+
+impl ControllerKind {
+    pub const ALL: [ControllerKind; 3] = [
+        ControllerKind::Unequipped,
+        ControllerKind::RuleBased,
+        ControllerKind::Mcvi,
+    ];
+    pub fn name(self) -> &'static str {
+        match self {
+            ControllerKind::Unequipped => "unequipped",
+            ControllerKind::RuleBased => "rule-based",
+            ControllerKind::Mcvi => "mcvi",
+        }
+    }
+}
+
+impl FromStr for VehicleModel {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        parse_named("vehicle model", s, &VehicleModel::ALL, VehicleModel::name)
+    }
+}
+
+impl FromStr for ControllerKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        parse_named("controller", s, &ControllerKind::ALL, ControllerKind::name)
+    }
+}
+
+impl fmt::Display for VehicleModel {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl fmt::Display for ControllerKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}

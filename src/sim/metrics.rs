@@ -1,0 +1,202 @@
+//! The paper's flight metrics (§4.1) — actNum, minDis, maxDvtDis, incFltDis — plus NMAC,
+//! time to destination and mission completion, computed from a sampled flight.
+//!
+//! One accumulator serves every source of flights: the ideal discrete model (one sample
+//! per step), the multicopter model (one per physics tick) and, in `analyze`, a flight
+//! recorder log. Between two samples both aircraft are taken to move in straight lines,
+//! which is exact for the ideal model (eq. 6 turns first, then flies straight), so the
+//! closest approach is found *between* samples as well as at them.
+
+use serde::Serialize;
+
+/// A point in the plane, metres (x East, y North).
+pub type Point = (f64, f64);
+
+/// The metrics of one flight.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Metrics {
+    /// actNum: bank commands the collision avoidance gave (left or right).
+    pub act_num: u32,
+    /// minDis: closest approach to any intruder, m.
+    pub min_dis_m: f64,
+    /// maxDvtDis: largest distance from the mission's straight path (start → destination), m.
+    pub max_dvt_dis_m: f64,
+    /// incFltDis: distance flown (plus what remained to the destination's centre) beyond
+    /// the mission's straight distance, m.
+    pub inc_flt_dis_m: f64,
+    /// Closest approach within the NMAC radius.
+    pub nmac: bool,
+    /// Time to reach the destination, s (`None`: not reached before the time limit).
+    pub time_s: Option<f64>,
+}
+
+impl Metrics {
+    pub fn completed(&self) -> bool {
+        self.time_s.is_some()
+    }
+}
+
+/// Distance from `p` to the segment `a`–`b`.
+fn distance_to_segment(p: Point, a: Point, b: Point) -> f64 {
+    let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+    let len2 = dx * dx + dy * dy;
+    let t = if len2 == 0.0 {
+        0.0
+    } else {
+        (((p.0 - a.0) * dx + (p.1 - a.1) * dy) / len2).clamp(0.0, 1.0)
+    };
+    (p.0 - a.0 - t * dx).hypot(p.1 - a.1 - t * dy)
+}
+
+/// Closest distance between two points moving linearly from `a0`→`a1` and `b0`→`b1` over
+/// the same interval.
+fn closest_approach(a0: Point, a1: Point, b0: Point, b1: Point) -> f64 {
+    let r0 = (b0.0 - a0.0, b0.1 - a0.1);
+    let dr = (b1.0 - a1.0 - r0.0, b1.1 - a1.1 - r0.1);
+    let dd = dr.0 * dr.0 + dr.1 * dr.1;
+    let t = if dd == 0.0 {
+        0.0
+    } else {
+        (-(r0.0 * dr.0 + r0.1 * dr.1) / dd).clamp(0.0, 1.0)
+    };
+    (r0.0 + t * dr.0).hypot(r0.1 + t * dr.1)
+}
+
+/// Accumulates the metrics of one flight, sample by sample.
+#[derive(Clone, Debug)]
+pub struct MetricsAccumulator {
+    start: Point,
+    destination: Point,
+    nmac_radius_m: f64,
+    own: Point,
+    intruders: Vec<Point>,
+    act_num: u32,
+    min_dis_m: f64,
+    max_dvt_dis_m: f64,
+    flown_m: f64,
+    time_s: Option<f64>,
+}
+
+impl MetricsAccumulator {
+    /// A flight of the mission `start` → `destination`, with own aircraft at `start` and the
+    /// intruders at `intruders` at time zero.
+    pub fn new(
+        start: Point,
+        destination: Point,
+        nmac_radius_m: f64,
+        intruders: &[Point],
+    ) -> MetricsAccumulator {
+        let min_dis_m = intruders
+            .iter()
+            .map(|i| (i.0 - start.0).hypot(i.1 - start.1))
+            .fold(f64::INFINITY, f64::min);
+        MetricsAccumulator {
+            start,
+            destination,
+            nmac_radius_m,
+            own: start,
+            intruders: intruders.to_vec(),
+            act_num: 0,
+            min_dis_m,
+            max_dvt_dis_m: 0.0,
+            flown_m: 0.0,
+            time_s: None,
+        }
+    }
+
+    /// The next sample: where everyone is now. Intruders are matched by position in the
+    /// slice; a flight keeps the same intruders throughout.
+    pub fn sample(&mut self, own: Point, intruders: &[Point]) {
+        debug_assert_eq!(intruders.len(), self.intruders.len());
+        for (before, now) in self.intruders.iter_mut().zip(intruders) {
+            let d = closest_approach(self.own, own, *before, *now);
+            self.min_dis_m = self.min_dis_m.min(d);
+            *before = *now;
+        }
+        self.flown_m += (own.0 - self.own.0).hypot(own.1 - self.own.1);
+        self.max_dvt_dis_m =
+            self.max_dvt_dis_m
+                .max(distance_to_segment(own, self.start, self.destination));
+        self.own = own;
+    }
+
+    /// The collision avoidance commanded a bank.
+    pub fn bank(&mut self) {
+        self.act_num += 1;
+    }
+
+    /// Own aircraft reached the destination at `time_s`.
+    pub fn arrive(&mut self, time_s: f64) {
+        self.time_s.get_or_insert(time_s);
+    }
+
+    /// The metrics so far.
+    pub fn finish(&self) -> Metrics {
+        let remaining = (self.destination.0 - self.own.0).hypot(self.destination.1 - self.own.1);
+        let mission = (self.destination.0 - self.start.0).hypot(self.destination.1 - self.start.1);
+        Metrics {
+            act_num: self.act_num,
+            min_dis_m: self.min_dis_m,
+            max_dvt_dis_m: self.max_dvt_dis_m,
+            inc_flt_dis_m: self.flown_m + remaining - mission,
+            nmac: self.min_dis_m <= self.nmac_radius_m,
+            time_s: self.time_s,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_straight_mission_adds_nothing_and_deviates_nothing() {
+        let mut m = MetricsAccumulator::new((0.0, 0.0), (0.0, 30.0), 2.0, &[(20.0, 0.0)]);
+        for y in 1..=28 {
+            m.sample((0.0, f64::from(y)), &[(20.0, 0.0)]);
+        }
+        m.arrive(28.0);
+        let r = m.finish();
+        assert_eq!((r.act_num, r.max_dvt_dis_m, r.nmac), (0, 0.0, false));
+        assert!(r.inc_flt_dis_m.abs() < 1e-12, "the last 2 m count as flown");
+        assert_eq!(r.min_dis_m, 20.0);
+        assert_eq!(r.time_s, Some(28.0));
+    }
+
+    #[test]
+    fn closest_approach_is_found_between_samples() {
+        // Head-on, passing 1 m apart between samples: neither sample is within 2 m.
+        let mut m = MetricsAccumulator::new((0.0, 0.0), (0.0, 30.0), 2.0, &[(1.0, 6.0)]);
+        m.sample((0.0, 3.0), &[(1.0, 3.0 - 3.0)]);
+        let r = m.finish();
+        assert!((r.min_dis_m - 1.0).abs() < 1e-12, "{}", r.min_dis_m);
+        assert!(r.nmac);
+    }
+
+    #[test]
+    fn a_detour_counts_its_extra_distance_and_its_widest_point() {
+        let mut m = MetricsAccumulator::new((0.0, 0.0), (0.0, 30.0), 2.0, &[]);
+        m.sample((3.0, 4.0), &[]);
+        m.bank();
+        m.sample((0.0, 30.0), &[]);
+        let r = m.finish();
+        assert_eq!(r.act_num, 1);
+        assert!((r.max_dvt_dis_m - 3.0).abs() < 1e-12);
+        let flown = 5.0 + 3.0f64.hypot(26.0);
+        assert!((r.inc_flt_dis_m - (flown - 30.0)).abs() < 1e-12);
+        assert_eq!(r.time_s, None, "never told it arrived");
+        assert!(r.min_dis_m.is_infinite() && !r.nmac, "no intruder");
+    }
+
+    #[test]
+    fn deviation_is_measured_from_the_segment_not_the_line() {
+        assert_eq!(
+            distance_to_segment((0.0, -4.0), (0.0, 0.0), (0.0, 30.0)),
+            4.0
+        );
+        assert_eq!(
+            distance_to_segment((3.0, 10.0), (0.0, 0.0), (0.0, 30.0)),
+            3.0
+        );
+    }
+}

@@ -1,0 +1,409 @@
+//! The simulator's contract: it flies the model the policy was solved on, pairs its
+//! controllers on the same intruders, reports the paper's experiments beside the paper's
+//! numbers, and gives the same campaign results on any number of threads.
+
+use std::path::Path;
+use std::process::{Command, Output};
+use std::sync::Arc;
+
+use px4_cas::encounter::policy::EncounterPolicy;
+use px4_cas::sim::flight::{ControllerKind, Simulator, VehicleModel};
+use px4_cas::sim::params::SimParams;
+use px4_cas::sim::scenario::Scenario;
+
+fn repo(path: &str) -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(path)
+}
+
+fn simulator(vehicle: VehicleModel) -> Simulator {
+    let policy = Arc::new(EncounterPolicy::load(&repo("policies/default.json")).unwrap());
+    let text = std::fs::read_to_string(repo("config/sim.toml")).unwrap();
+    let params: SimParams = toml::from_str(&text).unwrap();
+    Simulator::new(policy.model.clone(), params, vehicle, Some(policy))
+}
+
+fn px4_cas(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_px4-cas"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("px4-cas runs")
+}
+
+fn json(o: &Output) -> serde_json::Value {
+    assert!(
+        o.status.success(),
+        "failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&o.stdout).expect("stdout is one JSON document")
+}
+
+#[test]
+fn unequipped_opposite_flight_is_the_hand_worked_head_on_collision() {
+    let sim = simulator(VehicleModel::Ideal);
+    let f = sim
+        .encounter(Scenario::Opposite, 1, 0, ControllerKind::Unequipped, true)
+        .unwrap();
+    let m = f.metrics;
+    // Both fly 1 m/s along x = 0 from 30 m apart: they meet at y = 15 after 15 s.
+    assert_eq!(m.min_dis_m, 0.0);
+    assert!(m.nmac);
+    assert_eq!(m.act_num, 0);
+    assert!(m.max_dvt_dis_m < 1e-9, "cos(π/2) is not quite 0");
+    assert!(m.inc_flt_dis_m.abs() < 1e-9);
+    assert_eq!(
+        m.time_s,
+        Some(28.0),
+        "28 steps reach the 2 m arrival radius"
+    );
+    let trace = f.trace.unwrap();
+    assert_eq!(trace.own.len(), 29);
+    let (x, y) = trace.intruders[0][15];
+    assert!(x.abs() < 1e-9 && (y - 15.0).abs() < 1e-9);
+}
+
+#[test]
+fn every_controller_meets_the_same_random_intruder() {
+    for vehicle in VehicleModel::ALL {
+        let sim = simulator(vehicle);
+        for i in 0..20 {
+            let tracks: Vec<Vec<(f64, f64)>> = ControllerKind::ALL
+                .iter()
+                .map(|c| {
+                    let f = sim.encounter(Scenario::Random, 7, i, *c, true).unwrap();
+                    f.trace.unwrap().intruders[0].clone()
+                })
+                .collect();
+            let shortest = tracks.iter().map(Vec::len).min().unwrap();
+            assert!(shortest > 10);
+            for t in &tracks[1..] {
+                assert_eq!(
+                    &t[..shortest],
+                    &tracks[0][..shortest],
+                    "{vehicle} encounter {i}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn the_multicopter_flies_the_mission_close_to_the_ideal_step() {
+    let ideal = simulator(VehicleModel::Ideal);
+    let mc = simulator(VehicleModel::Multicopter);
+    let far_away = |sim: &Simulator| {
+        sim.encounter(
+            Scenario::Overtaking,
+            3,
+            0,
+            ControllerKind::Unequipped,
+            false,
+        )
+        .unwrap()
+        .metrics
+    };
+    let (a, b) = (far_away(&ideal), far_away(&mc));
+    // Cruising North at 1 m/s from the start, the point mass needs no correction.
+    assert!(b.max_dvt_dis_m < 1e-9 && b.inc_flt_dis_m.abs() < 1e-9);
+    let (ta, tb) = (a.time_s.unwrap(), b.time_s.unwrap());
+    assert!((ta - tb).abs() <= 1.0, "ideal {ta} s, multicopter {tb} s");
+    // Avoiding, it deviates by about as much as the ideal step, within its lag.
+    let avoid = |sim: &Simulator| {
+        sim.encounter(Scenario::Opposite, 1, 0, ControllerKind::RuleBased, false)
+            .unwrap()
+            .metrics
+    };
+    let (a, b) = (avoid(&ideal), avoid(&mc));
+    assert_eq!(a.act_num, b.act_num);
+    assert!(
+        (a.max_dvt_dis_m - b.max_dvt_dis_m).abs() < 2.0,
+        "{a:?} vs {b:?}"
+    );
+}
+
+#[test]
+fn the_executor_follows_the_graph_and_restarts_after_a_terminal_node() {
+    use px4_cas::cas::executor::McviExecutor;
+    use px4_cas::cas::{Avoidance, Command as Cmd};
+    use px4_cas::encounter::geometry::{Observation, Turn};
+    use px4_cas::pomdp::graph::Start;
+    let policy = Arc::new(EncounterPolicy::load(&repo("policies/default.json")).unwrap());
+    let g = &policy.graph;
+    let Start::ByObservation(entries) = g.start() else {
+        panic!("encounter policies start by observation")
+    };
+    let entry = entries[Observation::Left.index()].unwrap();
+    // Depth-first from the L entry, along detections only, to an edge into the terminal.
+    let mut path = vec![(entry, Vec::<Observation>::new())];
+    let mut to_terminal = None;
+    while let Some((id, seen)) = path.pop() {
+        let node = g.node(id).unwrap();
+        if let Some(o) = [Observation::Left, Observation::Right]
+            .into_iter()
+            .find(|o| node.next[o.index()] == 0)
+        {
+            to_terminal = Some([seen.clone(), vec![o]].concat());
+            break;
+        }
+        if seen.len() < 12 {
+            for o in [Observation::Left, Observation::Right] {
+                path.push((node.next[o.index()], [seen.clone(), vec![o]].concat()));
+            }
+        }
+    }
+    let to_terminal = to_terminal.expect("the graph ends somewhere along detections");
+    let mut x = McviExecutor::new(policy.clone());
+    let mut expected = entry;
+    let bank = |id| Cmd::Bank(Turn::from_index(g.node(id).unwrap().action).unwrap());
+    assert_eq!(
+        x.decide(Observation::Left),
+        bank(entry),
+        "starts at the entry"
+    );
+    for (k, o) in to_terminal.iter().enumerate() {
+        let command = x.decide(*o);
+        if k + 1 == to_terminal.len() {
+            assert_eq!(command, Cmd::Release, "the terminal node releases");
+            assert_eq!(x.node(), None);
+        } else {
+            expected = g.node(expected).unwrap().next[o.index()];
+            assert_eq!(
+                (x.node(), command),
+                (Some(expected), bank(expected)),
+                "follows the edge"
+            );
+        }
+    }
+    assert_eq!(
+        x.decide(Observation::Left),
+        bank(entry),
+        "a detection after release restarts at the entry"
+    );
+    assert_eq!(x.node(), Some(entry));
+}
+
+#[test]
+fn sim_paper_reports_both_experiments_beside_the_papers_tables() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().to_str().unwrap();
+    let r = json(&px4_cas(&["sim", "paper", "--out", out, "--json"]));
+    let experiments = r["experiments"].as_array().unwrap();
+    assert_eq!(experiments.len(), 2);
+    for (e, runs) in experiments.iter().zip([1, 50]) {
+        let controllers = e["controllers"].as_array().unwrap();
+        let names: Vec<&str> = controllers
+            .iter()
+            .map(|c| c["controller"].as_str().unwrap())
+            .collect();
+        assert_eq!(names, ["rule-based", "mcvi"]);
+        for c in controllers {
+            assert_eq!(c["runs"], runs);
+            assert!(c["nmac"].as_u64().is_some());
+            let metrics: Vec<&str> = c["metrics"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|m| m["metric"].as_str().unwrap())
+                .collect();
+            assert_eq!(metrics, ["actNum", "minDis", "maxDvtDis", "incFltDis"]);
+            for m in c["metrics"].as_array().unwrap() {
+                assert!(m["mean"].is_f64() && m["median"].is_f64() && m["paper_mean"].is_f64());
+            }
+        }
+    }
+    assert_eq!(
+        experiments[0]["controllers"][0]["metrics"][3]["paper_mean"],
+        14.83
+    );
+    assert_eq!(
+        experiments[1]["controllers"][1]["metrics"][0]["paper_median"],
+        4.0
+    );
+    for f in [
+        "paper.md",
+        "paper.csv",
+        "paper.json",
+        "opposite.svg",
+        "random.svg",
+    ] {
+        let text = std::fs::read_to_string(dir.path().join(f)).unwrap();
+        assert!(!text.is_empty(), "{f}");
+    }
+    let csv = std::fs::read_to_string(dir.path().join("paper.csv")).unwrap();
+    assert_eq!(
+        csv.lines().count(),
+        1 + 2 + 100,
+        "header, 2 opposite, 2 × 50 random"
+    );
+}
+
+#[test]
+fn a_campaign_is_the_same_on_one_thread_and_two() {
+    let run = |threads: &str| {
+        let mut r = json(&px4_cas(&[
+            "sim",
+            "campaign",
+            "--scenario",
+            "random",
+            "--controller",
+            "mcvi",
+            "--encounters",
+            "5000",
+            "--seed",
+            "9",
+            "--threads",
+            threads,
+            "--json",
+        ]));
+        let o = r.as_object_mut().unwrap();
+        assert!(o.remove("seconds").is_some() && o.remove("encounters_per_s").is_some());
+        r
+    };
+    let one = run("1");
+    assert_eq!(one, run("2"));
+    assert_eq!(one["encounters"], 5000);
+    let (p, lo, hi) = (
+        one["nmac"]["rate"].as_f64().unwrap(),
+        one["nmac"]["ci95"][0].as_f64().unwrap(),
+        one["nmac"]["ci95"][1].as_f64().unwrap(),
+    );
+    assert!(lo < p && p < hi, "the interval brackets the estimate");
+    assert!(
+        one["risk_ratio"]["value"].as_f64().unwrap() < 1.0,
+        "avoiding helps"
+    );
+    for m in ["actNum", "minDis", "maxDvtDis", "incFltDis", "time_s"] {
+        let d = &one["metrics"][m];
+        assert!(
+            d["mean"].is_f64() && d["median"].is_f64() && d["p95"].is_f64(),
+            "{m}"
+        );
+    }
+}
+
+#[test]
+fn every_scenario_flies_with_every_controller_and_vehicle() {
+    for vehicle in VehicleModel::ALL {
+        let sim = simulator(vehicle);
+        for s in Scenario::ALL {
+            for c in ControllerKind::ALL {
+                for i in 0..3 {
+                    let m = sim.encounter(s, 11, i, c, false).unwrap().metrics;
+                    assert!(m.min_dis_m.is_finite() && m.min_dis_m >= 0.0);
+                    assert!(m.inc_flt_dis_m >= -1e-9, "{s} {c} {vehicle}: {m:?}");
+                    if c == ControllerKind::Unequipped {
+                        assert_eq!(m.act_num, 0);
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn a_sweep_covers_every_angle_and_controller() {
+    let dir = tempfile::tempdir().unwrap();
+    let r = json(&px4_cas(&[
+        "sim",
+        "sweep",
+        "--encounters",
+        "200",
+        "--step-deg",
+        "45",
+        "--out",
+        dir.path().to_str().unwrap(),
+        "--json",
+    ]));
+    let points = r["points"].as_array().unwrap();
+    assert_eq!(
+        points.len(),
+        5 * 3,
+        "0, 45, 90, 135, 180 × three controllers"
+    );
+    let head_on_unequipped = points
+        .iter()
+        .find(|p| p["angle_deg"] == 180.0 && p["controller"] == "unequipped")
+        .unwrap();
+    assert!(
+        head_on_unequipped["nmac"]["rate"].as_f64().unwrap() > 0.9,
+        "head-on without avoidance collides"
+    );
+    assert!(dir.path().join("sweep.svg").exists());
+}
+
+#[test]
+fn bad_simulator_input_is_refused_with_a_reason() {
+    let o = px4_cas(&[
+        "sim",
+        "campaign",
+        "--scenario",
+        "hover",
+        "--controller",
+        "mcvi",
+        "--encounters",
+        "10",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("unknown scenario \"hover\""),
+        "{err}"
+    );
+    assert!(err.contains("two-intruders"), "lists the choices: {err}");
+    let o = px4_cas(&[
+        "sim",
+        "campaign",
+        "--scenario",
+        "random",
+        "--controller",
+        "mcvi",
+        "--encounters",
+        "0",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("--encounters must be at least 1"), "{err}");
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join("model.toml");
+    let shipped = std::fs::read_to_string(repo("config/model.toml")).unwrap();
+    std::fs::write(
+        &model,
+        shipped.replace("detection_range_m = 10.0", "detection_range_m = 12.0"),
+    )
+    .unwrap();
+    let o = px4_cas(&[
+        "sim",
+        "paper",
+        "--model",
+        model.to_str().unwrap(),
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("solved for another model") && err.contains("sensor.detection_range_m"),
+        "{err}"
+    );
+    let sim = dir.path().join("sim.toml");
+    let shipped = std::fs::read_to_string(repo("config/sim.toml")).unwrap();
+    std::fs::write(&sim, shipped.replace("rate_hz = 20.0", "rate_hz = 7.0")).unwrap();
+    let o = px4_cas(&[
+        "sim",
+        "campaign",
+        "--scenario",
+        "random",
+        "--controller",
+        "rule-based",
+        "--encounters",
+        "10",
+        "--sim",
+        sim.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("sim.toml:") && err.contains("multicopter.rate_hz"),
+        "{err}"
+    );
+}

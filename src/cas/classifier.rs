@@ -85,12 +85,32 @@ mod tests {
     fn the_boundaries_of_the_detection_sector() {
         // Flying East (θ = 0) the body frame is exact: x′ = −Δy, y′ = Δx.
         let east = Pose::new(0.0, 0.0, 0.0);
-        assert_eq!(seen(east, 0.0, 4.0), Observation::Left, "y′ = 0 abeam: seen");
-        assert_eq!(seen(east, 0.0, -4.0), Observation::Right, "y′ = 0 on the right");
+        assert_eq!(
+            seen(east, 0.0, 4.0),
+            Observation::Left,
+            "y′ = 0 abeam: seen"
+        );
+        assert_eq!(
+            seen(east, 0.0, -4.0),
+            Observation::Right,
+            "y′ = 0 on the right"
+        );
         assert_eq!(seen(east, -1e-9, 4.0), Observation::None, "just behind");
-        assert_eq!(seen(east, 6.0, 0.0), Observation::Right, "x′ = 0 dead ahead is R");
-        assert_eq!(seen(east, 6.0, 1e-9), Observation::Left, "just left of ahead");
-        assert_eq!(seen(east, 10.0, 0.0), Observation::Right, "d = r is detected");
+        assert_eq!(
+            seen(east, 6.0, 0.0),
+            Observation::Right,
+            "x′ = 0 dead ahead is R"
+        );
+        assert_eq!(
+            seen(east, 6.0, 1e-9),
+            Observation::Left,
+            "just left of ahead"
+        );
+        assert_eq!(
+            seen(east, 10.0, 0.0),
+            Observation::Right,
+            "d = r is detected"
+        );
         assert_eq!(seen(east, 6.0, 8.0), Observation::Left, "d = r at an angle");
         assert_eq!(seen(east, 10.0 + 1e-9, 0.0), Observation::None, "d > r");
         let c = classify(&east, &[at(4, 6.0, -8.0)], 10.0);

@@ -1,0 +1,51 @@
+#!/usr/bin/env bash
+# Regenerates every figure and table in docs/experiments.md (docs/results/) from the
+# shipped policy and configs: the paper's experiments on both vehicle models, the
+# crossing-angle sweep, and a campaign for every scenario and controller.
+# Usage: scripts/experiments.sh [ENCOUNTERS_IDEAL] [ENCOUNTERS_MULTICOPTER]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ideal=${1:-100000}
+multicopter=${2:-10000}
+out=docs/results
+mkdir -p "$out"
+cargo build --release --locked --quiet
+bin=target/release/px4-cas
+
+for v in ideal multicopter; do
+  "$bin" sim paper --vehicle "$v" --out "$out/paper-$v" --json > /dev/null
+done
+"$bin" sim sweep --encounters 10000 --out "$out/sweep" --json > /dev/null
+
+runs="$out/campaigns.jsonl"
+: > "$runs"
+for v in ideal multicopter; do
+  n=$ideal; [ "$v" = multicopter ] && n=$multicopter
+  for s in opposite random head-on crossing overtaking circling intercepting two-intruders; do
+    for c in unequipped rule-based mcvi; do
+      "$bin" sim campaign --vehicle "$v" --scenario "$s" --controller "$c" \
+        --encounters "$n" --json 2>/dev/null | python3 -c 'import json,sys; print(json.dumps(json.load(sys.stdin)))' >> "$runs"
+    done
+  done
+done
+
+python3 - "$runs" > "$out/campaigns.md" <<'PY'
+import json, sys
+rows = [json.loads(l) for l in open(sys.argv[1])]
+def rr(r):
+    v, ci = r["risk_ratio"]["value"], r["risk_ratio"]["ci95"]
+    if v is None: return "undefined"
+    return f"{v:.3f}" + (f" [{ci[0]:.3f}, {ci[1]:.3f}]" if ci else "")
+for vehicle in ["ideal", "multicopter"]:
+    sel = [r for r in rows if r["vehicle"] == vehicle]
+    if not sel: continue
+    print(f"\n### {vehicle} vehicle, {sel[0]['encounters']:,} encounters per row, seed {sel[0]['seed']}\n")
+    print("| scenario | controller | NMAC rate [95% CI] | risk ratio vs unequipped [95% CI] | minDis mean / median, m | maxDvtDis mean, m | incFltDis mean, m | actNum mean | completion |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|")
+    for r in sel:
+        n, m = r["nmac"], r["metrics"]
+        print(f"| {r['scenario']} | {r['controller']} | {n['rate']:.4f} [{n['ci95'][0]:.4f}, {n['ci95'][1]:.4f}] | {rr(r)} "
+              f"| {m['minDis']['mean']:.2f} / {m['minDis']['median']:.2f} | {m['maxDvtDis']['mean']:.2f} | {m['incFltDis']['mean']:.2f} "
+              f"| {m['actNum']['mean']:.2f} | {r['completion']['rate']:.4f} |")
+PY
+echo "wrote $out"

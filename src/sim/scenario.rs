@@ -58,7 +58,7 @@ pub enum Scenario {
 /// Largest lateral offset of the head-on scenario, m.
 pub const HEAD_ON_OFFSET_M: f64 = 5.0;
 /// Largest early or late arrival at the crossing point, s.
-pub const ARRIVAL_JITTER_S: f64 = 2.0;
+pub const ARRIVAL_JITTER_S: f64 = 5.0;
 /// The overtaken intruder's speed, as a fraction of own speed.
 pub const OVERTAKEN_SPEED_RATIO: f64 = 0.5;
 /// How far ahead the overtaken intruder starts, m (outside the sensor's range).

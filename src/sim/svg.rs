@@ -147,8 +147,7 @@ fn header(out: &mut String, width: f64, height: f64, title: &str) {
     );
     let _ = writeln!(
         out,
-        r##"<rect width="{width}" height="{height}" fill="white"/><text x="{:.1}" y="24" font-size="15" text-anchor="middle">{}</text>"##,
-        width / 2.0,
+        r##"<rect width="{width}" height="{height}" fill="white"/><text x="12" y="24" font-size="15">{}</text>"##,
         escape(title)
     );
 }
@@ -188,7 +187,7 @@ impl Plot {
             let per_unit = height / (y1 - y0);
             let wanted = (x1 - x0) * per_unit;
             if wanted <= width {
-                width = wanted.max(160.0);
+                width = wanted.max(320.0);
                 let mid = (x0 + x1) / 2.0;
                 let half = width / per_unit / 2.0;
                 (x0, x1) = (mid - half, mid + half);

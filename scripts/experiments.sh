@@ -32,6 +32,8 @@ done
 python3 - "$runs" > "$out/campaigns.md" <<'PY'
 import json, sys
 rows = [json.loads(l) for l in open(sys.argv[1])]
+def p(x):
+    return f"{x:.4f}" if x == 0 or x >= 1e-3 else f"{x:.1e}"
 def rr(r):
     v, ci = r["risk_ratio"]["value"], r["risk_ratio"]["ci95"]
     if v is None: return "undefined"
@@ -44,7 +46,7 @@ for vehicle in ["ideal", "multicopter"]:
     print("|---|---|---:|---:|---:|---:|---:|---:|---:|")
     for r in sel:
         n, m = r["nmac"], r["metrics"]
-        print(f"| {r['scenario']} | {r['controller']} | {n['rate']:.4f} [{n['ci95'][0]:.4f}, {n['ci95'][1]:.4f}] | {rr(r)} "
+        print(f"| {r['scenario']} | {r['controller']} | {p(n['rate'])} [{p(n['ci95'][0])}, {p(n['ci95'][1])}] | {rr(r)} "
               f"| {m['minDis']['mean']:.2f} / {m['minDis']['median']:.2f} | {m['maxDvtDis']['mean']:.2f} | {m['incFltDis']['mean']:.2f} "
               f"| {m['actNum']['mean']:.2f} | {r['completion']['rate']:.4f} |")
 PY

@@ -108,18 +108,20 @@ fn the_multicopter_flies_the_mission_close_to_the_ideal_step() {
     assert!(b.max_dvt_dis_m < 1e-9 && b.inc_flt_dis_m.abs() < 1e-9);
     let (ta, tb) = (a.time_s.unwrap(), b.time_s.unwrap());
     assert!((ta - tb).abs() <= 1.0, "ideal {ta} s, multicopter {tb} s");
-    // Avoiding, it deviates by about as much as the ideal step, within its lag.
+    // Avoiding the opposite intruder, the rule-based controller still keeps clear of it on
+    // the multicopter, with a smaller detour: the point mass cuts the discrete path's corners.
     let avoid = |sim: &Simulator| {
         sim.encounter(Scenario::Opposite, 1, 0, ControllerKind::RuleBased, false)
             .unwrap()
             .metrics
     };
     let (a, b) = (avoid(&ideal), avoid(&mc));
-    assert_eq!(a.act_num, b.act_num);
+    assert!(!a.nmac && !b.nmac, "{a:?} vs {b:?}");
     assert!(
-        (a.max_dvt_dis_m - b.max_dvt_dis_m).abs() < 2.0,
-        "{a:?} vs {b:?}"
+        b.act_num >= 1 && b.max_dvt_dis_m > 1.0,
+        "it did avoid: {b:?}"
     );
+    assert!(b.max_dvt_dis_m < a.max_dvt_dis_m, "{a:?} vs {b:?}");
 }
 
 #[test]

@@ -230,9 +230,11 @@ impl Simulator {
                     );
                     for j in 1..=ticks {
                         let f = f64::from(j) / f64::from(ticks);
+                        // The moving reference at the start of the tick.
+                        let r = f64::from(j - 1) / f64::from(ticks);
                         let sp = Setpoint {
-                            x_m: own.x_m + f * (target.x_m - own.x_m),
-                            y_m: own.y_m + f * (target.y_m - own.y_m),
+                            x_m: own.x_m + r * (target.x_m - own.x_m),
+                            y_m: own.y_m + r * (target.y_m - own.y_m),
                             vx_mps: vx,
                             vy_mps: vy,
                             heading_rad: target.heading_rad,

@@ -374,10 +374,8 @@ mod tests {
 
     #[test]
     fn ticks_are_round_and_cover_the_range() {
-        assert_eq!(
-            ticks(0.0, 30.0),
-            vec![0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0]
-        );
+        assert_eq!(ticks(0.0, 30.0), vec![0.0, 10.0, 20.0, 30.0]);
+        assert_eq!(ticks(-2.5, 12.0), vec![0.0, 5.0, 10.0]);
         assert_eq!(
             ticks(0.0, 1.0),
             vec![0.0, 0.2, 0.4, 0.6000000000000001, 0.8, 1.0]

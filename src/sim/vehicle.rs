@@ -123,7 +123,8 @@ mod tests {
     fn it_holds_a_cruise_along_a_moving_setpoint() {
         let p = PointMassParams::default();
         let mut v = PointMass::cruising(0.0, 0.0, FRAC_PI_2, 1.0);
-        for i in 1..=100 {
+        for i in 0..100 {
+            // The reference at the start of the tick, as the simulator and daemon give it.
             let t = f64::from(i) * 0.05;
             let sp = Setpoint {
                 x_m: 0.0,

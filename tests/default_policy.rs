@@ -1,5 +1,7 @@
-//! The shipped policy `policies/default.json` is what `config/` says it is: solved for the
-//! shipped model, and reproduced bit for bit by re-solving with its recorded seed.
+//! The shipped policies are what `config/` says they are: `policies/default.json` solved for
+//! the paper's model (`config/model.toml`), `policies/flight.json` for the flight model
+//! (`config/model-flight.toml`), both with `config/solver.toml`, and each reproduced bit for
+//! bit by re-solving with its recorded seed.
 
 use std::path::Path;
 use std::process::Command;
@@ -7,49 +9,59 @@ use std::process::Command;
 use px4_cas::encounter::params::ModelParams;
 use px4_cas::encounter::policy::EncounterPolicy;
 
+/// (policy, the model it was solved for).
+const SHIPPED: [(&str, &str); 2] = [
+    ("policies/default.json", "config/model.toml"),
+    ("policies/flight.json", "config/model-flight.toml"),
+];
+
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
 }
 
 #[test]
-fn default_policy_matches_the_shipped_model() {
-    let policy =
-        EncounterPolicy::load(&root().join("policies/default.json")).expect("default policy loads");
-    let params = ModelParams::load(&root().join("config/model.toml")).expect("shipped model loads");
-    policy
-        .check_model(&params, Path::new("config/model.toml"))
-        .expect("fingerprint matches config/model.toml");
+fn shipped_policies_match_their_models() {
+    for (policy, model) in SHIPPED {
+        let p = EncounterPolicy::load(&root().join(policy)).expect("shipped policy loads");
+        let params = ModelParams::load(&root().join(model)).expect("shipped model loads");
+        p.check_model(&params, Path::new(model))
+            .unwrap_or_else(|e| panic!("{policy}: {e}"));
+    }
 }
 
 #[test]
-fn default_policy_was_solved_with_the_shipped_solver_settings() {
-    let policy = EncounterPolicy::load(&root().join("policies/default.json")).unwrap();
+fn shipped_policies_were_solved_with_the_shipped_solver_settings() {
     let text = std::fs::read_to_string(root().join("config/solver.toml")).unwrap();
     let shipped: px4_cas::pomdp::mcvi::SolverParams = toml::from_str(&text).unwrap();
-    assert_eq!(policy.file.solver, shipped);
+    for (policy, _) in SHIPPED {
+        let p = EncounterPolicy::load(&root().join(policy)).unwrap();
+        assert_eq!(p.file.solver, shipped, "{policy}");
+    }
 }
 
 #[test]
-fn resolving_with_the_recorded_seed_reproduces_the_default_policy() {
+fn resolving_with_the_recorded_seed_reproduces_the_shipped_policies() {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("again.json");
-    let status = Command::new(env!("CARGO_BIN_EXE_px4-cas"))
-        .args([
-            "solve",
-            "--model",
-            "config/model.toml",
-            "--solver",
-            "config/solver.toml",
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .current_dir(root())
-        .status()
-        .unwrap();
-    assert!(status.success());
-    let shipped = std::fs::read(root().join("policies/default.json")).unwrap();
-    assert!(
-        std::fs::read(&out).unwrap() == shipped,
-        "re-solved policy differs from policies/default.json"
-    );
+    for (policy, model) in SHIPPED {
+        let out = dir.path().join("again.json");
+        let status = Command::new(env!("CARGO_BIN_EXE_px4-cas"))
+            .args([
+                "solve",
+                "--model",
+                model,
+                "--solver",
+                "config/solver.toml",
+                "--out",
+                out.to_str().unwrap(),
+            ])
+            .current_dir(root())
+            .status()
+            .unwrap();
+        assert!(status.success());
+        let shipped = std::fs::read(root().join(policy)).unwrap();
+        assert!(
+            std::fs::read(&out).unwrap() == shipped,
+            "re-solved policy differs from {policy}"
+        );
+    }
 }

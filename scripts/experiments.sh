@@ -12,19 +12,25 @@ mkdir -p "$out"
 cargo build --release --locked --quiet
 bin=target/release/px4-cas
 
+flight=(--policy policies/flight.json --model config/model-flight.toml)
 for v in ideal multicopter; do
   "$bin" sim paper --vehicle "$v" --out "$out/paper-$v" --json > /dev/null
+  "$bin" sim paper --vehicle "$v" "${flight[@]}" --out "$out/paper-flight-$v" --json > /dev/null
 done
 "$bin" sim sweep --encounters 10000 --out "$out/sweep" --json > /dev/null
+"$bin" sim sweep --encounters 10000 "${flight[@]}" --out "$out/sweep-flight" --json > /dev/null
 
 runs="$out/campaigns.jsonl"
 : > "$runs"
 for v in ideal multicopter; do
   n=$ideal; [ "$v" = multicopter ] && n=$multicopter
   for s in opposite random head-on crossing overtaking circling intercepting two-intruders; do
-    for c in unequipped rule-based mcvi; do
-      "$bin" sim campaign --vehicle "$v" --scenario "$s" --controller "$c" \
-        --encounters "$n" --json 2>/dev/null | python3 -c 'import json,sys; print(json.dumps(json.load(sys.stdin)))' >> "$runs"
+    for c in unequipped rule-based mcvi mcvi-flight; do
+      extra=(); name=$c
+      [ "$c" = mcvi-flight ] && { extra=("${flight[@]}"); c=mcvi; }
+      "$bin" sim campaign --vehicle "$v" --scenario "$s" --controller "$c" "${extra[@]}" \
+        --encounters "$n" --json 2>/dev/null |
+        python3 -c 'import json,sys; r=json.load(sys.stdin); r["controller"]=sys.argv[1]; print(json.dumps(r))' "$name" >> "$runs"
     done
   done
 done

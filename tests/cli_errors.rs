@@ -2,15 +2,10 @@
 //! config files and policy files.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn px4_cas(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_px4-cas"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("px4-cas runs")
-}
+mod common;
+use common::{px4_cas, words};
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
@@ -51,13 +46,10 @@ fn default_policy() -> String {
 fn check_default_policy_against_model_with(from: &str, to: &str) -> Output {
     let dir = tempfile::tempdir().unwrap();
     let m = write(dir.path(), "model.toml", &shipped_model().replace(from, to));
-    px4_cas(&[
-        "policy",
-        "check",
-        "policies/default.json",
-        "--model",
-        m.to_str().unwrap(),
-    ])
+    px4_cas(&words(&format!(
+        "policy check policies/default.json --model {}",
+        m.display()
+    )))
 }
 
 #[test]
@@ -73,13 +65,11 @@ fn unknown_model_key_names_file_line_and_key() {
         .unwrap()
         + 1;
     let m = write(dir.path(), "model.toml", &text);
-    let o = px4_cas(&[
-        "solve",
-        "--model",
-        m.to_str().unwrap(),
-        "--out",
-        dir.path().join("p.json").to_str().unwrap(),
-    ]);
+    let o = px4_cas(&words(&format!(
+        "solve --model {} --out {}",
+        m.display(),
+        dir.path().join("p.json").display()
+    )));
     assert_fails_with(
         &o,
         &[
@@ -128,13 +118,11 @@ fn out_of_range_parameters_are_refused_with_the_expected_range() {
     ];
     for (from, to, key, expected) in cases {
         let m = write(dir.path(), "model.toml", &shipped_model().replace(from, to));
-        let o = px4_cas(&[
-            "solve",
-            "--model",
-            m.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ]);
+        let o = px4_cas(&words(&format!(
+            "solve --model {} --out {}",
+            m.display(),
+            out.display()
+        )));
         assert_fails_with(&o, &[key, expected]);
     }
     let s = write(
@@ -144,13 +132,11 @@ fn out_of_range_parameters_are_refused_with_the_expected_range() {
             .unwrap()
             .replace("particles = ", "particles = 0 #"),
     );
-    let o = px4_cas(&[
-        "solve",
-        "--solver",
-        s.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = px4_cas(&words(&format!(
+        "solve --solver {} --out {}",
+        s.display(),
+        out.display()
+    )));
     assert_fails_with(&o, &["solver.toml:", "particles", "at least 1"]);
     assert!(!out.exists(), "nothing written on bad input");
 }

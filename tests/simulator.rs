@@ -3,13 +3,16 @@
 //! numbers, and gives the same campaign results on any number of threads.
 
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 use std::sync::Arc;
 
 use px4_cas::encounter::policy::EncounterPolicy;
 use px4_cas::sim::flight::{ControllerKind, Simulator, VehicleModel};
 use px4_cas::sim::params::SimParams;
 use px4_cas::sim::scenario::Scenario;
+
+mod common;
+use common::{px4_cas, words};
 
 fn repo(path: &str) -> std::path::PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(path)
@@ -20,14 +23,6 @@ fn simulator(vehicle: VehicleModel) -> Simulator {
     let text = std::fs::read_to_string(repo("config/sim.toml")).unwrap();
     let params: SimParams = toml::from_str(&text).unwrap();
     Simulator::new(policy.model.clone(), params, vehicle, Some(policy))
-}
-
-fn px4_cas(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_px4-cas"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("px4-cas runs")
 }
 
 fn json(o: &Output) -> serde_json::Value {
@@ -242,28 +237,17 @@ fn sim_paper_reports_both_experiments_beside_the_papers_tables() {
 
 #[test]
 fn a_campaign_is_the_same_on_one_thread_and_two() {
-    let run = |threads: &str| {
-        let mut r = json(&px4_cas(&[
-            "sim",
-            "campaign",
-            "--scenario",
-            "random",
-            "--controller",
-            "mcvi",
-            "--encounters",
-            "5000",
-            "--seed",
-            "9",
-            "--threads",
-            threads,
-            "--json",
-        ]));
+    let run = |threads: u32| {
+        let line = format!(
+            "sim campaign --scenario random --controller mcvi --encounters 5000 --seed 9 --threads {threads} --json"
+        );
+        let mut r = json(&px4_cas(&words(&line)));
         let o = r.as_object_mut().unwrap();
         assert!(o.remove("seconds").is_some() && o.remove("encounters_per_s").is_some());
         r
     };
-    let one = run("1");
-    assert_eq!(one, run("2"));
+    let one = run(1);
+    assert_eq!(one, run(2));
     assert_eq!(one["encounters"], 5000);
     let (p, lo, hi) = (
         one["nmac"]["rate"].as_f64().unwrap(),
@@ -306,17 +290,9 @@ fn every_scenario_flies_with_every_controller_and_vehicle() {
 #[test]
 fn a_sweep_covers_every_angle_and_controller() {
     let dir = tempfile::tempdir().unwrap();
-    let r = json(&px4_cas(&[
-        "sim",
-        "sweep",
-        "--encounters",
-        "200",
-        "--step-deg",
-        "45",
-        "--out",
-        dir.path().to_str().unwrap(),
-        "--json",
-    ]));
+    let out = dir.path().to_str().unwrap();
+    let line = format!("sim sweep --encounters 200 --step-deg 45 --out {out} --json");
+    let r = json(&px4_cas(&words(&line)));
     let points = r["points"].as_array().unwrap();
     assert_eq!(
         points.len(),
@@ -336,32 +312,18 @@ fn a_sweep_covers_every_angle_and_controller() {
 
 #[test]
 fn bad_simulator_input_is_refused_with_a_reason() {
-    let o = px4_cas(&[
-        "sim",
-        "campaign",
-        "--scenario",
-        "hover",
-        "--controller",
-        "mcvi",
-        "--encounters",
-        "10",
-    ]);
+    let o = px4_cas(&words(
+        "sim campaign --scenario hover --controller mcvi --encounters 10",
+    ));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
         !o.status.success() && err.contains("unknown scenario \"hover\""),
         "{err}"
     );
     assert!(err.contains("two-intruders"), "lists the choices: {err}");
-    let o = px4_cas(&[
-        "sim",
-        "campaign",
-        "--scenario",
-        "random",
-        "--controller",
-        "mcvi",
-        "--encounters",
-        "0",
-    ]);
+    let o = px4_cas(&words(
+        "sim campaign --scenario random --controller mcvi --encounters 0",
+    ));
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(err.contains("--encounters must be at least 1"), "{err}");
@@ -373,14 +335,11 @@ fn bad_simulator_input_is_refused_with_a_reason() {
         shipped.replace("detection_range_m = 10.0", "detection_range_m = 12.0"),
     )
     .unwrap();
-    let o = px4_cas(&[
-        "sim",
-        "paper",
-        "--model",
-        model.to_str().unwrap(),
-        "--out",
-        dir.path().to_str().unwrap(),
-    ]);
+    let o = px4_cas(&words(&format!(
+        "sim paper --model {} --out {}",
+        model.display(),
+        dir.path().display()
+    )));
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(
@@ -390,18 +349,10 @@ fn bad_simulator_input_is_refused_with_a_reason() {
     let sim = dir.path().join("sim.toml");
     let shipped = std::fs::read_to_string(repo("config/sim.toml")).unwrap();
     std::fs::write(&sim, shipped.replace("rate_hz = 20.0", "rate_hz = 7.0")).unwrap();
-    let o = px4_cas(&[
-        "sim",
-        "campaign",
-        "--scenario",
-        "random",
-        "--controller",
-        "rule-based",
-        "--encounters",
-        "10",
-        "--sim",
-        sim.to_str().unwrap(),
-    ]);
+    let o = px4_cas(&words(&format!(
+        "sim campaign --scenario random --controller rule-based --encounters 10 --sim {}",
+        sim.display()
+    )));
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(

@@ -14,6 +14,9 @@ cargo clippy --release --all-targets --locked -- -D warnings
 echo "== cargo test (release: the solver tests run real solves)"
 cargo test --release --all-targets --locked
 
+echo "== fuzzing: every cargo-fuzz target, briefly"
+scripts/fuzz.sh 5
+
 echo "== Tiger: value of the solved graph by independent simulation"
 tiger=$(cargo run --release --locked --quiet --example tiger -- --json)
 echo "$tiger"

@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# Runs every cargo-fuzz target for SECONDS each (default 5), seeded with the shipped
+# policies and configs. scripts/test.sh runs it briefly; for a real campaign:
+#   scripts/fuzz.sh 3600
+# cargo-fuzz needs nightly compiler flags; RUSTC_BOOTSTRAP=1 lets the one stable toolchain
+# accept them. Crashes are written to fuzz/artifacts/<target>/ and fail the run.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+seconds=${1:-5}
+version=0.13.2
+if [ "$(cargo fuzz --version 2>/dev/null)" != "cargo-fuzz $version" ]; then
+  echo "installing cargo-fuzz $version"
+  cargo install cargo-fuzz --locked --version "$version" --quiet
+fi
+export RUSTC_BOOTSTRAP=1
+seed() { mkdir -p "fuzz/corpus/$1"; shift_dir="fuzz/corpus/$1"; shift; cp "$@" "$shift_dir/"; }
+seed policy_file policies/*.json
+seed config_files config/*.toml
+cd fuzz
+for target in $(cargo fuzz list); do
+  echo "== fuzz $target for ${seconds} s"
+  cargo fuzz run -O "$target" "corpus/$target" -- -max_total_time="$seconds" 2>&1 | tail -n 1
+done

@@ -1,0 +1,826 @@
+//! The daemon's logic as a sans-IO state machine (ARCHITECTURE.md rule 2).
+//!
+//! [`Daemon::handle`] takes one decoded MAVLink message with its sender's ids and the
+//! current time; [`Daemon::poll`] takes the current time and runs what is due (the decision
+//! tick, the setpoint stream, mode-request retries, the watchdog, our HEARTBEAT). Both append
+//! what is to be sent and recorded to an [`Outputs`]; nothing here reads a clock or touches a
+//! socket, so the tests drive it at full speed with a simulated clock.
+//!
+//! Control: `Idle` → (a detection while eligible) `Engaging`: setpoints stream for
+//! `prestream_s`, then DO_SET_MODE OFFBOARD, confirmed by the HEARTBEAT's mode → `Avoiding`:
+//! the shared executor walks the policy graph, the shared guidance gives each step's
+//! setpoint → (release) `Releasing`: DO_SET_MODE AUTO.MISSION, streaming the last setpoint
+//! until the HEARTBEAT confirms → `Idle`. A mode change we did not command → `Holdoff`
+//! (hands off for `pilot_holdoff_s`); a stale input or a late loop → the watchdog stops the
+//! stream and commands the fallback mode. Every mode request is retried with backoff a
+//! bounded number of times, then given up loudly.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use mavlink::dialects::common::{MavCmd, MavMessage, MavResult, MavSeverity};
+
+use super::config::{DaemonConfig, Mode};
+use super::frames::{ned_from_paper, yaw_from_heading, Px4Mode};
+use super::messages::{self, Setpoint, Threat};
+use super::record::{ThreatRecord, TickRecord, TrackRecord, WatchdogRecord};
+use super::traffic::TrafficTable;
+use super::vehicle::Vehicle;
+use crate::cas::classifier::{classify, Classification};
+use crate::cas::executor::McviExecutor;
+use crate::cas::guidance::Guidance;
+use crate::cas::{Avoidance, Command};
+use crate::encounter::geometry::{Observation, Pose, Turn};
+use crate::encounter::policy::EncounterPolicy;
+
+/// A message's sender.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Sender {
+    pub system_id: u8,
+    pub component_id: u8,
+}
+
+/// Where an outgoing message goes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Dest {
+    /// Commands and setpoints: the autopilot link only.
+    Autopilot,
+    /// Reports (HEARTBEAT, STATUSTEXT, COLLISION): every link.
+    All,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Outgoing {
+    pub to: Dest,
+    pub message: MavMessage,
+}
+
+/// A state change worth a log line (also sent as STATUSTEXT).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Notice {
+    pub severity: MavSeverity,
+    pub text: String,
+}
+
+/// What one call produced.
+#[derive(Clone, Debug, Default)]
+pub struct Outputs {
+    pub messages: Vec<Outgoing>,
+    pub notices: Vec<Notice>,
+    pub records: Vec<TickRecord>,
+}
+
+impl Outputs {
+    pub fn clear(&mut self) {
+        self.messages.clear();
+        self.notices.clear();
+        self.records.clear();
+    }
+}
+
+/// Who is flying.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Control {
+    /// PX4 flies its mission; we watch.
+    Idle,
+    /// Streaming setpoints, OFFBOARD requested (or about to be).
+    Engaging,
+    /// PX4 in OFFBOARD on our request, flying our setpoints.
+    Avoiding,
+    /// Handing back: `target` requested; the stream goes on until PX4 confirms, unless the
+    /// watchdog stopped it.
+    Releasing { target: Px4Mode, streaming: bool },
+    /// Hands off until `until_s` (pilot override, or a request given up).
+    Holdoff { until_s: f64 },
+}
+
+impl Control {
+    pub fn name(self) -> &'static str {
+        match self {
+            Control::Idle => "idle",
+            Control::Engaging => "engaging",
+            Control::Avoiding => "avoiding",
+            Control::Releasing { .. } => "releasing",
+            Control::Holdoff { .. } => "holdoff",
+        }
+    }
+}
+
+/// A DO_SET_MODE in flight.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct ModeRequest {
+    target: Px4Mode,
+    /// Attempts sent so far.
+    sent: u32,
+    /// When to send the next attempt (or give up, once all are spent).
+    due_s: f64,
+}
+
+/// Why the watchdog tripped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Trip {
+    TelemetryStale,
+    LinkSilent,
+    TickOverrun,
+    TrafficInconsistent,
+}
+
+impl Trip {
+    pub fn name(self) -> &'static str {
+        match self {
+            Trip::TelemetryStale => "telemetry stale",
+            Trip::LinkSilent => "link silent",
+            Trip::TickOverrun => "tick overrun",
+            Trip::TrafficInconsistent => "traffic inconsistent",
+        }
+    }
+}
+
+/// ICAO addresses are written as six hex digits, as on a transponder.
+fn icao(id: u32) -> String {
+    format!("{id:06X}")
+}
+
+fn side(o: Observation) -> &'static str {
+    match o {
+        Observation::Left => "LEFT",
+        Observation::Right => "RIGHT",
+        Observation::None => "none",
+    }
+}
+
+/// The flight daemon's state.
+pub struct Daemon {
+    config: DaemonConfig,
+    range_m: f64,
+    executor: McviExecutor,
+    guidance: Guidance,
+    pub vehicle: Vehicle,
+    pub traffic: TrafficTable,
+    control: Control,
+    request: Option<ModeRequest>,
+    /// The setpoint being streamed, if any.
+    stream: Option<Setpoint>,
+    /// The altitude (LOCAL_NED down) held while avoiding.
+    hold_down_m: f64,
+    next_setpoint_s: f64,
+    next_heartbeat_s: f64,
+    next_decision_s: Option<f64>,
+    last_poll_s: Option<f64>,
+    /// The worst gap between two polls since the last decision tick.
+    worst_gap_s: f64,
+    /// The (threat, side) last reported, so that reports go out on changes only.
+    reported: Option<(u32, Observation)>,
+    last_trip: Option<Trip>,
+    shutting_down: bool,
+}
+
+impl Daemon {
+    /// A daemon flying `policy` (already checked) with `config` (already validated).
+    pub fn new(config: &DaemonConfig, policy: Arc<EncounterPolicy>) -> Daemon {
+        let params = policy.model.params().clone();
+        Daemon {
+            config: config.clone(),
+            range_m: params.sensor.detection_range_m,
+            guidance: Guidance::new(&params),
+            executor: McviExecutor::new(policy),
+            vehicle: Vehicle::default(),
+            traffic: TrafficTable::new(&config.traffic),
+            control: Control::Idle,
+            request: None,
+            stream: None,
+            hold_down_m: 0.0,
+            next_setpoint_s: 0.0,
+            next_heartbeat_s: 0.0,
+            next_decision_s: None,
+            last_poll_s: None,
+            worst_gap_s: 0.0,
+            reported: None,
+            last_trip: None,
+            shutting_down: false,
+        }
+    }
+
+    pub fn control(&self) -> Control {
+        self.control
+    }
+
+    fn advisory(&self) -> bool {
+        self.config.mode == Mode::Advisory
+    }
+
+    /// True when the daemon neither holds nor is taking or handing back control: what a
+    /// shutdown waits for.
+    pub fn settled(&self) -> bool {
+        matches!(self.control, Control::Idle | Control::Holdoff { .. })
+    }
+
+    /// Takes in one message.
+    pub fn handle(&mut self, now: Duration, from: Sender, message: &MavMessage, out: &mut Outputs) {
+        let now_s = now.as_secs_f64();
+        let ours = Sender {
+            system_id: self.config.identity.system_id,
+            component_id: self.config.identity.component_id,
+        };
+        let autopilot = Sender {
+            system_id: self.config.vehicle.system_id,
+            component_id: self.config.vehicle.component_id,
+        };
+        if from == ours {
+            return;
+        }
+        if let MavMessage::ADSB_VEHICLE(report) = message {
+            let origin = self.vehicle.origin.map(|(o, _)| o);
+            let own = self.vehicle.pose().map(|p| (p.x_m, p.y_m));
+            // A rejected report is as if it had not arrived; the inconsistent ones are
+            // remembered by the table for the watchdog.
+            let _ = self.traffic.update(now_s, origin, own, report);
+            return;
+        }
+        if from != autopilot {
+            return;
+        }
+        let before = (self.vehicle.mode, self.vehicle.armed);
+        self.vehicle.update(now_s, message);
+        match message {
+            MavMessage::HEARTBEAT(_) => self.on_heartbeat(now_s, before, out),
+            MavMessage::COMMAND_ACK(ack)
+                if ack.command == MavCmd::MAV_CMD_DO_SET_MODE
+                    && (ack.target_system == 0
+                        || (ack.target_system == ours.system_id
+                            && ack.target_component == ours.component_id)) =>
+            {
+                self.on_ack(now_s, ack.result, out)
+            }
+            _ => {}
+        }
+    }
+
+    /// Runs what is due at `now`.
+    pub fn poll(&mut self, now: Duration, out: &mut Outputs) {
+        let now_s = now.as_secs_f64();
+        if let Some(last) = self.last_poll_s {
+            self.worst_gap_s = self.worst_gap_s.max(now_s - last);
+        }
+        self.last_poll_s = Some(now_s);
+        if now_s >= self.next_heartbeat_s {
+            let active = self.stream.is_some() && !self.advisory();
+            self.send(Dest::All, messages::heartbeat(active), out);
+            self.next_heartbeat_s = now_s + 1.0;
+        }
+        if let Control::Holdoff { until_s } = self.control {
+            if now_s >= until_s {
+                self.notify(
+                    out,
+                    MavSeverity::MAV_SEVERITY_INFO,
+                    "CAS: hold-off over, monitoring",
+                );
+                self.control = Control::Idle;
+            }
+        }
+        self.watchdog(now_s, out);
+        self.drive_request(now_s, out);
+        let next_decision_s = *self.next_decision_s.get_or_insert(now_s);
+        if now_s >= next_decision_s {
+            self.decide(now_s, out);
+            self.next_decision_s = Some(next_decision_s + self.config.decision.period_s);
+            self.worst_gap_s = 0.0;
+        }
+        self.stream_setpoint(now_s, out);
+    }
+
+    /// SIGTERM/SIGINT: hand back to the mission if we hold (or are taking) OFFBOARD, and
+    /// take nothing new. The shell polls until [`Daemon::settled`] or its timeout.
+    pub fn shutdown(&mut self, now: Duration, out: &mut Outputs) {
+        let now_s = now.as_secs_f64();
+        self.shutting_down = true;
+        match self.control {
+            Control::Engaging | Control::Avoiding => {
+                self.notify(
+                    out,
+                    MavSeverity::MAV_SEVERITY_WARNING,
+                    "CAS: shutting down, back to mission",
+                );
+                self.release(now_s, Px4Mode::MISSION, true);
+            }
+            Control::Releasing { .. } | Control::Idle | Control::Holdoff { .. } => {}
+        }
+    }
+
+    fn send(&self, to: Dest, message: MavMessage, out: &mut Outputs) {
+        if self.advisory() && to == Dest::Autopilot {
+            return; // advisory mode commands nothing, whatever the logic decided
+        }
+        out.messages.push(Outgoing { to, message });
+    }
+
+    fn notify(&self, out: &mut Outputs, severity: MavSeverity, text: impl Into<String>) {
+        let text = text.into();
+        self.send(Dest::All, messages::statustext(severity, &text), out);
+        out.notices.push(Notice { severity, text });
+    }
+
+    fn hold_off(&mut self, now_s: f64, out: &mut Outputs, severity: MavSeverity, why: String) {
+        let holdoff_s = self.config.offboard.pilot_holdoff_s;
+        self.notify(
+            out,
+            severity,
+            format!("CAS: {why}, hands off {holdoff_s:.0} s"),
+        );
+        self.stream = None;
+        self.request = None;
+        self.executor.reset();
+        self.control = Control::Holdoff {
+            until_s: now_s + holdoff_s,
+        };
+    }
+
+    fn release(&mut self, now_s: f64, target: Px4Mode, streaming: bool) {
+        if !streaming {
+            self.stream = None;
+        }
+        self.control = Control::Releasing { target, streaming };
+        self.request = Some(ModeRequest {
+            target,
+            sent: 0,
+            due_s: now_s,
+        });
+    }
+
+    fn stop(&mut self) {
+        self.stream = None;
+        self.request = None;
+        self.control = Control::Idle;
+    }
+
+    fn on_heartbeat(&mut self, now_s: f64, before: (Option<Px4Mode>, bool), out: &mut Outputs) {
+        let Some(mode) = self.vehicle.mode else {
+            return;
+        };
+        let holding = !matches!(self.control, Control::Idle | Control::Holdoff { .. });
+        if holding && !self.vehicle.armed {
+            self.notify(
+                out,
+                MavSeverity::MAV_SEVERITY_WARNING,
+                "CAS: vehicle disarmed, passive",
+            );
+            self.stop();
+            return;
+        }
+        let changed = before.0 != Some(mode);
+        match self.control {
+            Control::Engaging if mode == Px4Mode::OFFBOARD => {
+                self.request = None;
+                self.control = Control::Avoiding;
+                let threat = self
+                    .reported
+                    .map_or("traffic".into(), |(i, _)| format!("ICAO {}", icao(i)));
+                self.notify(
+                    out,
+                    MavSeverity::MAV_SEVERITY_INFO,
+                    format!("CAS: OFFBOARD, avoiding {threat}"),
+                );
+            }
+            Control::Engaging if mode != Px4Mode::MISSION => {
+                self.hold_off(
+                    now_s,
+                    out,
+                    MavSeverity::MAV_SEVERITY_WARNING,
+                    format!("pilot took over ({})", mode.name()),
+                );
+            }
+            Control::Avoiding if mode != Px4Mode::OFFBOARD => {
+                self.hold_off(
+                    now_s,
+                    out,
+                    MavSeverity::MAV_SEVERITY_WARNING,
+                    format!("pilot took over ({})", mode.name()),
+                );
+            }
+            Control::Releasing { target, .. } if mode == target => {
+                self.notify(
+                    out,
+                    MavSeverity::MAV_SEVERITY_INFO,
+                    format!("CAS: {} confirmed, monitoring", mode.name()),
+                );
+                self.stop();
+            }
+            Control::Releasing { .. } if mode != Px4Mode::OFFBOARD && changed => {
+                self.hold_off(
+                    now_s,
+                    out,
+                    MavSeverity::MAV_SEVERITY_WARNING,
+                    format!("pilot took over ({})", mode.name()),
+                );
+            }
+            _ => {}
+        }
+    }
+
+    fn on_ack(&mut self, now_s: f64, result: MavResult, out: &mut Outputs) {
+        let Some(request) = self.request.as_mut() else {
+            return;
+        };
+        if request.sent == 0
+            || matches!(
+                result,
+                MavResult::MAV_RESULT_ACCEPTED | MavResult::MAV_RESULT_IN_PROGRESS
+            )
+        {
+            return; // accepted: the HEARTBEAT will tell whether the mode really changed
+        }
+        let max = self.config.offboard.max_attempts;
+        let backoff_s = self.config.offboard.retry_backoff_s * 2f64.powi(request.sent as i32 - 1);
+        request.due_s = if request.sent >= max {
+            now_s
+        } else {
+            now_s + backoff_s
+        };
+        let text = format!(
+            "CAS: {} rejected ({:?}) {}/{max}",
+            request.target.name(),
+            result,
+            request.sent
+        )
+        .replace("MAV_RESULT_", "");
+        self.notify(out, MavSeverity::MAV_SEVERITY_WARNING, text);
+    }
+
+    /// Sends the due attempt of the pending mode request, or gives up once all are spent.
+    fn drive_request(&mut self, now_s: f64, out: &mut Outputs) {
+        let Some(mut request) = self.request else {
+            return;
+        };
+        if now_s < request.due_s {
+            return;
+        }
+        if request.sent >= self.config.offboard.max_attempts {
+            let why = if request.target == Px4Mode::OFFBOARD {
+                "OFFBOARD refused, staying in mission".to_string()
+            } else {
+                format!("{} refused, PX4 failsafe in charge", request.target.name())
+            };
+            self.hold_off(now_s, out, MavSeverity::MAV_SEVERITY_CRITICAL, why);
+            return;
+        }
+        let message = messages::set_mode(
+            self.config.vehicle,
+            request.target,
+            request.sent.min(255) as u8,
+        );
+        self.send(Dest::Autopilot, message, out);
+        request.sent += 1;
+        request.due_s = now_s + self.config.offboard.mode_timeout_s;
+        self.request = Some(request);
+    }
+
+    fn stream_setpoint(&mut self, now_s: f64, out: &mut Outputs) {
+        let Some(sp) = self.stream else {
+            return;
+        };
+        if now_s < self.next_setpoint_s {
+            return;
+        }
+        let time_boot_ms = (now_s * 1000.0) as u32;
+        self.send(
+            Dest::Autopilot,
+            messages::setpoint(self.config.vehicle, time_boot_ms, &sp),
+            out,
+        );
+        self.next_setpoint_s =
+            (self.next_setpoint_s + 1.0 / self.config.offboard.setpoint_rate_hz).max(now_s);
+    }
+
+    fn trip(&self, now_s: f64) -> Option<Trip> {
+        let w = &self.config.watchdog;
+        let link_age_s = self.vehicle.heartbeat_s.map(|t| now_s - t);
+        if link_age_s.is_some_and(|a| a > w.link_silent_s) {
+            return Some(Trip::LinkSilent);
+        }
+        if self
+            .vehicle
+            .telemetry_age_s(now_s)
+            .is_some_and(|a| a > w.telemetry_stale_s)
+        {
+            return Some(Trip::TelemetryStale);
+        }
+        if self.worst_gap_s > w.tick_overrun_s {
+            return Some(Trip::TickOverrun);
+        }
+        if self
+            .traffic
+            .inconsistent_s
+            .is_some_and(|t| now_s - t <= self.config.traffic.stale_s)
+        {
+            return Some(Trip::TrafficInconsistent);
+        }
+        None
+    }
+
+    fn watchdog(&mut self, now_s: f64, out: &mut Outputs) {
+        let trip = self.trip(now_s);
+        let newly = trip.is_some() && trip != self.last_trip;
+        self.last_trip = trip;
+        let Some(trip) = trip else {
+            return;
+        };
+        let fallback = self.config.offboard.fallback_mode.mode();
+        match self.control {
+            Control::Engaging if self.request.is_some_and(|r| r.sent == 0) => {
+                self.notify(
+                    out,
+                    MavSeverity::MAV_SEVERITY_CRITICAL,
+                    format!("CAS: watchdog: {}, not engaging", trip.name()),
+                );
+                self.stop();
+                self.executor.reset();
+            }
+            Control::Engaging | Control::Avoiding => {
+                self.notify(
+                    out,
+                    MavSeverity::MAV_SEVERITY_CRITICAL,
+                    format!("CAS: watchdog: {}, {}", trip.name(), fallback.name()),
+                );
+                self.release(now_s, fallback, false);
+                self.executor.reset();
+            }
+            Control::Releasing {
+                streaming: true, ..
+            } => {
+                self.notify(
+                    out,
+                    MavSeverity::MAV_SEVERITY_CRITICAL,
+                    format!("CAS: watchdog: {}, {}", trip.name(), fallback.name()),
+                );
+                self.release(now_s, fallback, false);
+            }
+            _ if newly => {
+                self.notify(
+                    out,
+                    MavSeverity::MAV_SEVERITY_WARNING,
+                    format!("CAS: watchdog: {}, passive", trip.name()),
+                );
+            }
+            _ => {}
+        }
+    }
+
+    /// Why the daemon may not take control now, if it may not.
+    fn passive_reason(&self, now_s: f64) -> Option<String> {
+        if self.shutting_down {
+            return Some("shutting down".into());
+        }
+        if let Control::Holdoff { .. } = self.control {
+            return Some("hold-off".into());
+        }
+        if let Some(trip) = self.trip(now_s) {
+            return Some(format!("watchdog: {}", trip.name()));
+        }
+        if self.vehicle.pose().is_none() || self.vehicle.local.is_none() {
+            return Some("no telemetry".into());
+        }
+        if !self.vehicle.armed {
+            return Some("disarmed".into());
+        }
+        if self.vehicle.on_ground == Some(true) {
+            return Some("landed".into());
+        }
+        match (self.control, self.vehicle.mode) {
+            (Control::Idle, Some(m)) if m != Px4Mode::MISSION => {
+                Some(format!("not in mission ({})", m.name()))
+            }
+            (_, None) => Some("mode unknown".into()),
+            _ => None,
+        }
+    }
+
+    /// The LOCAL_NED setpoint for the guidance's next pose from `own`.
+    fn setpoint(&self, own: &Pose, next: &Pose) -> Option<Setpoint> {
+        let local = self.vehicle.local?.value;
+        // Apply the step as a displacement from where PX4 thinks we are, so that an offset
+        // between PX4's global and local estimates does not move the setpoint.
+        let (dn, de) = ned_from_paper(next.x_m - own.x_m, next.y_m - own.y_m);
+        Some(Setpoint {
+            north_m: local.north_m + dn,
+            east_m: local.east_m + de,
+            down_m: self.hold_down_m,
+            yaw_rad: yaw_from_heading(next.heading_rad),
+        })
+    }
+
+    fn threat(&self, own: &Pose, c: &Classification, acting: bool) -> Option<Threat> {
+        let t = c.threat?;
+        let (px, py) = (t.x_m - own.x_m, t.y_m - own.y_m);
+        let (ivx, ivy) = self
+            .traffic
+            .get(t.id)
+            .and_then(|t| t.velocity_mps)
+            .unwrap_or((0.0, 0.0));
+        let (ovx, ovy) = self.vehicle.velocity_mps.unwrap_or((0.0, 0.0));
+        let (vx, vy) = (ivx - ovx, ivy - ovy);
+        let v2 = vx * vx + vy * vy;
+        let t_s = if v2 > 1e-9 {
+            (-(px * vx + py * vy) / v2).max(0.0)
+        } else {
+            0.0
+        };
+        let altitude_delta_m = match (
+            self.traffic.get(t.id).and_then(|t| t.up_m),
+            self.vehicle.up_m(),
+        ) {
+            (Some(a), Some(b)) => a - b,
+            _ => 0.0,
+        };
+        Some(Threat {
+            icao: t.id,
+            time_to_closest_s: t_s,
+            closest_m: (px + vx * t_s).hypot(py + vy * t_s),
+            altitude_delta_m,
+            acting,
+        })
+    }
+
+    /// The decision tick: classify, step the executor, turn the action into a setpoint,
+    /// act on it (unless advisory or passive), report, record.
+    fn decide(&mut self, now_s: f64, out: &mut Outputs) {
+        self.traffic.expire(now_s);
+        let own = self.vehicle.pose().filter(|_| {
+            self.vehicle
+                .telemetry_age_s(now_s)
+                .is_some_and(|a| a <= self.config.watchdog.telemetry_stale_s)
+        });
+        let intruders = self.traffic.intruders(now_s, self.vehicle.up_m());
+        let classification = own.map(|p| classify(&p, &intruders, self.range_m));
+        let passive = self.passive_reason(now_s);
+        let may_decide = passive.is_none() || self.advisory();
+        let command = match classification {
+            Some(c) if may_decide => self.executor.decide(c.observation),
+            _ => {
+                self.executor.reset();
+                Command::Release
+            }
+        };
+        if matches!(self.control, Control::Idle) {
+            self.hold_down_m = self.vehicle.local.map_or(0.0, |l| l.value.down_m);
+        }
+        let setpoint = match (command, own) {
+            (Command::Bank(turn), Some(p)) => self
+                .setpoint(&p, &self.guidance.setpoint(&p, command))
+                .map(|sp| (turn, sp)),
+            _ => None,
+        };
+        self.act(now_s, classification.as_ref(), setpoint, out);
+        if let (Some(p), Some(c)) = (own, classification.as_ref()) {
+            if let Some(threat) = self.threat(&p, c, self.stream.is_some() && !self.advisory()) {
+                self.send(Dest::All, messages::collision(&threat), out);
+            }
+        }
+        out.records.push(TickRecord {
+            t_s: now_s,
+            advisory: self.advisory(),
+            mode: self.vehicle.mode.map(Px4Mode::name),
+            armed: self.vehicle.armed,
+            own,
+            own_local: self.vehicle.local.map(|l| l.value),
+            tracks: intruders
+                .iter()
+                .map(|i| TrackRecord {
+                    icao: i.id,
+                    x_m: i.x_m,
+                    y_m: i.y_m,
+                    up_m: self.traffic.get(i.id).and_then(|t| t.up_m),
+                    age_s: self.traffic.get(i.id).map_or(0.0, |t| now_s - t.seen_s),
+                })
+                .collect(),
+            threat: classification.and_then(|c| {
+                Some(ThreatRecord {
+                    icao: c.threat?.id,
+                    distance_m: c.distance_m?,
+                })
+            }),
+            observation: classification.map(|c| c.observation),
+            node: self.executor.node(),
+            action: own.map(|_| match command {
+                Command::Bank(t) => t.name(),
+                Command::Release => "release",
+            }),
+            setpoint: setpoint.map(|(_, sp)| sp),
+            control: self.control.name(),
+            passive,
+            watchdog: WatchdogRecord {
+                telemetry_age_s: self.vehicle.telemetry_age_s(now_s),
+                link_age_s: self.vehicle.heartbeat_s.map(|t| now_s - t),
+                tripped: self.trip(now_s).map(Trip::name),
+            },
+        });
+    }
+
+    /// Control transitions of the decision tick, and the reports on what changed. A
+    /// setpoint exists only when the daemon may act (the executor is reset when passive).
+    fn act(
+        &mut self,
+        now_s: f64,
+        classification: Option<&Classification>,
+        setpoint: Option<(Turn, Setpoint)>,
+        out: &mut Outputs,
+    ) {
+        let seen = classification.and_then(|c| Some((c.threat?.id, c.observation)));
+        let changed = seen != self.reported;
+        let previous = self.reported;
+        self.reported = seen;
+        if self.advisory() {
+            match (changed, seen, setpoint) {
+                (true, Some((i, o)), Some((turn, _))) => self.notify(
+                    out,
+                    MavSeverity::MAV_SEVERITY_INFO,
+                    format!(
+                        "CAS advisory: ICAO {} {}, would turn {}",
+                        icao(i),
+                        side(o),
+                        turn.name()
+                    ),
+                ),
+                (true, Some((i, o)), None) => self.notify(
+                    out,
+                    MavSeverity::MAV_SEVERITY_INFO,
+                    format!("CAS advisory: ICAO {} {}, would hold", icao(i), side(o)),
+                ),
+                (true, None, _) => {
+                    if let Some((i, _)) = previous {
+                        self.notify(
+                            out,
+                            MavSeverity::MAV_SEVERITY_INFO,
+                            format!("CAS advisory: clear of ICAO {}", icao(i)),
+                        );
+                    }
+                }
+                _ => {}
+            }
+            return;
+        }
+        match (self.control, setpoint) {
+            (Control::Idle, Some((_, sp))) => {
+                self.stream = Some(sp);
+                self.next_setpoint_s = now_s;
+                self.control = Control::Engaging;
+                self.request = Some(ModeRequest {
+                    target: Px4Mode::OFFBOARD,
+                    sent: 0,
+                    due_s: now_s + self.config.offboard.prestream_s,
+                });
+                if let Some((i, o)) = seen {
+                    self.notify(
+                        out,
+                        MavSeverity::MAV_SEVERITY_INFO,
+                        format!("CAS: intruder ICAO {} on {}, avoiding", icao(i), side(o)),
+                    );
+                }
+            }
+            (Control::Engaging | Control::Avoiding, Some((_, sp))) => {
+                self.stream = Some(sp);
+                if changed {
+                    if let Some((i, o)) = seen {
+                        self.notify(
+                            out,
+                            MavSeverity::MAV_SEVERITY_INFO,
+                            format!("CAS: intruder ICAO {} on {}, avoiding", icao(i), side(o)),
+                        );
+                    }
+                }
+            }
+            (
+                Control::Releasing {
+                    streaming: true, ..
+                },
+                Some((_, sp)),
+            ) if self.vehicle.mode == Some(Px4Mode::OFFBOARD) => {
+                self.stream = Some(sp);
+                self.request = None;
+                self.control = Control::Avoiding;
+                self.notify(
+                    out,
+                    MavSeverity::MAV_SEVERITY_INFO,
+                    "CAS: new threat, avoiding again",
+                );
+            }
+            (Control::Engaging, None) if self.request.is_some_and(|r| r.sent == 0) => {
+                self.notify(
+                    out,
+                    MavSeverity::MAV_SEVERITY_INFO,
+                    "CAS: threat gone before OFFBOARD, monitoring",
+                );
+                self.stop();
+            }
+            (Control::Engaging | Control::Avoiding, None) => {
+                let of = previous.map_or("traffic".into(), |(i, _)| format!("ICAO {}", icao(i)));
+                self.notify(
+                    out,
+                    MavSeverity::MAV_SEVERITY_INFO,
+                    format!("CAS: clear of {of}, back to mission"),
+                );
+                self.release(now_s, Px4Mode::MISSION, true);
+            }
+            _ => {}
+        }
+    }
+}

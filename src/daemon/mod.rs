@@ -1,0 +1,20 @@
+//! The flight daemon `px4-cas run`: flies the policy over MAVLink on a companion computer.
+//!
+//! [`machine`] is the whole logic as a sans-IO state machine fed with decoded messages and
+//! the time (ARCHITECTURE.md rule 2); it uses the shared decision core [`crate::cas`]
+//! unchanged. Around it: [`frames`] (the one place PX4's frames become the paper's),
+//! [`vehicle`] and [`traffic`] (inputs validated where they enter), [`messages`] (what we
+//! send), [`record`] (the flight recorder's line) and [`config`]. The I/O lives in
+//! [`recorder`] (the rotating JSON-lines file) and [`shell`] (tokio: links, timers, signals,
+//! systemd notification).
+
+pub mod config;
+pub mod frames;
+pub mod machine;
+pub mod messages;
+pub mod record;
+pub mod traffic;
+pub mod vehicle;
+
+pub use config::DaemonConfig;
+pub use machine::{Daemon, Dest, Outputs, Sender};

@@ -1,0 +1,565 @@
+//! The daemon's state machine against a scripted PX4, with a simulated clock: every case
+//! of the must-show list, run at full speed and deterministically.
+//!
+//! The scripted vehicle answers as MAVLINK.md says PX4 does: telemetry at 50 Hz, HEARTBEAT
+//! at 1 Hz (mode changes show in the next one), DO_SET_MODE ACKed and OFFBOARD entered only
+//! after a setpoint stream, AUTO.MISSION flying North at 1 m/s, OFFBOARD flying to the
+//! setpoint, and POSCTL after 1 s without setpoints.
+
+use std::path::Path;
+use std::sync::Arc;
+use std::time::Duration;
+
+use mavlink::dialects::common::*;
+use px4_cas::cas::executor::McviExecutor;
+use px4_cas::cas::Avoidance;
+use px4_cas::daemon::config::{Fallback, Mode};
+use px4_cas::daemon::frames::{Px4Mode, EARTH_RADIUS_M};
+use px4_cas::daemon::machine::Control;
+use px4_cas::daemon::messages::Setpoint;
+use px4_cas::daemon::record::TickRecord;
+use px4_cas::daemon::{Daemon, DaemonConfig, Outputs, Sender};
+use px4_cas::encounter::policy::EncounterPolicy;
+
+const DT_S: f64 = 0.02;
+const LAT0_DEG: f64 = 47.3977446;
+const LON0_DEG: f64 = 8.5455937;
+const PX4: Sender = Sender {
+    system_id: 1,
+    component_id: 1,
+};
+
+fn policy() -> Arc<EncounterPolicy> {
+    Arc::new(
+        EncounterPolicy::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("policies/default.json"))
+            .unwrap(),
+    )
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum Answer {
+    Px4,
+    Deny,
+}
+
+/// A message the daemon sent, with the time.
+struct Sent {
+    t_s: f64,
+    message: MavMessage,
+}
+
+/// A scripted PX4 plus an intruder broadcasting ADS-B.
+struct Sim {
+    daemon: Daemon,
+    t_s: f64,
+    mode: Px4Mode,
+    armed: bool,
+    north_m: f64,
+    east_m: f64,
+    down_m: f64,
+    yaw_rad: f64,
+    intruder: Option<(f64, f64, f64, f64)>, // north, east, v_north, v_east
+    adsb_flags: AdsbFlags,
+    telemetry: bool,
+    answer: Answer,
+    last_setpoint: Option<(f64, Setpoint)>,
+    setpoints_seen: usize,
+    next_heartbeat_s: f64,
+    next_adsb_s: f64,
+    sent: Vec<Sent>,
+    records: Vec<TickRecord>,
+    notices: Vec<(f64, String)>,
+}
+
+impl Sim {
+    fn new(mode: Mode) -> Sim {
+        let config = DaemonConfig {
+            mode,
+            ..DaemonConfig::default()
+        };
+        Sim::with(config)
+    }
+
+    fn with(config: DaemonConfig) -> Sim {
+        Sim {
+            daemon: Daemon::new(&config, policy()),
+            t_s: 0.0,
+            mode: Px4Mode::MISSION,
+            armed: true,
+            north_m: 0.0,
+            east_m: 0.0,
+            down_m: -10.0,
+            yaw_rad: 0.0,
+            intruder: Some((20.0, 1.0, -1.0, 0.0)),
+            adsb_flags: AdsbFlags::ADSB_FLAGS_VALID_COORDS
+                | AdsbFlags::ADSB_FLAGS_VALID_ALTITUDE
+                | AdsbFlags::ADSB_FLAGS_VALID_HEADING
+                | AdsbFlags::ADSB_FLAGS_VALID_VELOCITY,
+            telemetry: true,
+            answer: Answer::Px4,
+            last_setpoint: None,
+            setpoints_seen: 0,
+            next_heartbeat_s: 0.0,
+            next_adsb_s: 0.0,
+            sent: vec![],
+            records: vec![],
+            notices: vec![],
+        }
+    }
+
+    fn now(&self) -> Duration {
+        Duration::from_secs_f64(self.t_s)
+    }
+
+    fn feed(&mut self, message: MavMessage) {
+        let mut out = Outputs::default();
+        self.daemon.handle(self.now(), PX4, &message, &mut out);
+        self.take(out);
+    }
+
+    fn take(&mut self, out: Outputs) {
+        for o in out.messages {
+            self.sent.push(Sent {
+                t_s: self.t_s,
+                message: o.message.clone(),
+            });
+            self.react(o.message);
+        }
+        self.records.extend(out.records);
+        self.notices
+            .extend(out.notices.into_iter().map(|n| (self.t_s, n.text)));
+    }
+
+    fn geodetic(north_m: f64, east_m: f64) -> (i32, i32) {
+        let lat = LAT0_DEG + (north_m / EARTH_RADIUS_M).to_degrees();
+        let lon = LON0_DEG + (east_m / (EARTH_RADIUS_M * LAT0_DEG.to_radians().cos())).to_degrees();
+        ((lat * 1e7).round() as i32, (lon * 1e7).round() as i32)
+    }
+
+    fn heartbeat(&self) -> MavMessage {
+        let mut base_mode = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
+        if self.armed {
+            base_mode |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
+        }
+        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: (u32::from(self.mode.sub) << 24) | (u32::from(self.mode.main) << 16),
+            mavtype: MavType::MAV_TYPE_QUADROTOR,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+            base_mode,
+            system_status: MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        })
+    }
+
+    /// What PX4 does with a message from the daemon.
+    fn react(&mut self, message: MavMessage) {
+        match message {
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(s) => {
+                self.last_setpoint = Some((
+                    self.t_s,
+                    Setpoint {
+                        north_m: s.x.into(),
+                        east_m: s.y.into(),
+                        down_m: s.z.into(),
+                        yaw_rad: s.yaw.into(),
+                    },
+                ));
+                self.setpoints_seen += 1;
+            }
+            MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_DO_SET_MODE => {
+                let target = Px4Mode {
+                    main: c.param2 as u8,
+                    sub: c.param3 as u8,
+                };
+                let streaming = self
+                    .last_setpoint
+                    .is_some_and(|(t, _)| self.t_s - t < 0.5 && self.setpoints_seen >= 3);
+                let result = match self.answer {
+                    Answer::Deny => MavResult::MAV_RESULT_DENIED,
+                    Answer::Px4 => {
+                        // As seen on SITL: OFFBOARD without a stream is ACCEPTED and ignored.
+                        if target != Px4Mode::OFFBOARD || streaming {
+                            self.mode = target;
+                        }
+                        MavResult::MAV_RESULT_ACCEPTED
+                    }
+                };
+                self.feed(MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+                    command: MavCmd::MAV_CMD_DO_SET_MODE,
+                    result,
+                    progress: 0,
+                    result_param2: 0,
+                    target_system: 1,
+                    target_component: 191,
+                }));
+            }
+            _ => {}
+        }
+    }
+
+    /// Advances the world by one 20 ms step and lets the daemon run.
+    fn step(&mut self) {
+        self.t_s += DT_S;
+        let speed_mps = 1.0;
+        if self.mode == Px4Mode::MISSION {
+            self.north_m += speed_mps * DT_S;
+            self.yaw_rad = 0.0;
+        } else if self.mode == Px4Mode::OFFBOARD {
+            match self.last_setpoint {
+                Some((t, sp)) if self.t_s - t <= 1.0 => {
+                    let (dn, de) = (sp.north_m - self.north_m, sp.east_m - self.east_m);
+                    let d = dn.hypot(de);
+                    let step = (speed_mps * DT_S).min(d);
+                    if d > 1e-9 {
+                        self.north_m += dn / d * step;
+                        self.east_m += de / d * step;
+                    }
+                    self.yaw_rad = sp.yaw_rad;
+                }
+                _ => self.mode = Px4Mode { main: 3, sub: 0 }, // offboard loss: POSCTL
+            }
+        }
+        if let Some((n, e, vn, ve)) = self.intruder.as_mut() {
+            *n += *vn * DT_S;
+            *e += *ve * DT_S;
+        }
+        if self.telemetry {
+            let (lat, lon) = Sim::geodetic(self.north_m, self.east_m);
+            self.feed(MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
+                lat,
+                lon,
+                alt: 499_000,
+                vx: 100,
+                ..Default::default()
+            }));
+            self.feed(MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+                x: self.north_m as f32,
+                y: self.east_m as f32,
+                z: self.down_m as f32,
+                ..Default::default()
+            }));
+            self.feed(MavMessage::ATTITUDE(ATTITUDE_DATA {
+                yaw: self.yaw_rad as f32,
+                ..Default::default()
+            }));
+        }
+        if self.t_s >= self.next_heartbeat_s {
+            self.next_heartbeat_s += 1.0;
+            self.feed(self.heartbeat());
+            let (latitude, longitude) = Sim::geodetic(0.0, 0.0);
+            self.feed(MavMessage::HOME_POSITION(HOME_POSITION_DATA {
+                latitude,
+                longitude,
+                altitude: 489_000,
+                q: [1.0, 0.0, 0.0, 0.0],
+                ..Default::default()
+            }));
+        }
+        if self.t_s >= self.next_adsb_s {
+            self.next_adsb_s += 0.5;
+            if let Some((n, e, vn, ve)) = self.intruder {
+                let (lat, lon) = Sim::geodetic(n, e);
+                let course = ve.atan2(vn).to_degrees().rem_euclid(360.0);
+                self.feed(MavMessage::ADSB_VEHICLE(ADSB_VEHICLE_DATA {
+                    ICAO_address: 0x4840D6,
+                    lat,
+                    lon,
+                    altitude: 499_000,
+                    heading: (course * 100.0).round() as u16,
+                    hor_velocity: (vn.hypot(ve) * 100.0).round() as u16,
+                    flags: self.adsb_flags,
+                    callsign: "INTRUDR1".into(),
+                    ..Default::default()
+                }));
+            }
+        }
+        let mut out = Outputs::default();
+        self.daemon.poll(self.now(), &mut out);
+        self.take(out);
+    }
+
+    fn run_until(&mut self, t_s: f64) {
+        while self.t_s < t_s - 1e-9 {
+            self.step();
+        }
+    }
+
+    /// Runs until `done` holds (at most `limit_s` more seconds); returns the time.
+    fn run_until_that(&mut self, limit_s: f64, done: impl Fn(&Sim) -> bool) -> f64 {
+        let end = self.t_s + limit_s;
+        while !done(self) {
+            assert!(self.t_s < end, "not reached within {limit_s} s");
+            self.step();
+        }
+        self.t_s
+    }
+
+    fn set_mode_commands(&self) -> Vec<(f64, Px4Mode)> {
+        self.sent
+            .iter()
+            .filter_map(|s| match &s.message {
+                MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_DO_SET_MODE => Some((
+                    s.t_s,
+                    Px4Mode {
+                        main: c.param2 as u8,
+                        sub: c.param3 as u8,
+                    },
+                )),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn setpoint_times(&self) -> Vec<f64> {
+        self.sent
+            .iter()
+            .filter(|s| matches!(s.message, MavMessage::SET_POSITION_TARGET_LOCAL_NED(_)))
+            .map(|s| s.t_s)
+            .collect()
+    }
+
+    fn commands_sent(&self) -> usize {
+        self.sent
+            .iter()
+            .filter(|s| {
+                matches!(
+                    s.message,
+                    MavMessage::COMMAND_LONG(_) | MavMessage::SET_POSITION_TARGET_LOCAL_NED(_)
+                )
+            })
+            .count()
+    }
+
+    fn noticed(&self, needle: &str) -> bool {
+        self.notices.iter().any(|(_, n)| n.contains(needle))
+    }
+}
+
+fn avoiding(s: &Sim) -> bool {
+    s.daemon.control() == Control::Avoiding
+}
+
+#[test]
+fn detection_streams_setpoints_before_requesting_offboard() {
+    let mut sim = Sim::new(Mode::Active);
+    let t = sim.run_until_that(20.0, avoiding);
+    let commands = sim.set_mode_commands();
+    let setpoints = sim.setpoint_times();
+    let (first_request_s, mode) = commands[0];
+    assert_eq!(mode, Px4Mode::OFFBOARD);
+    let before: Vec<f64> = setpoints
+        .iter()
+        .copied()
+        .filter(|&s| s < first_request_s)
+        .collect();
+    assert!(
+        before.len() >= 5,
+        "{} setpoints before the request",
+        before.len()
+    );
+    assert!(first_request_s - before[0] >= 0.5 - 1e-9, "prestream 0.5 s");
+    assert!(sim.noticed("CAS: intruder ICAO 4840D6 on RIGHT, avoiding"));
+    // At ≥ 10 Hz: no gap over 0.1 s (+ one poll) in the stream.
+    let gaps = setpoints.windows(2).map(|w| w[1] - w[0]);
+    assert!(gaps.fold(0.0, f64::max) <= 0.1 + DT_S + 1e-9);
+    assert!(t < 10.0, "avoiding at {t}");
+}
+
+#[test]
+fn the_daemon_follows_the_policy_graph() {
+    let mut sim = Sim::new(Mode::Active);
+    sim.run_until_that(20.0, avoiding);
+    sim.run_until_that(30.0, |s| s.daemon.control() == Control::Idle);
+    // Replaying the recorded observations through a fresh executor gives the recorded
+    // nodes and actions: the daemon walked the graph with the shared executor.
+    let mut executor = McviExecutor::new(policy());
+    let mut engaged = 0;
+    for r in sim.records.iter().filter(|r| r.passive.is_none()) {
+        let command = executor.decide(r.observation.unwrap());
+        assert_eq!(executor.node(), r.node, "t = {}", r.t_s);
+        let action = match command {
+            px4_cas::cas::Command::Bank(t) => t.name(),
+            px4_cas::cas::Command::Release => "release",
+        };
+        assert_eq!(Some(action), r.action, "t = {}", r.t_s);
+        engaged += usize::from(r.node.is_some());
+        if r.node.is_some() {
+            assert!(
+                r.setpoint.is_some(),
+                "a setpoint for every step in the graph"
+            );
+        }
+    }
+    assert!(engaged >= 2, "walked {engaged} nodes");
+}
+
+#[test]
+fn release_hands_back_to_auto_mission() {
+    let mut sim = Sim::new(Mode::Active);
+    sim.run_until_that(20.0, avoiding);
+    let released_s = sim.run_until_that(30.0, |s| s.daemon.control() == Control::Idle);
+    let commands = sim.set_mode_commands();
+    assert_eq!(commands.last().unwrap().1, Px4Mode::MISSION);
+    assert_eq!(sim.mode, Px4Mode::MISSION);
+    assert!(sim.noticed("back to mission"));
+    // The stream went on until PX4 confirmed, then stopped.
+    let last_setpoint = *sim.setpoint_times().last().unwrap();
+    assert!(last_setpoint >= commands.last().unwrap().0);
+    sim.run_until(released_s + 3.0);
+    assert_eq!(*sim.setpoint_times().last().unwrap(), last_setpoint);
+}
+
+#[test]
+fn a_pilot_mode_change_means_hands_off() {
+    let mut sim = Sim::new(Mode::Active);
+    sim.run_until_that(20.0, avoiding);
+    sim.mode = Px4Mode { main: 3, sub: 0 }; // POSCTL from the RC
+    let t = sim.run_until_that(2.0, |s| {
+        matches!(s.daemon.control(), Control::Holdoff { .. })
+    });
+    let sent = sim.commands_sent();
+    sim.mode = Px4Mode::MISSION; // back in the mission, intruder still near
+    sim.run_until(t + 10.0);
+    assert_eq!(
+        sim.commands_sent(),
+        sent,
+        "nothing sent during the hold-off"
+    );
+    assert!(sim.noticed("pilot took over (POSCTL), hands off 30 s"));
+}
+
+#[test]
+fn stale_telemetry_falls_back_within_the_timeout() {
+    for (fallback, expected) in [
+        (Fallback::Mission, Px4Mode::MISSION),
+        (Fallback::Loiter, Px4Mode::LOITER),
+    ] {
+        let mut config = DaemonConfig::default();
+        config.offboard.fallback_mode = fallback;
+        let timeout_s = config.watchdog.telemetry_stale_s;
+        let mut sim = Sim::with(config);
+        sim.run_until_that(20.0, avoiding);
+        sim.run_until(sim.t_s + 0.5);
+        let silent_from_s = sim.t_s;
+        sim.telemetry = false;
+        let t = sim.run_until_that(2.0, |s| {
+            s.set_mode_commands().last().map(|c| c.1) == Some(expected)
+        });
+        assert!(
+            t - silent_from_s <= timeout_s + 2.0 * DT_S + 1e-9,
+            "fallback {:.2} s after the last sample",
+            t - silent_from_s
+        );
+        let last_setpoint = *sim.setpoint_times().last().unwrap();
+        assert!(last_setpoint <= t, "the stream stopped");
+        sim.run_until(t + 2.0);
+        assert_eq!(*sim.setpoint_times().last().unwrap(), last_setpoint);
+        assert!(sim.noticed("watchdog: telemetry stale"));
+    }
+}
+
+#[test]
+fn offboard_denied_stays_in_mission_and_reports() {
+    let mut sim = Sim::new(Mode::Active);
+    sim.answer = Answer::Deny;
+    sim.run_until_that(20.0, |s| s.noticed("OFFBOARD refused"));
+    let commands = sim.set_mode_commands();
+    assert_eq!(commands.len(), 3, "bounded: max_attempts");
+    assert!(commands.iter().all(|c| c.1 == Px4Mode::OFFBOARD));
+    // Backoff grows: 0.5 s then 1 s.
+    assert!(commands[1].0 - commands[0].0 >= 0.5 - 1e-9);
+    assert!(commands[2].0 - commands[1].0 >= 1.0 - 1e-9);
+    let sent = sim.commands_sent();
+    sim.run_until(sim.t_s + 5.0);
+    assert_eq!(
+        sim.commands_sent(),
+        sent,
+        "gave up: no stream, no more requests"
+    );
+    assert_eq!(sim.mode, Px4Mode::MISSION);
+    assert!(sim.noticed("rejected (DENIED) 1/3"));
+    let statustexts = sim
+        .sent
+        .iter()
+        .filter_map(|s| match &s.message {
+            MavMessage::STATUSTEXT(t) => t.text.to_str().ok().map(str::to_string),
+            _ => None,
+        })
+        .collect::<Vec<_>>();
+    assert!(statustexts.iter().any(|t| t.contains("OFFBOARD refused")));
+}
+
+#[test]
+fn advisory_mode_commands_nothing_but_reports() {
+    let mut sim = Sim::new(Mode::Advisory);
+    sim.run_until(30.0);
+    assert_eq!(sim.commands_sent(), 0);
+    assert!(sim.noticed("CAS advisory: ICAO 4840D6 RIGHT, would turn"));
+    assert!(sim.records.iter().any(|r| r.setpoint.is_some()));
+    assert!(sim
+        .sent
+        .iter()
+        .any(|s| matches!(s.message, MavMessage::COLLISION(_))));
+    assert!(sim.records.iter().all(|r| r.control == "idle"));
+}
+
+#[test]
+fn adsb_with_invalid_flags_or_bad_fields_is_ignored() {
+    let mut sim = Sim::new(Mode::Active);
+    sim.adsb_flags = AdsbFlags::ADSB_FLAGS_VALID_ALTITUDE | AdsbFlags::ADSB_FLAGS_VALID_CALLSIGN;
+    sim.run_until(30.0);
+    assert_eq!(sim.commands_sent(), 0, "no coordinates: no track");
+    assert!(sim.daemon.traffic.is_empty());
+
+    let mut sim = Sim::new(Mode::Active);
+    sim.intruder = None;
+    sim.run_until(3.0);
+    let (lat, _) = Sim::geodetic(8.0, 0.0);
+    for (lat, lon) in [(i32::MAX, i32::MAX), (lat, 1_900_000_000)] {
+        sim.feed(MavMessage::ADSB_VEHICLE(ADSB_VEHICLE_DATA {
+            ICAO_address: 1,
+            lat,
+            lon,
+            flags: AdsbFlags::ADSB_FLAGS_VALID_COORDS,
+            ..Default::default()
+        }));
+    }
+    // NaN telemetry is dropped too: it neither moves us nor refreshes the sample.
+    sim.feed(MavMessage::ATTITUDE(ATTITUDE_DATA {
+        yaw: f32::NAN,
+        ..Default::default()
+    }));
+    assert!(sim.daemon.vehicle.yaw.unwrap().value.is_finite());
+    sim.run_until(6.0);
+    assert!(sim.daemon.traffic.is_empty());
+    assert_eq!(sim.commands_sent(), 0);
+}
+
+#[test]
+fn own_heartbeat_at_one_hertz_as_an_onboard_controller() {
+    let mut sim = Sim::new(Mode::Advisory);
+    sim.run_until(10.0);
+    let beats: Vec<&Sent> = sim
+        .sent
+        .iter()
+        .filter(|s| matches!(s.message, MavMessage::HEARTBEAT(_)))
+        .collect();
+    assert_eq!(beats.len(), 10);
+    let MavMessage::HEARTBEAT(h) = &beats[0].message else {
+        unreachable!()
+    };
+    assert_eq!(h.mavtype, MavType::MAV_TYPE_ONBOARD_CONTROLLER);
+    assert_eq!(h.autopilot, MavAutopilot::MAV_AUTOPILOT_INVALID);
+}
+
+#[test]
+fn shutdown_hands_back_to_the_mission() {
+    let mut sim = Sim::new(Mode::Active);
+    sim.run_until_that(20.0, avoiding);
+    let mut out = Outputs::default();
+    sim.daemon.shutdown(sim.now(), &mut out);
+    sim.take(out);
+    sim.run_until_that(3.0, |s| s.daemon.settled());
+    assert_eq!(sim.set_mode_commands().last().unwrap().1, Px4Mode::MISSION);
+    assert_eq!(sim.mode, Px4Mode::MISSION);
+}

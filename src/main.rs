@@ -24,6 +24,11 @@ enum Command {
     /// Inspect, check, draw or evaluate a policy file.
     #[command(subcommand)]
     Policy(cmd::policy::Command),
+    /// Run the flight daemon: fly the policy over MAVLink (until SIGTERM/SIGINT).
+    Run(cmd::run::Args),
+    /// Check a daemon configuration file and the policy it names.
+    #[command(subcommand)]
+    Config(cmd::config::Command),
 }
 
 fn main() {
@@ -31,6 +36,8 @@ fn main() {
     let result = match cli.command {
         Command::Solve(args) => cmd::solve::run(args),
         Command::Policy(command) => cmd::policy::run(command),
+        Command::Run(args) => cmd::run::run(args),
+        Command::Config(command) => cmd::config::run(command),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

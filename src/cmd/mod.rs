@@ -1,7 +1,9 @@
 //! One module per subcommand, plus what they share: loading the model and solver
 //! configuration (embedded defaults when no file is given) and printing results.
 
+pub mod config;
 pub mod policy;
+pub mod run;
 pub mod solve;
 
 use std::path::{Path, PathBuf};

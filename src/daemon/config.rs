@@ -10,6 +10,8 @@ use serde::Deserialize;
 
 use super::frames::Px4Mode;
 use crate::config::{ConfigError, Source};
+use crate::encounter::params::ModelParams;
+use crate::encounter::policy::EncounterPolicy;
 
 /// Fly the policy, or only say what it would do.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, serde::Serialize)]
@@ -305,6 +307,24 @@ impl DaemonConfig {
             .validate()
             .map_err(|(section, key, message)| source.invalid(section, key, message))?;
         Ok(config)
+    }
+
+    /// Loads the policy and checks it against `policy.model`. A mismatch is an error unless
+    /// `policy.allow_model_mismatch`, when it is returned as a warning beside the policy.
+    pub fn load_policy(&self) -> anyhow::Result<(EncounterPolicy, Option<String>)> {
+        let policy = EncounterPolicy::load(&self.policy.file)?;
+        if self.policy.model.as_os_str().is_empty() {
+            return Ok((policy, None));
+        }
+        let params = ModelParams::load(&self.policy.model)?;
+        match policy.check_model(&params, &self.policy.model) {
+            Ok(()) => Ok((policy, None)),
+            Err(e) if self.policy.allow_model_mismatch => Ok((policy, Some(e))),
+            Err(e) => anyhow::bail!(
+                "{}: {e}; to fly it anyway set [policy] allow_model_mismatch = true",
+                self.policy.file.display()
+            ),
+        }
     }
 
     /// Checks every value's range; the first violation is returned as (section, key, message).

@@ -13,6 +13,8 @@ pub mod frames;
 pub mod machine;
 pub mod messages;
 pub mod record;
+pub mod recorder;
+pub mod shell;
 pub mod traffic;
 pub mod vehicle;
 

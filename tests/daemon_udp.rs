@@ -1,0 +1,322 @@
+//! `px4-cas run` as a process, over real UDP sockets on 127.0.0.1, against a scripted
+//! MAVLink peer playing PX4 (a test-side loop using the mavlink crate's codec on a plain
+//! socket, so every wait is bounded by a read timeout and a deadline).
+//!
+//! The peer talks first, as PX4 does on its onboard link; the daemon must answer on the
+//! same socket with its HEARTBEAT, see the intruder, stream setpoints, take OFFBOARD, and on
+//! SIGTERM hand back to AUTO.MISSION before exiting 0 with its recorder flushed.
+
+use std::io::Read as _;
+use std::net::UdpSocket;
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use mavlink::dialects::common::*;
+use mavlink::{MavHeader, MavlinkReader, MavlinkVersion};
+
+const LAT0_DEG: f64 = 47.3977446;
+const LON0_DEG: f64 = 8.5455937;
+const R_M: f64 = 6_371_000.0;
+
+/// Kills and reaps the daemon if the test fails half-way.
+struct Reaped(Option<Child>);
+
+impl Drop for Reaped {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.0.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn free_port() -> u16 {
+    UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+fn geodetic(north_m: f64, east_m: f64) -> (i32, i32) {
+    let lat = LAT0_DEG + (north_m / R_M).to_degrees();
+    let lon = LON0_DEG + (east_m / (R_M * LAT0_DEG.to_radians().cos())).to_degrees();
+    ((lat * 1e7).round() as i32, (lon * 1e7).round() as i32)
+}
+
+struct Peer {
+    socket: UdpSocket,
+    mode: (u8, u8),
+    north_m: f64,
+    east_m: f64,
+    yaw_rad: f32,
+    setpoint: Option<(Instant, f32, f32, f32)>,
+    setpoints: usize,
+    received: Vec<(MavHeader, MavMessage)>,
+}
+
+impl Peer {
+    fn send(&self, message: &MavMessage) {
+        let mut buf = vec![];
+        let header = MavHeader {
+            system_id: 1,
+            component_id: 1,
+            sequence: 0,
+        };
+        mavlink::write_v2_msg(&mut buf, header, message).unwrap();
+        // Refused until the daemon has bound its port: PX4 keeps sending too.
+        let _ = self.socket.send(&buf);
+    }
+
+    fn heartbeat(&self) -> MavMessage {
+        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: (u32::from(self.mode.1) << 24) | (u32::from(self.mode.0) << 16),
+            mavtype: MavType::MAV_TYPE_QUADROTOR,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+            base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                | MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
+            system_status: MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        })
+    }
+
+    /// Reads what the daemon sent (up to the socket's 5 ms timeout) and answers as PX4.
+    fn receive(&mut self) {
+        let mut buf = [0u8; 2048];
+        let Ok(n) = self.socket.recv(&mut buf) else {
+            return;
+        };
+        let mut reader = MavlinkReader::new(&buf[..n]);
+        while let Ok((h, m)) = reader.read_message::<MavMessage>(MavlinkVersion::V2) {
+            match &m {
+                MavMessage::SET_POSITION_TARGET_LOCAL_NED(s) => {
+                    self.setpoint = Some((Instant::now(), s.x, s.y, s.yaw));
+                    self.setpoints += 1;
+                }
+                MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_DO_SET_MODE => {
+                    let target = (c.param2 as u8, c.param3 as u8);
+                    let streaming = self
+                        .setpoint
+                        .is_some_and(|(t, ..)| t.elapsed() < Duration::from_millis(500));
+                    if target != (6, 0) || (streaming && self.setpoints >= 3) {
+                        self.mode = target;
+                    }
+                    self.send(&MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+                        command: MavCmd::MAV_CMD_DO_SET_MODE,
+                        result: MavResult::MAV_RESULT_ACCEPTED,
+                        progress: 0,
+                        result_param2: 0,
+                        target_system: h.system_id as u8,
+                        target_component: h.component_id,
+                    }));
+                }
+                _ => {}
+            }
+            self.received.push((h, m));
+        }
+    }
+
+    fn fly(&mut self, dt_s: f64) {
+        match (self.mode, self.setpoint) {
+            ((4, 4), _) => {
+                self.north_m += dt_s;
+                self.yaw_rad = 0.0;
+            }
+            ((6, 0), Some((_, n, e, yaw))) => {
+                let (dn, de) = (f64::from(n) - self.north_m, f64::from(e) - self.east_m);
+                let d = dn.hypot(de);
+                if d > 1e-6 {
+                    let step = dt_s.min(d);
+                    self.north_m += dn / d * step;
+                    self.east_m += de / d * step;
+                }
+                self.yaw_rad = yaw;
+            }
+            _ => {}
+        }
+    }
+}
+
+#[test]
+fn the_daemon_flies_over_udp_and_hands_back_on_sigterm() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let recorder = dir.path().join("flight.jsonl");
+    let config = std::fs::read_to_string(root.join("config/px4-cas.toml"))
+        .unwrap()
+        .replace("udpin:127.0.0.1:14540", &format!("udpin:127.0.0.1:{port}"))
+        .replace("/tmp/px4-cas-flight.jsonl", recorder.to_str().unwrap());
+    let config_path = dir.path().join("px4-cas.toml");
+    std::fs::write(&config_path, config).unwrap();
+    let stderr = std::fs::File::create(dir.path().join("stderr.log")).unwrap();
+    let child = Command::new(env!("CARGO_BIN_EXE_px4-cas"))
+        .args(["run", "--json", "--config", config_path.to_str().unwrap()])
+        .current_dir(root)
+        .stdout(Stdio::piped())
+        .stderr(stderr)
+        .spawn()
+        .unwrap();
+    let pid = child.id();
+    let mut daemon = Reaped(Some(child));
+
+    let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
+    socket.connect(("127.0.0.1", port)).unwrap();
+    socket
+        .set_read_timeout(Some(Duration::from_millis(5)))
+        .unwrap();
+    let mut peer = Peer {
+        socket,
+        mode: (4, 4),
+        north_m: 0.0,
+        east_m: 0.0,
+        yaw_rad: 0.0,
+        setpoint: None,
+        setpoints: 0,
+        received: vec![],
+    };
+    let start = Instant::now();
+    let deadline = start + Duration::from_secs(30);
+    let (mut next_beat, mut next_adsb, mut last) = (start, start, start);
+    let mut intruder_north_m = 16.0;
+    let mut sigterm_at: Option<Instant> = None;
+    let mut offboard_steps = 0;
+    let status = loop {
+        assert!(
+            Instant::now() < deadline,
+            "timed out; stderr:\n{}",
+            std::fs::read_to_string(dir.path().join("stderr.log")).unwrap()
+        );
+        let now = Instant::now();
+        let dt_s = (now - last).as_secs_f64();
+        last = now;
+        peer.fly(dt_s);
+        intruder_north_m -= dt_s;
+        let (lat, lon) = geodetic(peer.north_m, peer.east_m);
+        peer.send(&MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
+            lat,
+            lon,
+            alt: 499_000,
+            ..Default::default()
+        }));
+        peer.send(&MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+            x: peer.north_m as f32,
+            y: peer.east_m as f32,
+            z: -10.0,
+            ..Default::default()
+        }));
+        peer.send(&MavMessage::ATTITUDE(ATTITUDE_DATA {
+            yaw: peer.yaw_rad,
+            ..Default::default()
+        }));
+        if now >= next_beat {
+            next_beat += Duration::from_secs(1);
+            peer.send(&peer.heartbeat());
+            let (latitude, longitude) = geodetic(0.0, 0.0);
+            peer.send(&MavMessage::HOME_POSITION(HOME_POSITION_DATA {
+                latitude,
+                longitude,
+                altitude: 489_000,
+                q: [1.0, 0.0, 0.0, 0.0],
+                ..Default::default()
+            }));
+        }
+        if now >= next_adsb {
+            next_adsb += Duration::from_millis(500);
+            let (lat, lon) = geodetic(intruder_north_m, 1.0);
+            peer.send(&MavMessage::ADSB_VEHICLE(ADSB_VEHICLE_DATA {
+                ICAO_address: 0x4840D6,
+                lat,
+                lon,
+                altitude: 499_000,
+                heading: 18_000,
+                hor_velocity: 100,
+                flags: AdsbFlags::ADSB_FLAGS_VALID_COORDS
+                    | AdsbFlags::ADSB_FLAGS_VALID_ALTITUDE
+                    | AdsbFlags::ADSB_FLAGS_VALID_HEADING
+                    | AdsbFlags::ADSB_FLAGS_VALID_VELOCITY,
+                callsign: "INTRUDR1".into(),
+                ..Default::default()
+            }));
+        }
+        // ~50 Hz: receive for up to 15 ms (three 5 ms reads).
+        for _ in 0..3 {
+            peer.receive();
+        }
+        if peer.mode == (6, 0) {
+            offboard_steps += 1;
+        }
+        if sigterm_at.is_none() && peer.mode == (6, 0) && offboard_steps > 10 {
+            let killed = Command::new("kill")
+                .args(["-TERM", &pid.to_string()])
+                .status()
+                .unwrap();
+            assert!(killed.success());
+            sigterm_at = Some(Instant::now());
+        }
+        if let Some(status) = daemon.0.as_mut().unwrap().try_wait().unwrap() {
+            break status;
+        }
+    };
+    let mut child = daemon.0.take().unwrap();
+    let mut stdout = String::new();
+    child
+        .stdout
+        .take()
+        .unwrap()
+        .read_to_string(&mut stdout)
+        .unwrap();
+    let stderr = std::fs::read_to_string(dir.path().join("stderr.log")).unwrap();
+    assert!(status.success(), "exit {status}; stderr:\n{stderr}");
+    let sigterm_at = sigterm_at.expect("the daemon took OFFBOARD");
+    assert!(
+        sigterm_at.elapsed() < Duration::from_secs(4),
+        "exit bounded"
+    );
+    assert_eq!(
+        peer.mode,
+        (4, 4),
+        "handed back to AUTO.MISSION before exiting"
+    );
+
+    let summary: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(summary["settled_on_exit"], true, "{summary}");
+
+    // Its HEARTBEAT, as an onboard controller of system 1, component 191.
+    assert!(peer.received.iter().any(|(h, m)| h.system_id == 1
+        && h.component_id == 191
+        && matches!(m, MavMessage::HEARTBEAT(b) if b.mavtype == MavType::MAV_TYPE_ONBOARD_CONTROLLER)));
+    let texts: Vec<String> = peer
+        .received
+        .iter()
+        .filter_map(|(_, m)| match m {
+            MavMessage::STATUSTEXT(t) => t.text.to_str().ok().map(str::to_string),
+            _ => None,
+        })
+        .collect();
+    assert!(
+        texts
+            .iter()
+            .any(|t| t == "CAS: intruder ICAO 4840D6 on RIGHT, avoiding"),
+        "{texts:?}"
+    );
+    assert!(
+        texts.iter().any(|t| t.contains("shutting down")),
+        "{texts:?}"
+    );
+
+    let lines = std::fs::read_to_string(&recorder).unwrap();
+    let records: Vec<serde_json::Value> = lines
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert!(records.len() >= 2);
+    assert!(
+        records
+            .iter()
+            .any(|r| r["observation"] == "R" && r["setpoint"].is_object()),
+        "{lines}"
+    );
+    assert!(stderr.contains("policy loaded"), "{stderr}");
+}

@@ -111,7 +111,7 @@ fn main() {
     };
     let started = Instant::now();
     let mut trace = |p: &Progress| {
-        if !json && p.iteration % 10 == 0 {
+        if !json && p.iteration.is_multiple_of(10) {
             eprintln!("{:.1}s iteration {:>4}  lower {:>8.3}  upper {:>8.3}  nodes {} beliefs {} backups {}", started.elapsed().as_secs_f64(), p.iteration, p.lower_bound, p.upper_bound, p.nodes, p.beliefs, p.backups);
         }
         if started.elapsed().as_secs_f64() > params.time_limit_s {

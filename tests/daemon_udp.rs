@@ -267,6 +267,7 @@ fn the_daemon_flies_over_udp_and_hands_back_on_sigterm() {
         .unwrap()
         .read_to_string(&mut stdout)
         .unwrap();
+    assert_eq!(child.wait().unwrap(), status, "reaped");
     let stderr = std::fs::read_to_string(dir.path().join("stderr.log")).unwrap();
     assert!(status.success(), "exit {status}; stderr:\n{stderr}");
     let sigterm_at = sigterm_at.expect("the daemon took OFFBOARD");

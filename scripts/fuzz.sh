@@ -13,11 +13,16 @@ if [ "$(cargo fuzz --version 2>/dev/null)" != "cargo-fuzz $version" ]; then
   cargo install cargo-fuzz --locked --version "$version" --quiet
 fi
 export RUSTC_BOOTSTRAP=1
-seed() { mkdir -p "fuzz/corpus/$1"; shift_dir="fuzz/corpus/$1"; shift; cp "$@" "$shift_dir/"; }
+seed() { local dir="fuzz/corpus/$1"; shift; mkdir -p "$dir"; cp "$@" "$dir/"; }
 seed policy_file policies/*.json
 seed config_files config/*.toml
+mkdir -p fuzz/corpus/daemon_messages
+# Short runs (the test suite's) build unoptimised: compiling dominates a 5 s run.
+profile=-O
+[ "$seconds" -le 60 ] && profile=--dev
 cd fuzz
+cargo fuzz build "$profile"
 for target in $(cargo fuzz list); do
   echo "== fuzz $target for ${seconds} s"
-  cargo fuzz run -O "$target" "corpus/$target" -- -max_total_time="$seconds" 2>&1 | tail -n 1
+  cargo fuzz run "$profile" "$target" "corpus/$target" -- -max_total_time="$seconds" 2>&1 | tail -n 1
 done

@@ -200,7 +200,7 @@ impl Default for Traffic {
     fn default() -> Self {
         Traffic {
             stale_s: 3.0,
-            max_tracks: 64,
+            max_tracks: 128,
             vertical_window_m: 30.0,
             max_speed_mps: 100.0,
         }

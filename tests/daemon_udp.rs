@@ -321,3 +321,132 @@ fn the_daemon_flies_over_udp_and_hands_back_on_sigterm() {
     );
     assert!(stderr.contains("policy loaded"), "{stderr}");
 }
+
+/// Resident memory of the daemon after `PX4_CAS_SOAK_S` seconds (default 600) of 50 Hz
+/// telemetry and 100 ADS-B tracks over UDP. Slow, so not part of the suite:
+/// `cargo test --release --test daemon_udp -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn soak_resident_memory_with_100_tracks() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let soak_s: u64 = std::env::var("PX4_CAS_SOAK_S")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(600);
+    let dir = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let config = std::fs::read_to_string(root.join("config/px4-cas.toml"))
+        .unwrap()
+        .replace("mode = \"active\"", "mode = \"advisory\"")
+        .replace("udpin:127.0.0.1:14540", &format!("udpin:127.0.0.1:{port}"))
+        .replace(
+            "/tmp/px4-cas-flight.jsonl",
+            dir.path().join("flight.jsonl").to_str().unwrap(),
+        );
+    let config_path = dir.path().join("px4-cas.toml");
+    std::fs::write(&config_path, config).unwrap();
+    let child = Command::new(env!("CARGO_BIN_EXE_px4-cas"))
+        .args(["run", "--json", "--config", config_path.to_str().unwrap()])
+        .current_dir(root)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let pid = child.id();
+    let mut daemon = Reaped(Some(child));
+    let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
+    socket.connect(("127.0.0.1", port)).unwrap();
+    socket
+        .set_read_timeout(Some(Duration::from_millis(5)))
+        .unwrap();
+    let mut peer = Peer {
+        socket,
+        mode: (4, 4),
+        north_m: 0.0,
+        east_m: 0.0,
+        yaw_rad: 0.0,
+        setpoint: None,
+        setpoints: 0,
+        received: vec![],
+    };
+    let start = Instant::now();
+    let end = start + Duration::from_secs(soak_s);
+    let (mut next_beat, mut next_telemetry, mut track) = (start, start, 0u32);
+    let mut sent = 0u64;
+    while Instant::now() < end {
+        let now = Instant::now();
+        if now >= next_telemetry {
+            next_telemetry += Duration::from_millis(20);
+            let t_s = (now - start).as_secs_f64();
+            let north_m = t_s % 100.0;
+            let (lat, lon) = geodetic(north_m, 0.0);
+            peer.send(&MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
+                lat,
+                lon,
+                alt: 499_000,
+                ..Default::default()
+            }));
+            peer.send(&MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+                x: north_m as f32,
+                z: -10.0,
+                ..Default::default()
+            }));
+            peer.send(&MavMessage::ATTITUDE(ATTITUDE_DATA::default()));
+            // 100 tracks at 1 Hz each: two reports per 20 ms.
+            for _ in 0..2 {
+                track = (track + 1) % 100;
+                let angle = f64::from(track) * 0.0628 + t_s * 0.01;
+                let (lat, lon) = geodetic(north_m + 30.0 * angle.sin(), 30.0 * angle.cos());
+                peer.send(&MavMessage::ADSB_VEHICLE(ADSB_VEHICLE_DATA {
+                    ICAO_address: 0x100000 + track,
+                    lat,
+                    lon,
+                    altitude: 499_000,
+                    flags: AdsbFlags::ADSB_FLAGS_VALID_COORDS
+                        | AdsbFlags::ADSB_FLAGS_VALID_ALTITUDE,
+                    ..Default::default()
+                }));
+            }
+            sent += 5;
+        }
+        if now >= next_beat {
+            next_beat += Duration::from_secs(1);
+            peer.send(&peer.heartbeat());
+            let (latitude, longitude) = geodetic(0.0, 0.0);
+            peer.send(&MavMessage::HOME_POSITION(HOME_POSITION_DATA {
+                latitude,
+                longitude,
+                altitude: 489_000,
+                q: [1.0, 0.0, 0.0, 0.0],
+                ..Default::default()
+            }));
+        }
+        peer.receive();
+        peer.received.clear();
+    }
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+    let field = |name: &str| -> u64 {
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix(name))
+            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+            .unwrap()
+    };
+    let (rss_kib, hwm_kib) = (field("VmRSS:"), field("VmHWM:"));
+    Command::new("kill")
+        .args(["-TERM", &pid.to_string()])
+        .status()
+        .unwrap();
+    let mut child = daemon.0.take().unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success());
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    eprintln!(
+        "after {soak_s} s ({sent} messages sent, {} received by the daemon, {} ticks): VmRSS {:.1} MiB, VmHWM {:.1} MiB",
+        summary["received"],
+        summary["ticks"],
+        rss_kib as f64 / 1024.0,
+        hwm_kib as f64 / 1024.0
+    );
+    assert!(rss_kib <= 16 * 1024, "RSS {rss_kib} KiB");
+}

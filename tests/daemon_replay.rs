@@ -137,6 +137,10 @@ fn replay_of_real_px4_output_sees_the_intruder_on_the_right_at_27_7_s() {
         .find(|x| x.mode.as_deref() == Some("AUTO.MISSION"))
         .unwrap();
     assert!((15.9..17.0).contains(&mission.t_s), "{}", mission.t_s);
+    assert!(
+        r.records.iter().any(|x| x.mission_item.is_some()),
+        "mission progress"
+    );
 
     // The intruder is tracked from its first report (16.41 s).
     let first_track = r

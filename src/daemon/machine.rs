@@ -680,6 +680,7 @@ impl Daemon {
             advisory: self.advisory(),
             mode: self.vehicle.mode.map(Px4Mode::name),
             armed: self.vehicle.armed,
+            mission_item: self.vehicle.mission_item,
             own,
             own_local: self.vehicle.local.map(|l| l.value),
             tracks: intruders

@@ -45,6 +45,8 @@ pub struct TickRecord {
     /// PX4's mode, e.g. "AUTO.MISSION".
     pub mode: Option<String>,
     pub armed: bool,
+    /// MISSION_CURRENT.seq: the mission item PX4 is flying to, when it reports one.
+    pub mission_item: Option<u16>,
     /// Own pose in the paper frame (x East, y North, heading from East CCW).
     pub own: Option<Pose>,
     /// Own position in PX4's LOCAL_NED.

@@ -92,6 +92,7 @@ mod tests {
             advisory: false,
             mode: Some("AUTO.MISSION".into()),
             armed: true,
+            mission_item: None,
             own: None,
             own_local: None,
             tracks: vec![],

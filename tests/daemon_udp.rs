@@ -437,7 +437,7 @@ fn soak_resident_memory_with_100_tracks() {
         .args(["-TERM", &pid.to_string()])
         .status()
         .unwrap();
-    let mut child = daemon.0.take().unwrap();
+    let child = daemon.0.take().unwrap();
     let out = child.wait_with_output().unwrap();
     assert!(out.status.success());
     let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();

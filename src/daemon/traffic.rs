@@ -77,10 +77,6 @@ impl TrafficTable {
         self.tracks.is_empty()
     }
 
-    pub fn tracks(&self) -> impl Iterator<Item = &Track> {
-        self.tracks.values()
-    }
-
     pub fn get(&self, icao: u32) -> Option<&Track> {
         self.tracks.get(&icao)
     }

@@ -161,18 +161,18 @@ fn percentiles(name: &str, mut samples: Vec<Duration>) {
     );
 }
 
-fn message_to_setpoint(c: &mut Criterion) {
+/// p50/p99 of single message → setpoint samples, streaming polls and decision polls
+/// apart.
+fn tail_latencies(period: f64, out: &mut Outputs) {
     let (mut d, mut t) = avoiding();
-    let mut out = Outputs::default();
-    let period = 0.105; // a setpoint due at every step (0.1 s would hit float ties)
-                        // Tail latencies, streaming polls and decision polls separately. When the policy
-                        // releases (the intruder never moves in this set-up), start again, untimed.
+    // When the policy releases (the intruder never moves in this set-up), start again,
+    // untimed.
     let (mut streamed, mut decided) = (vec![], vec![]);
     while streamed.len() + decided.len() < 100_000 {
         t += period;
-        refresh(&mut d, t, &mut out);
+        refresh(&mut d, t, out);
         let start = Instant::now();
-        let sent = step(&mut d, t, &mut out);
+        let sent = step(&mut d, t, out);
         let took = start.elapsed();
         if !sent || d.control() != Control::Avoiding {
             (d, t) = avoiding();
@@ -186,7 +186,15 @@ fn message_to_setpoint(c: &mut Criterion) {
     }
     percentiles("message → setpoint (streaming poll)", streamed);
     percentiles("message → setpoint (through a decision tick)", decided);
+}
 
+fn message_to_setpoint(c: &mut Criterion) {
+    let mut out = Outputs::default();
+    let period = 0.105; // a setpoint due at every step (0.1 s would hit float ties)
+                        // `cargo test --all-targets` runs each benchmark once; the tail needs a real run.
+    if std::env::args().any(|a| a == "--bench") {
+        tail_latencies(period, &mut out);
+    }
     let (mut d, mut t) = avoiding();
     c.bench_function("message → setpoint (streaming poll, 100 tracks)", |b| {
         b.iter_custom(|iterations| {

@@ -8,6 +8,7 @@
 
 use std::io::Read as _;
 use std::net::UdpSocket;
+use std::os::unix::net::UnixDatagram;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -151,8 +152,14 @@ fn the_daemon_flies_over_udp_and_hands_back_on_sigterm() {
     let config_path = dir.path().join("px4-cas.toml");
     std::fs::write(&config_path, config).unwrap();
     let stderr = std::fs::File::create(dir.path().join("stderr.log")).unwrap();
+    // systemd's side of sd_notify: a datagram socket named by NOTIFY_SOCKET.
+    let notify_path = dir.path().join("notify.sock");
+    let notify = UnixDatagram::bind(&notify_path).unwrap();
+    notify.set_nonblocking(true).unwrap();
     let child = Command::new(env!("CARGO_BIN_EXE_px4-cas"))
         .args(["run", "--json", "--config", config_path.to_str().unwrap()])
+        .env("NOTIFY_SOCKET", &notify_path)
+        .env("WATCHDOG_USEC", "1000000")
         .current_dir(root)
         .stdout(Stdio::piped())
         .stderr(stderr)
@@ -320,6 +327,16 @@ fn the_daemon_flies_over_udp_and_hands_back_on_sigterm() {
         "{lines}"
     );
     assert!(stderr.contains("policy loaded"), "{stderr}");
+
+    // READY once up, WATCHDOG at half of WATCHDOG_USEC, STOPPING on SIGTERM.
+    let mut states = String::new();
+    let mut buf = [0u8; 512];
+    while let Ok(n) = notify.recv(&mut buf) {
+        states.push_str(&String::from_utf8_lossy(&buf[..n]));
+    }
+    for s in ["READY=1", "WATCHDOG=1", "STOPPING=1"] {
+        assert!(states.contains(s), "{s} not in {states:?}");
+    }
 }
 
 /// Resident memory of the daemon after `PX4_CAS_SOAK_S` seconds (default 600) of 50 Hz

@@ -61,6 +61,9 @@ struct Sim {
     intruder: Option<(f64, f64, f64, f64)>, // north, east, v_north, v_east
     adsb_flags: AdsbFlags,
     telemetry: bool,
+    heartbeats: bool,
+    /// The daemon's loop is stalled: time passes, nothing is polled.
+    stalled: bool,
     answer: Answer,
     last_setpoint: Option<(f64, Setpoint)>,
     setpoints_seen: usize,
@@ -96,6 +99,8 @@ impl Sim {
                 | AdsbFlags::ADSB_FLAGS_VALID_HEADING
                 | AdsbFlags::ADSB_FLAGS_VALID_VELOCITY,
             telemetry: true,
+            heartbeats: true,
+            stalled: false,
             answer: Answer::Px4,
             last_setpoint: None,
             setpoints_seen: 0,
@@ -243,7 +248,7 @@ impl Sim {
                 ..Default::default()
             }));
         }
-        if self.t_s >= self.next_heartbeat_s {
+        if self.t_s >= self.next_heartbeat_s && self.heartbeats {
             self.next_heartbeat_s += 1.0;
             self.feed(self.heartbeat());
             let (latitude, longitude) = Sim::geodetic(0.0, 0.0);
@@ -273,9 +278,11 @@ impl Sim {
                 }));
             }
         }
-        let mut out = Outputs::default();
-        self.daemon.poll(self.now(), &mut out);
-        self.take(out);
+        if !self.stalled {
+            let mut out = Outputs::default();
+            self.daemon.poll(self.now(), &mut out);
+            self.take(out);
+        }
     }
 
     fn run_until(&mut self, t_s: f64) {
@@ -562,4 +569,73 @@ fn shutdown_hands_back_to_the_mission() {
     sim.run_until_that(3.0, |s| s.daemon.settled());
     assert_eq!(sim.set_mode_commands().last().unwrap().1, Px4Mode::MISSION);
     assert_eq!(sim.mode, Px4Mode::MISSION);
+}
+
+/// Each other watchdog input, tripped while avoiding: the stream stops and the fallback
+/// mode is commanded.
+#[test]
+fn a_silent_link_a_late_loop_or_jumping_traffic_trip_the_watchdog() {
+    type Fault = fn(&mut Sim);
+    let faults: [(&str, Fault, f64); 3] = [
+        (
+            "link silent",
+            |s| s.heartbeats = false,
+            3.0 + 1.0 + 2.0 * DT_S,
+        ),
+        // stalled 0.3 s (> tick_overrun_s 0.25 s): caught at the first poll after
+        ("tick overrun", |s| s.stalled = true, 0.3 + DT_S),
+        (
+            "traffic inconsistent",
+            |s| {
+                if let Some(i) = s.intruder.as_mut() {
+                    i.1 += 500.0; // half a kilometre in one report
+                }
+            },
+            0.5 + 2.0 * DT_S,
+        ),
+    ];
+    for (name, fault, within_s) in faults {
+        let mut sim = Sim::new(Mode::Active);
+        sim.run_until_that(20.0, avoiding);
+        let from_s = sim.t_s;
+        fault(&mut sim);
+        if sim.stalled {
+            sim.run_until(from_s + 0.3);
+            sim.stalled = false;
+        }
+        let t = sim.run_until_that(within_s + 1.0, |s| {
+            s.set_mode_commands().last().map(|c| c.1) == Some(Px4Mode::MISSION)
+        });
+        assert!(t - from_s <= within_s + 1e-9, "{name}: {:.2} s", t - from_s);
+        assert!(
+            sim.noticed(&format!("watchdog: {name}")),
+            "{name}: {:?}",
+            sim.notices
+        );
+        let last_setpoint = *sim.setpoint_times().last().unwrap();
+        sim.run_until(t + 1.0);
+        assert_eq!(
+            *sim.setpoint_times().last().unwrap(),
+            last_setpoint,
+            "{name}: stream stopped"
+        );
+    }
+}
+
+#[test]
+fn only_the_autopilot_is_believed_about_the_vehicle() {
+    let mut sim = Sim::new(Mode::Active);
+    sim.run_until(1.0);
+    let mut out = Outputs::default();
+    let gcs = Sender {
+        system_id: 255,
+        component_id: 190,
+    };
+    let mut beat = sim.heartbeat();
+    if let MavMessage::HEARTBEAT(h) = &mut beat {
+        h.custom_mode = 0x0003_0000; // a ground station's HEARTBEAT saying POSCTL
+        h.mavtype = MavType::MAV_TYPE_GCS;
+    }
+    sim.daemon.handle(sim.now(), gcs, &beat, &mut out);
+    assert_eq!(sim.daemon.vehicle.mode, Some(Px4Mode::MISSION));
 }

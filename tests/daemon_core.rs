@@ -167,6 +167,8 @@ impl Sim {
                         east_m: s.y.into(),
                         down_m: s.z.into(),
                         yaw_rad: s.yaw.into(),
+                        north_mps: s.vx.into(),
+                        east_mps: s.vy.into(),
                     },
                 ));
                 self.setpoints_seen += 1;
@@ -612,12 +614,19 @@ fn a_silent_link_a_late_loop_or_jumping_traffic_trip_the_watchdog() {
             "{name}: {:?}",
             sim.notices
         );
-        let last_setpoint = *sim.setpoint_times().last().unwrap();
         sim.run_until(t + 1.0);
-        assert_eq!(
-            *sim.setpoint_times().last().unwrap(),
-            last_setpoint,
-            "{name}: stream stopped"
+        // The stream stops at the trip and stays stopped until PX4 confirms the fallback
+        // (after which a healthy daemon may engage again for a threat still there).
+        let confirmed_s = sim
+            .notices
+            .iter()
+            .find(|(at, text)| *at > t && text.contains("confirmed"))
+            .map_or(t + 1.0, |(at, _)| *at);
+        assert!(
+            !sim.setpoint_times()
+                .iter()
+                .any(|s| *s > t && *s <= confirmed_s),
+            "{name}: stream stopped until the fallback was confirmed at {confirmed_s:.2} s"
         );
     }
 }
@@ -638,4 +647,48 @@ fn only_the_autopilot_is_believed_about_the_vehicle() {
     }
     sim.daemon.handle(sim.now(), gcs, &beat, &mut out);
     assert_eq!(sim.daemon.vehicle.mode, Some(Px4Mode::MISSION));
+}
+
+/// The intruder enters the sensor's sector between two ticks of the decision clock: the
+/// daemon acts at the next poll, not at the next tick, and streams the step as a reference
+/// moving at mission speed with its velocity as feed-forward.
+#[test]
+fn a_first_detection_is_acted_on_at_once_and_the_step_streams_as_a_moving_reference() {
+    let mut sim = Sim::new(Mode::Active);
+    // Own flies North at 1 m/s from 0 m, the intruder South at 1 m/s from 20 m North and
+    // 1 m East: within 10 m once (20 − 2t)² + 1 ≤ 100, at t = 5.025 s. The clock ticked at 5 s.
+    let entered_s = (20.0 - 99f64.sqrt()) / 2.0;
+    let t = sim.run_until_that(10.0, |s| {
+        s.records
+            .iter()
+            .any(|r| r.observation.is_some_and(|o| o.is_detection()))
+    });
+    assert!(
+        t >= entered_s && t <= entered_s + 2.0 * DT_S,
+        "first detection acted on at {t:.3} s, the intruder entered at {entered_s:.3} s"
+    );
+    sim.run_until(t + 0.9);
+    let stream: Vec<SET_POSITION_TARGET_LOCAL_NED_DATA> = sim
+        .sent
+        .iter()
+        .filter(|s| s.t_s >= t)
+        .filter_map(|s| match &s.message {
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp) => Some(sp.clone()),
+            _ => None,
+        })
+        .collect();
+    assert!(stream.len() >= 8, "≥ 10 Hz: {} setpoints", stream.len());
+    for (a, b) in stream.iter().zip(&stream[1..]) {
+        assert_eq!(b.type_mask.bits(), 0x09C0, "position + velocity + yaw");
+        let speed = f64::from(b.vx).hypot(f64::from(b.vy));
+        assert!(
+            (speed - 1.0).abs() < 1e-3,
+            "feed-forward at mission speed: {speed}"
+        );
+        let moved = f64::from(b.x - a.x).hypot(f64::from(b.y - a.y));
+        assert!(
+            moved > 0.05,
+            "the reference moves: {moved} m between setpoints"
+        );
+    }
 }

@@ -154,7 +154,8 @@ fn replay_of_real_px4_output_sees_the_intruder_on_the_right_at_27_7_s() {
         first_track.t_s
     );
 
-    // Detected on the right at 27.73 s, within one tick.
+    // Detected on the right at 27.73 s: at once, since a first detection does not wait for
+    // the decision clock (27.63 s here: the track is propagated between 2 Hz reports).
     let detection = r
         .records
         .iter()
@@ -163,7 +164,7 @@ fn replay_of_real_px4_output_sees_the_intruder_on_the_right_at_27_7_s() {
     assert_eq!(detection.observation, Some(Observation::Right));
     assert_eq!(detection.threat.as_ref().map(|t| t.icao), Some(INTRUDER));
     assert!(
-        (27.73 - 1.0..=27.73 + 1.0).contains(&detection.t_s),
+        (27.73 - 0.2..=27.73 + 0.2).contains(&detection.t_s),
         "detected at {}",
         detection.t_s
     );

@@ -24,6 +24,7 @@ use super::config::{DaemonConfig, Mode};
 use super::frames::{ned_from_paper, yaw_from_heading, Px4Mode};
 use super::messages::{self, Setpoint, Threat};
 use super::record::{ThreatRecord, TickRecord, TrackRecord, WatchdogRecord};
+use super::reference::StepReference;
 use super::traffic::TrafficTable;
 use super::vehicle::Vehicle;
 use crate::cas::classifier::{classify, Classification};
@@ -159,8 +160,8 @@ pub struct Daemon {
     pub traffic: TrafficTable,
     control: Control,
     request: Option<ModeRequest>,
-    /// The setpoint being streamed, if any.
-    stream: Option<Setpoint>,
+    /// The step being streamed, if any.
+    stream: Option<StepReference>,
     /// The altitude (LOCAL_NED down) held while avoiding.
     hold_down_m: f64,
     next_setpoint_s: f64,
@@ -281,9 +282,18 @@ impl Daemon {
         self.watchdog(now_s, out);
         self.drive_request(now_s, out);
         let next_decision_s = *self.next_decision_s.get_or_insert(now_s);
-        if now_s >= next_decision_s {
+        let due = now_s >= next_decision_s;
+        if due || self.new_detection(now_s) {
             self.decide(now_s, out);
-            self.next_decision_s = Some(next_decision_s + self.config.decision.period_s);
+            // A first detection starts the sensor period afresh, so the reaction does not
+            // wait for the phase of the clock; the policy's observations stay one period
+            // apart from there.
+            let period_s = self.config.decision.period_s;
+            self.next_decision_s = Some(if due {
+                next_decision_s + period_s
+            } else {
+                now_s + period_s
+            });
             self.worst_gap_s = 0.0;
         }
         self.stream_setpoint(now_s, out);
@@ -475,9 +485,10 @@ impl Daemon {
     }
 
     fn stream_setpoint(&mut self, now_s: f64, out: &mut Outputs) {
-        let Some(sp) = self.stream else {
+        let Some(step) = self.stream else {
             return;
         };
+        let sp = step.at(now_s);
         if now_s < self.next_setpoint_s {
             return;
         }
@@ -594,18 +605,26 @@ impl Daemon {
         }
     }
 
-    /// The LOCAL_NED setpoint for the guidance's next pose from `own`.
-    fn setpoint(&self, own: &Pose, next: &Pose) -> Option<Setpoint> {
+    /// The LOCAL_NED step to the guidance's next pose from `own`, starting at `now_s`.
+    fn step(&self, now_s: f64, own: &Pose, next: &Pose) -> Option<StepReference> {
         let local = self.vehicle.local?.value;
         // Apply the step as a displacement from where PX4 thinks we are, so that an offset
         // between PX4's global and local estimates does not move the setpoint.
         let (dn, de) = ned_from_paper(next.x_m - own.x_m, next.y_m - own.y_m);
-        Some(Setpoint {
+        let to = Setpoint {
             north_m: local.north_m + dn,
             east_m: local.east_m + de,
             down_m: self.hold_down_m,
             yaw_rad: yaw_from_heading(next.heading_rad),
-        })
+            north_mps: 0.0,
+            east_mps: 0.0,
+        };
+        Some(StepReference::new(
+            (local.north_m, local.east_m),
+            to,
+            now_s,
+            self.config.decision.period_s,
+        ))
     }
 
     fn threat(&self, own: &Pose, c: &Classification, acting: bool) -> Option<Threat> {
@@ -642,13 +661,29 @@ impl Daemon {
 
     /// The decision tick: classify, step the executor, turn the action into a setpoint,
     /// act on it (unless advisory or passive), report, record.
-    fn decide(&mut self, now_s: f64, out: &mut Outputs) {
-        self.traffic.expire(now_s);
-        let own = self.vehicle.pose().filter(|_| {
+    /// Own pose, if the telemetry behind it is fresh.
+    fn fresh_pose(&self, now_s: f64) -> Option<Pose> {
+        self.vehicle.pose().filter(|_| {
             self.vehicle
                 .telemetry_age_s(now_s)
                 .is_some_and(|a| a <= self.config.watchdog.telemetry_stale_s)
-        });
+        })
+    }
+
+    /// The last decision saw nothing and an intruder is in the sensor's sector now.
+    fn new_detection(&self, now_s: f64) -> bool {
+        self.reported.is_none()
+            && self.fresh_pose(now_s).is_some_and(|own| {
+                let intruders = self.traffic.intruders(now_s, self.vehicle.up_m());
+                classify(&own, &intruders, self.range_m)
+                    .observation
+                    .is_detection()
+            })
+    }
+
+    fn decide(&mut self, now_s: f64, out: &mut Outputs) {
+        self.traffic.expire(now_s);
+        let own = self.fresh_pose(now_s);
         let intruders = self.traffic.intruders(now_s, self.vehicle.up_m());
         let classification = own.map(|p| classify(&p, &intruders, self.range_m));
         let passive = self.passive_reason(now_s);
@@ -665,7 +700,7 @@ impl Daemon {
         }
         let setpoint = match (command, own) {
             (Command::Bank(turn), Some(p)) => self
-                .setpoint(&p, &self.guidance.setpoint(&p, command))
+                .step(now_s, &p, &self.guidance.setpoint(&p, command))
                 .map(|sp| (turn, sp)),
             _ => None,
         };
@@ -705,7 +740,7 @@ impl Daemon {
                 Command::Bank(t) => t.name(),
                 Command::Release => "release",
             }),
-            setpoint: setpoint.map(|(_, sp)| sp),
+            setpoint: setpoint.map(|(_, step)| step.to),
             control: self.control.name(),
             passive,
             watchdog: WatchdogRecord {
@@ -722,7 +757,7 @@ impl Daemon {
         &mut self,
         now_s: f64,
         classification: Option<&Classification>,
-        setpoint: Option<(Turn, Setpoint)>,
+        setpoint: Option<(Turn, StepReference)>,
         out: &mut Outputs,
     ) {
         let seen = classification.and_then(|c| Some((c.threat?.id, c.observation)));

@@ -12,17 +12,20 @@ use mavlink::dialects::common::{
 use super::config::Ids;
 use super::frames::Px4Mode;
 
-/// SET_POSITION_TARGET_LOCAL_NED type_mask for position + yaw (velocity, acceleration and
-/// yaw rate ignored): 0x09F8.
-pub const POSITION_YAW_MASK: u16 = 0x09F8;
+/// SET_POSITION_TARGET_LOCAL_NED type_mask for position + velocity feed-forward + yaw
+/// (acceleration and yaw rate ignored): 0x09C0.
+pub const POSITION_VELOCITY_YAW_MASK: u16 = 0x09C0;
 
-/// A position + yaw target in PX4's LOCAL_NED.
+/// A position + velocity + yaw target in PX4's LOCAL_NED. The velocity is the feed-forward
+/// of a moving reference (PX4 adds its position correction to it), zero for a fixed point.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Setpoint {
     pub north_m: f64,
     pub east_m: f64,
     pub down_m: f64,
     pub yaw_rad: f64,
+    pub north_mps: f64,
+    pub east_mps: f64,
 }
 
 /// Our 1 Hz HEARTBEAT: an onboard controller, not an autopilot.
@@ -58,22 +61,22 @@ pub fn set_mode(vehicle: Ids, mode: Px4Mode, confirmation: u8) -> MavMessage {
     })
 }
 
-/// A position + yaw setpoint in MAV_FRAME_LOCAL_NED.
+/// A position + velocity + yaw setpoint in MAV_FRAME_LOCAL_NED.
 pub fn setpoint(vehicle: Ids, time_boot_ms: u32, sp: &Setpoint) -> MavMessage {
     MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
         time_boot_ms,
         x: sp.north_m as f32,
         y: sp.east_m as f32,
         z: sp.down_m as f32,
-        vx: 0.0,
-        vy: 0.0,
+        vx: sp.north_mps as f32,
+        vy: sp.east_mps as f32,
         vz: 0.0,
         afx: 0.0,
         afy: 0.0,
         afz: 0.0,
         yaw: sp.yaw_rad as f32,
         yaw_rate: 0.0,
-        type_mask: PositionTargetTypemask::from_bits_truncate(POSITION_YAW_MASK),
+        type_mask: PositionTargetTypemask::from_bits_truncate(POSITION_VELOCITY_YAW_MASK),
         target_system: vehicle.system_id,
         target_component: vehicle.component_id,
         coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
@@ -143,11 +146,14 @@ mod tests {
                 east_m: 2.0,
                 down_m: -10.0,
                 yaw_rad: 0.5,
+                north_mps: 0.8,
+                east_mps: -0.6,
             },
         ) else {
             unreachable!()
         };
-        assert_eq!(s.type_mask.bits(), 0x09F8);
+        assert_eq!(s.type_mask.bits(), 0x09C0);
+        assert_eq!((s.vx, s.vy, s.vz), (0.8, -0.6, 0.0));
         assert_eq!(s.coordinate_frame, MavFrame::MAV_FRAME_LOCAL_NED);
         let MavMessage::COMMAND_LONG(c) = set_mode(ids, Px4Mode::OFFBOARD, 0) else {
             unreachable!()

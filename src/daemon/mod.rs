@@ -4,7 +4,7 @@
 //! the time (ARCHITECTURE.md rule 2); it uses the shared decision core [`crate::cas`]
 //! unchanged. Around it: [`frames`] (the one place PX4's frames become the paper's),
 //! [`vehicle`] and [`traffic`] (inputs validated where they enter), [`messages`] (what we
-//! send), [`record`] (the flight recorder's line) and [`config`]. The I/O lives in
+//! send), [`reference`] (the moving setpoint of one step), [`record`] (the flight recorder's line) and [`config`]. The I/O lives in
 //! [`recorder`] (the rotating JSON-lines file) and [`shell`] (tokio: links, timers, signals,
 //! systemd notification).
 
@@ -14,6 +14,7 @@ pub mod machine;
 pub mod messages;
 pub mod record;
 pub mod recorder;
+pub mod reference;
 pub mod shell;
 pub mod traffic;
 pub mod vehicle;

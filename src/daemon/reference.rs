@@ -1,0 +1,86 @@
+//! The moving reference PX4 is given for one decision period: from where the vehicle was at
+//! the decision to the end of the guidance's step, travelled at the step's speed, with that
+//! speed as velocity feed-forward.
+//!
+//! A fixed position setpoint one step ahead would make PX4's position controller slow down
+//! towards it (it covers about 60% of a 1 m step in the 1 s period with PX4's default gains),
+//! so the vehicle would not fly the step the policy was solved for. Streaming the moving
+//! point with its velocity is what the simulator's multicopter model tracks (`sim::flight`),
+//! so the daemon flies what the campaigns measured.
+
+use super::messages::Setpoint;
+
+/// One step as a reference moving in time.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepReference {
+    /// Where the vehicle was at the decision (LOCAL_NED north, east).
+    pub from_m: (f64, f64),
+    /// The end of the step: position, altitude and yaw to hold.
+    pub to: Setpoint,
+    pub start_s: f64,
+    pub period_s: f64,
+}
+
+impl StepReference {
+    /// A step from `from_m` to `to` over `period_s` starting at `start_s`.
+    pub fn new(from_m: (f64, f64), to: Setpoint, start_s: f64, period_s: f64) -> StepReference {
+        StepReference {
+            from_m,
+            to,
+            start_s,
+            period_s,
+        }
+    }
+
+    /// The setpoint at `now_s`: the moving point with its velocity during the step, the
+    /// step's end with zero velocity after it (if the next decision is late).
+    pub fn at(&self, now_s: f64) -> Setpoint {
+        let f = ((now_s - self.start_s) / self.period_s).clamp(0.0, 1.0);
+        let (dn, de) = (
+            self.to.north_m - self.from_m.0,
+            self.to.east_m - self.from_m.1,
+        );
+        let (vn, ve) = if f < 1.0 {
+            (dn / self.period_s, de / self.period_s)
+        } else {
+            (0.0, 0.0)
+        };
+        Setpoint {
+            north_m: self.from_m.0 + f * dn,
+            east_m: self.from_m.1 + f * de,
+            north_mps: vn,
+            east_mps: ve,
+            ..self.to
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn end() -> Setpoint {
+        Setpoint {
+            north_m: 11.0,
+            east_m: 5.0,
+            down_m: -10.0,
+            yaw_rad: 0.3,
+            north_mps: 0.0,
+            east_mps: 0.0,
+        }
+    }
+
+    #[test]
+    fn the_reference_moves_at_the_steps_speed_then_holds_the_end() {
+        let r = StepReference::new((10.0, 5.0), end(), 100.0, 1.0);
+        let start = r.at(100.0);
+        assert_eq!((start.north_m, start.east_m), (10.0, 5.0));
+        assert_eq!((start.north_mps, start.east_mps), (1.0, 0.0));
+        let mid = r.at(100.5);
+        assert_eq!((mid.north_m, mid.down_m, mid.yaw_rad), (10.5, -10.0, 0.3));
+        let late = r.at(101.7);
+        assert_eq!((late.north_m, late.east_m), (11.0, 5.0));
+        assert_eq!((late.north_mps, late.east_mps), (0.0, 0.0), "holds the end");
+        assert_eq!(r.at(99.0).north_m, 10.0, "never before the start");
+    }
+}

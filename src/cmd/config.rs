@@ -14,7 +14,9 @@ use serde_json::json;
 pub enum Command {
     /// Check a daemon configuration and the policy it names.
     Check {
+        /// The configuration file, e.g. config/px4-cas.toml.
         file: PathBuf,
+        /// Print the summary as JSON on stdout.
         #[arg(long)]
         json: bool,
     },

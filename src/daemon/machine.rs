@@ -240,10 +240,10 @@ impl Daemon {
         if from != autopilot {
             return;
         }
-        let before = (self.vehicle.mode, self.vehicle.armed);
+        let mode_before = self.vehicle.mode;
         self.vehicle.update(now_s, message);
         match message {
-            MavMessage::HEARTBEAT(_) => self.on_heartbeat(now_s, before, out),
+            MavMessage::HEARTBEAT(_) => self.on_heartbeat(now_s, mode_before, out),
             MavMessage::COMMAND_ACK(ack)
                 if ack.command == MavCmd::MAV_CMD_DO_SET_MODE
                     && (ack.target_system == 0
@@ -353,7 +353,7 @@ impl Daemon {
         self.control = Control::Idle;
     }
 
-    fn on_heartbeat(&mut self, now_s: f64, before: (Option<Px4Mode>, bool), out: &mut Outputs) {
+    fn on_heartbeat(&mut self, now_s: f64, mode_before: Option<Px4Mode>, out: &mut Outputs) {
         let Some(mode) = self.vehicle.mode else {
             return;
         };
@@ -367,7 +367,7 @@ impl Daemon {
             self.stop();
             return;
         }
-        let changed = before.0 != Some(mode);
+        let changed = mode_before != Some(mode);
         match self.control {
             Control::Engaging if mode == Px4Mode::OFFBOARD => {
                 self.request = None;

@@ -189,14 +189,17 @@ impl Sim {
                         MavResult::MAV_RESULT_ACCEPTED
                     }
                 };
-                self.feed(MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+                let ack = MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
                     command: MavCmd::MAV_CMD_DO_SET_MODE,
                     result,
                     progress: 0,
                     result_param2: 0,
                     target_system: 1,
                     target_component: 191,
-                }));
+                });
+                // SITL's pcap: PX4 sends each DO_SET_MODE ack twice.
+                self.feed(ack.clone());
+                self.feed(ack);
             }
             _ => {}
         }
@@ -484,6 +487,12 @@ fn offboard_denied_stays_in_mission_and_reports() {
         "gave up: no stream, no more requests"
     );
     assert_eq!(sim.mode, Px4Mode::MISSION);
+    let rejections = sim
+        .notices
+        .iter()
+        .filter(|(_, n)| n.contains("rejected (DENIED)"))
+        .count();
+    assert_eq!(rejections, 3, "one per attempt although PX4 acks twice");
     assert!(sim.noticed("rejected (DENIED) 1/3"));
     let statustexts = sim
         .sent

@@ -112,6 +112,8 @@ struct ModeRequest {
     target: Px4Mode,
     /// Attempts sent so far.
     sent: u32,
+    /// The attempt whose rejection was handled (PX4 sends each COMMAND_ACK twice).
+    rejected: u32,
     /// When to send the next attempt (or give up, once all are spent).
     due_s: f64,
 }
@@ -343,6 +345,7 @@ impl Daemon {
         self.request = Some(ModeRequest {
             target,
             sent: 0,
+            rejected: 0,
             due_s: now_s,
         });
     }
@@ -422,6 +425,7 @@ impl Daemon {
             return;
         };
         if request.sent == 0
+            || request.rejected == request.sent
             || matches!(
                 result,
                 MavResult::MAV_RESULT_ACCEPTED | MavResult::MAV_RESULT_IN_PROGRESS
@@ -429,6 +433,7 @@ impl Daemon {
         {
             return; // accepted: the HEARTBEAT will tell whether the mode really changed
         }
+        request.rejected = request.sent;
         let max = self.config.offboard.max_attempts;
         let backoff_s = self.config.offboard.retry_backoff_s * 2f64.powi(request.sent as i32 - 1);
         request.due_s = if request.sent >= max {
@@ -767,6 +772,7 @@ impl Daemon {
                 self.request = Some(ModeRequest {
                     target: Px4Mode::OFFBOARD,
                     sent: 0,
+                    rejected: 0,
                     due_s: now_s + self.config.offboard.prestream_s,
                 });
                 if let Some((i, o)) = seen {

@@ -113,6 +113,8 @@ struct ModeRequest {
     target: Px4Mode,
     /// Attempts sent so far.
     sent: u32,
+    /// The attempt whose rejection was handled (PX4 sends each COMMAND_ACK twice).
+    rejected: u32,
     /// When to send the next attempt (or give up, once all are spent).
     due_s: f64,
 }
@@ -241,10 +243,10 @@ impl Daemon {
         if from != autopilot {
             return;
         }
-        let before = (self.vehicle.mode, self.vehicle.armed);
+        let mode_before = self.vehicle.mode;
         self.vehicle.update(now_s, message);
         match message {
-            MavMessage::HEARTBEAT(_) => self.on_heartbeat(now_s, before, out),
+            MavMessage::HEARTBEAT(_) => self.on_heartbeat(now_s, mode_before, out),
             MavMessage::COMMAND_ACK(ack)
                 if ack.command == MavCmd::MAV_CMD_DO_SET_MODE
                     && (ack.target_system == 0
@@ -353,6 +355,7 @@ impl Daemon {
         self.request = Some(ModeRequest {
             target,
             sent: 0,
+            rejected: 0,
             due_s: now_s,
         });
     }
@@ -363,7 +366,7 @@ impl Daemon {
         self.control = Control::Idle;
     }
 
-    fn on_heartbeat(&mut self, now_s: f64, before: (Option<Px4Mode>, bool), out: &mut Outputs) {
+    fn on_heartbeat(&mut self, now_s: f64, mode_before: Option<Px4Mode>, out: &mut Outputs) {
         let Some(mode) = self.vehicle.mode else {
             return;
         };
@@ -377,7 +380,7 @@ impl Daemon {
             self.stop();
             return;
         }
-        let changed = before.0 != Some(mode);
+        let changed = mode_before != Some(mode);
         match self.control {
             Control::Engaging if mode == Px4Mode::OFFBOARD => {
                 self.request = None;
@@ -432,6 +435,7 @@ impl Daemon {
             return;
         };
         if request.sent == 0
+            || request.rejected == request.sent
             || matches!(
                 result,
                 MavResult::MAV_RESULT_ACCEPTED | MavResult::MAV_RESULT_IN_PROGRESS
@@ -439,6 +443,7 @@ impl Daemon {
         {
             return; // accepted: the HEARTBEAT will tell whether the mode really changed
         }
+        request.rejected = request.sent;
         let max = self.config.offboard.max_attempts;
         let backoff_s = self.config.offboard.retry_backoff_s * 2f64.powi(request.sent as i32 - 1);
         request.due_s = if request.sent >= max {
@@ -802,6 +807,7 @@ impl Daemon {
                 self.request = Some(ModeRequest {
                     target: Px4Mode::OFFBOARD,
                     sent: 0,
+                    rejected: 0,
                     due_s: now_s + self.config.offboard.prestream_s,
                 });
                 if let Some((i, o)) = seen {

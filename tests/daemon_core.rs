@@ -696,8 +696,8 @@ fn a_first_detection_is_acted_on_at_once_and_the_step_streams_as_a_moving_refere
         );
         let moved = f64::from(b.x - a.x).hypot(f64::from(b.y - a.y));
         assert!(
-            moved > 0.05,
-            "the reference moves: {moved} m between setpoints"
+            (0.05..0.15).contains(&moved),
+            "the reference moves 0.1 m per setpoint at 10 Hz and 1 m/s: {moved} m"
         );
     }
 }

@@ -42,7 +42,26 @@ impl Guidance {
     pub fn setpoint(&self, own: &Pose, command: Command) -> Pose {
         own.advance(self.turn(own, command).sign() * self.bank_rad, self.step_m)
     }
+
+    /// Where a real vehicle's next step starts. While avoiding, steps chain: the next one
+    /// starts at the end of the previous one, so the reference is one continuous path as the
+    /// model's aircraft flies one, instead of restarting each period from a vehicle that
+    /// lags its turns (which flattens every manoeuvre). Only while the vehicle is within
+    /// [`MAX_LAG_STEPS`] step lengths of that end; otherwise, and when no step is being
+    /// flown, from where the vehicle is.
+    pub fn step_origin(&self, actual: &Pose, previous_end: Option<&Pose>) -> Pose {
+        match previous_end {
+            Some(end) if actual.distance_to(end.x_m, end.y_m) <= MAX_LAG_STEPS * self.step_m => {
+                *end
+            }
+            _ => *actual,
+        }
+    }
 }
+
+/// How far (in step lengths) a vehicle may lag the end of its last step for the next step
+/// to continue from there.
+pub const MAX_LAG_STEPS: f64 = 2.0;
 
 #[cfg(test)]
 mod tests {
@@ -58,6 +77,21 @@ mod tests {
         assert!(
             (sp.x_m - 0.5).abs() < 1e-12 && (sp.y_m - (10.0 + 3f64.sqrt() / 2.0)).abs() < 1e-12
         );
+    }
+
+    #[test]
+    fn steps_chain_while_the_vehicle_keeps_up_and_restart_when_it_does_not() {
+        let g = Guidance::new(&ModelParams::default());
+        let end = Pose::new(1.0, 11.0, 1.2);
+        let lagging = Pose::new(0.4, 10.2, 1.5);
+        assert_eq!(
+            g.step_origin(&lagging, Some(&end)),
+            end,
+            "1 m behind: continue"
+        );
+        let lost = Pose::new(-2.0, 9.0, 1.5);
+        assert_eq!(g.step_origin(&lost, Some(&end)), lost, "3.6 m off: restart");
+        assert_eq!(g.step_origin(&lagging, None), lagging, "nothing flown yet");
     }
 
     #[test]

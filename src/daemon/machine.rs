@@ -610,23 +610,36 @@ impl Daemon {
         }
     }
 
-    /// The LOCAL_NED step to the guidance's next pose from `own`, starting at `now_s`.
-    fn step(&self, now_s: f64, own: &Pose, next: &Pose) -> Option<StepReference> {
+    /// The LOCAL_NED step for `command` from `own`, starting at `now_s`: continuing the
+    /// step being flown while avoiding (`Guidance::step_origin`), else from where we are.
+    fn step(&self, now_s: f64, own: &Pose, command: Command) -> Option<StepReference> {
         let local = self.vehicle.local?.value;
-        // Apply the step as a displacement from where PX4 thinks we are, so that an offset
-        // between PX4's global and local estimates does not move the setpoint.
-        let (dn, de) = ned_from_paper(next.x_m - own.x_m, next.y_m - own.y_m);
+        let previous = self
+            .stream
+            .filter(|_| matches!(self.control, Control::Engaging | Control::Avoiding));
+        let origin = self
+            .guidance
+            .step_origin(own, previous.as_ref().map(|s| &s.end_pose));
+        let from_m = match previous {
+            Some(p) if origin == p.end_pose => (p.to.north_m, p.to.east_m),
+            // Apply the step as a displacement from where PX4 thinks we are, so that an
+            // offset between PX4's global and local estimates does not move the setpoint.
+            _ => (local.north_m, local.east_m),
+        };
+        let next = self.guidance.setpoint(&origin, command);
+        let (dn, de) = ned_from_paper(next.x_m - origin.x_m, next.y_m - origin.y_m);
         let to = Setpoint {
-            north_m: local.north_m + dn,
-            east_m: local.east_m + de,
+            north_m: from_m.0 + dn,
+            east_m: from_m.1 + de,
             down_m: self.hold_down_m,
             yaw_rad: yaw_from_heading(next.heading_rad),
             north_mps: 0.0,
             east_mps: 0.0,
         };
         Some(StepReference::new(
-            (local.north_m, local.east_m),
+            from_m,
             to,
+            next,
             now_s,
             self.config.decision.period_s,
         ))
@@ -704,9 +717,7 @@ impl Daemon {
             self.hold_down_m = self.vehicle.local.map_or(0.0, |l| l.value.down_m);
         }
         let setpoint = match (command, own) {
-            (Command::Bank(turn), Some(p)) => self
-                .step(now_s, &p, &self.guidance.setpoint(&p, command))
-                .map(|sp| (turn, sp)),
+            (Command::Bank(turn), Some(p)) => self.step(now_s, &p, command).map(|sp| (turn, sp)),
             _ => None,
         };
         self.act(now_s, classification.as_ref(), setpoint, out);

@@ -1,6 +1,7 @@
-//! The moving reference PX4 is given for one decision period: from where the vehicle was at
-//! the decision to the end of the guidance's step, travelled at the step's speed, with that
-//! speed as velocity feed-forward.
+//! The moving reference PX4 is given for one decision period: from where the step starts
+//! (where the vehicle was, or the end of the previous step while avoiding) to the end of
+//! the guidance's step, travelled at the step's speed, with that speed as velocity
+//! feed-forward.
 //!
 //! A fixed position setpoint one step ahead would make PX4's position controller slow down
 //! towards it (it covers about 60% of a 1 m step in the 1 s period with PX4's default gains),
@@ -9,12 +10,16 @@
 //! so the daemon flies what the campaigns measured.
 
 use super::messages::Setpoint;
+use crate::encounter::geometry::Pose;
 
 /// One step as a reference moving in time.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StepReference {
-    /// Where the vehicle was at the decision (LOCAL_NED north, east).
+    /// Where the step starts (LOCAL_NED north, east).
     pub from_m: (f64, f64),
+    /// The step's end in the paper frame, where a following step continues from
+    /// (`Guidance::step_origin`).
+    pub end_pose: Pose,
     /// The end of the step: position, altitude and yaw to hold.
     pub to: Setpoint,
     pub start_s: f64,
@@ -22,10 +27,18 @@ pub struct StepReference {
 }
 
 impl StepReference {
-    /// A step from `from_m` to `to` over `period_s` starting at `start_s`.
-    pub fn new(from_m: (f64, f64), to: Setpoint, start_s: f64, period_s: f64) -> StepReference {
+    /// A step from `from_m` to `to` (`end_pose` in the paper frame) over `period_s`
+    /// starting at `start_s`.
+    pub fn new(
+        from_m: (f64, f64),
+        to: Setpoint,
+        end_pose: Pose,
+        start_s: f64,
+        period_s: f64,
+    ) -> StepReference {
         StepReference {
             from_m,
+            end_pose,
             to,
             start_s,
             period_s,
@@ -72,7 +85,7 @@ mod tests {
 
     #[test]
     fn the_reference_moves_at_the_steps_speed_then_holds_the_end() {
-        let r = StepReference::new((10.0, 5.0), end(), 100.0, 1.0);
+        let r = StepReference::new((10.0, 5.0), end(), Pose::new(5.0, 11.0, 1.3), 100.0, 1.0);
         let start = r.at(100.0);
         assert_eq!((start.north_m, start.east_m), (10.0, 5.0));
         assert_eq!((start.north_mps, start.east_mps), (1.0, 0.0));

@@ -6,7 +6,8 @@
 //! fly one step per decision, eq. 6), exactly the model the policy was solved on.
 //! **Multicopter** is a point mass tracking setpoints at `multicopter.rate_hz` like PX4's
 //! position controller: on a bank it is given a setpoint moving at mission speed along the
-//! new heading from where the vehicle really is; on release it flies straight at the
+//! new heading, continuing the previous step's reference while the vehicle keeps up with it
+//! (`Guidance::step_origin`, the daemon's rule too); on release it flies straight at the
 //! destination as PX4's mission mode does. Intruders keep the discrete model (turn at each
 //! decision, then straight), interpolated between decisions.
 
@@ -187,6 +188,8 @@ impl Simulator {
         let mut vehicle = PointMass::cruising(0.0, 0.0, FRAC_PI_2, p.dynamics.speed_mps);
         let ticks = self.params.ticks_per_decision(period_s);
         let decisions = (self.params.run.max_time_s / period_s).ceil() as u32;
+        // The end of the avoidance step being flown (multicopter), where the next one starts.
+        let mut step_end: Option<Pose> = None;
         'flight: for k in 0..decisions {
             let own = Pose::new(vehicle.x_m, vehicle.y_m, vehicle.heading_rad);
             tracks.clear();
@@ -223,18 +226,23 @@ impl Simulator {
                     }
                 }
                 VehicleModel::Multicopter => {
-                    let target = self.reference(&own, command);
+                    let origin = match command {
+                        Command::Bank(_) => self.guidance.step_origin(&own, step_end.as_ref()),
+                        Command::Release => own,
+                    };
+                    let target = self.reference(&origin, command);
+                    step_end = matches!(command, Command::Bank(_)).then_some(target);
                     let (vx, vy) = (
-                        (target.x_m - own.x_m) / period_s,
-                        (target.y_m - own.y_m) / period_s,
+                        (target.x_m - origin.x_m) / period_s,
+                        (target.y_m - origin.y_m) / period_s,
                     );
                     for j in 1..=ticks {
                         let f = f64::from(j) / f64::from(ticks);
                         // The moving reference at the start of the tick.
                         let r = f64::from(j - 1) / f64::from(ticks);
                         let sp = Setpoint {
-                            x_m: own.x_m + r * (target.x_m - own.x_m),
-                            y_m: own.y_m + r * (target.y_m - own.y_m),
+                            x_m: origin.x_m + r * (target.x_m - origin.x_m),
+                            y_m: origin.y_m + r * (target.y_m - origin.y_m),
                             vx_mps: vx,
                             vy_mps: vy,
                             heading_rad: target.heading_rad,

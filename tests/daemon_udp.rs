@@ -118,6 +118,25 @@ impl Peer {
         }
     }
 
+    /// A peer in AUTO.MISSION talking to the daemon listening on `port`.
+    fn connect(port: u16) -> Peer {
+        let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
+        socket.connect(("127.0.0.1", port)).unwrap();
+        socket
+            .set_read_timeout(Some(Duration::from_millis(5)))
+            .unwrap();
+        Peer {
+            socket,
+            mode: (4, 4),
+            north_m: 0.0,
+            east_m: 0.0,
+            yaw_rad: 0.0,
+            setpoint: None,
+            setpoints: 0,
+            received: vec![],
+        }
+    }
+
     fn fly(&mut self, dt_s: f64) {
         match (self.mode, self.setpoint) {
             ((4, 4), _) => {
@@ -139,6 +158,16 @@ impl Peer {
     }
 }
 
+/// `px4-cas run --json --config config_path` from the repository root, stderr to `stderr`.
+fn daemon(config_path: &Path, stderr: Stdio) -> Command {
+    let mut run = Command::new(env!("CARGO_BIN_EXE_px4-cas"));
+    run.args(["run", "--json", "--config", config_path.to_str().unwrap()])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(Stdio::piped())
+        .stderr(stderr);
+    run
+}
+
 #[test]
 fn the_daemon_flies_over_udp_and_hands_back_on_sigterm() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -156,33 +185,13 @@ fn the_daemon_flies_over_udp_and_hands_back_on_sigterm() {
     let notify_path = dir.path().join("notify.sock");
     let notify = UnixDatagram::bind(&notify_path).unwrap();
     notify.set_nonblocking(true).unwrap();
-    let child = Command::new(env!("CARGO_BIN_EXE_px4-cas"))
-        .args(["run", "--json", "--config", config_path.to_str().unwrap()])
-        .env("NOTIFY_SOCKET", &notify_path)
-        .env("WATCHDOG_USEC", "1000000")
-        .current_dir(root)
-        .stdout(Stdio::piped())
-        .stderr(stderr)
-        .spawn()
-        .unwrap();
+    let mut run = daemon(&config_path, stderr.into());
+    run.env("NOTIFY_SOCKET", &notify_path)
+        .env("WATCHDOG_USEC", "1000000");
+    let child = run.spawn().unwrap();
     let pid = child.id();
     let mut daemon = Reaped(Some(child));
-
-    let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
-    socket.connect(("127.0.0.1", port)).unwrap();
-    socket
-        .set_read_timeout(Some(Duration::from_millis(5)))
-        .unwrap();
-    let mut peer = Peer {
-        socket,
-        mode: (4, 4),
-        north_m: 0.0,
-        east_m: 0.0,
-        yaw_rad: 0.0,
-        setpoint: None,
-        setpoints: 0,
-        received: vec![],
-    };
+    let mut peer = Peer::connect(port);
     let start = Instant::now();
     let deadline = start + Duration::from_secs(30);
     let (mut next_beat, mut next_adsb, mut last) = (start, start, start);
@@ -362,30 +371,10 @@ fn soak_resident_memory_with_100_tracks() {
         );
     let config_path = dir.path().join("px4-cas.toml");
     std::fs::write(&config_path, config).unwrap();
-    let child = Command::new(env!("CARGO_BIN_EXE_px4-cas"))
-        .args(["run", "--json", "--config", config_path.to_str().unwrap()])
-        .current_dir(root)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let child = daemon(&config_path, Stdio::null()).spawn().unwrap();
     let pid = child.id();
     let mut daemon = Reaped(Some(child));
-    let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
-    socket.connect(("127.0.0.1", port)).unwrap();
-    socket
-        .set_read_timeout(Some(Duration::from_millis(5)))
-        .unwrap();
-    let mut peer = Peer {
-        socket,
-        mode: (4, 4),
-        north_m: 0.0,
-        east_m: 0.0,
-        yaw_rad: 0.0,
-        setpoint: None,
-        setpoints: 0,
-        received: vec![],
-    };
+    let mut peer = Peer::connect(port);
     let start = Instant::now();
     let end = start + Duration::from_secs(soak_s);
     let (mut next_beat, mut next_telemetry, mut track) = (start, start, 0u32);

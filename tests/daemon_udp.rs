@@ -118,6 +118,19 @@ impl Peer {
         }
     }
 
+    /// The 1 Hz messages: HEARTBEAT and HOME_POSITION.
+    fn beat(&self) {
+        self.send(&self.heartbeat());
+        let (latitude, longitude) = geodetic(0.0, 0.0);
+        self.send(&MavMessage::HOME_POSITION(HOME_POSITION_DATA {
+            latitude,
+            longitude,
+            altitude: 489_000,
+            q: [1.0, 0.0, 0.0, 0.0],
+            ..Default::default()
+        }));
+    }
+
     /// A peer in AUTO.MISSION talking to the daemon listening on `port`.
     fn connect(port: u16) -> Peer {
         let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
@@ -228,15 +241,7 @@ fn the_daemon_flies_over_udp_and_hands_back_on_sigterm() {
         }));
         if now >= next_beat {
             next_beat += Duration::from_secs(1);
-            peer.send(&peer.heartbeat());
-            let (latitude, longitude) = geodetic(0.0, 0.0);
-            peer.send(&MavMessage::HOME_POSITION(HOME_POSITION_DATA {
-                latitude,
-                longitude,
-                altitude: 489_000,
-                q: [1.0, 0.0, 0.0, 0.0],
-                ..Default::default()
-            }));
+            peer.beat();
         }
         if now >= next_adsb {
             next_adsb += Duration::from_millis(500);
@@ -417,15 +422,7 @@ fn soak_resident_memory_with_100_tracks() {
         }
         if now >= next_beat {
             next_beat += Duration::from_secs(1);
-            peer.send(&peer.heartbeat());
-            let (latitude, longitude) = geodetic(0.0, 0.0);
-            peer.send(&MavMessage::HOME_POSITION(HOME_POSITION_DATA {
-                latitude,
-                longitude,
-                altitude: 489_000,
-                q: [1.0, 0.0, 0.0, 0.0],
-                ..Default::default()
-            }));
+            peer.beat();
         }
         peer.receive();
         peer.received.clear();

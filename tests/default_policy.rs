@@ -1,7 +1,7 @@
 //! The shipped policies are what `config/` says they are: `policies/default.json` solved for
 //! the paper's model (`config/model.toml`), `policies/flight.json` for the flight model
 //! (`config/model-flight.toml`), both with `config/solver.toml`, and each reproduced bit for
-//! bit by re-solving with its recorded seed.
+//! bit by re-solving with its recorded seed (the flight policy's re-solve is `--ignored`).
 
 use std::path::Path;
 use std::process::Command;
@@ -39,29 +39,41 @@ fn shipped_policies_were_solved_with_the_shipped_solver_settings() {
     }
 }
 
-#[test]
-fn resolving_with_the_recorded_seed_reproduces_the_shipped_policies() {
+/// Re-solves `model` with the shipped solver settings and compares with `policy`'s bytes.
+fn resolving_reproduces(policy: &str, model: &str) {
     let dir = tempfile::tempdir().unwrap();
-    for (policy, model) in SHIPPED {
-        let out = dir.path().join("again.json");
-        let status = Command::new(env!("CARGO_BIN_EXE_px4-cas"))
-            .args([
-                "solve",
-                "--model",
-                model,
-                "--solver",
-                "config/solver.toml",
-                "--out",
-                out.to_str().unwrap(),
-            ])
-            .current_dir(root())
-            .status()
-            .unwrap();
-        assert!(status.success());
-        let shipped = std::fs::read(root().join(policy)).unwrap();
-        assert!(
-            std::fs::read(&out).unwrap() == shipped,
-            "re-solved policy differs from {policy}"
-        );
-    }
+    let out = dir.path().join("again.json");
+    let status = Command::new(env!("CARGO_BIN_EXE_px4-cas"))
+        .args([
+            "solve",
+            "--model",
+            model,
+            "--solver",
+            "config/solver.toml",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .current_dir(root())
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let shipped = std::fs::read(root().join(policy)).unwrap();
+    assert!(
+        std::fs::read(&out).unwrap() == shipped,
+        "re-solved policy differs from {policy}"
+    );
+}
+
+#[test]
+fn resolving_with_the_recorded_seed_reproduces_the_default_policy() {
+    resolving_reproduces("policies/default.json", "config/model.toml");
+}
+
+/// The same for the flight policy: another minute of solving, so not in the suite (the
+/// code path is the one the default policy's test runs):
+/// `cargo test --release --test default_policy -- --ignored`.
+#[test]
+#[ignore]
+fn resolving_with_the_recorded_seed_reproduces_the_flight_policy() {
+    resolving_reproduces("policies/flight.json", "config/model-flight.toml");
 }

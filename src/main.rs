@@ -27,6 +27,11 @@ enum Command {
     /// Simulate encounters: the paper's experiments, campaigns, the crossing sweep.
     #[command(subcommand)]
     Sim(cmd::sim::Command),
+    /// Run the flight daemon: fly the policy over MAVLink (until SIGTERM/SIGINT).
+    Run(cmd::run::Args),
+    /// Check a daemon configuration file and the policy it names.
+    #[command(subcommand)]
+    Config(cmd::config::Command),
 }
 
 fn main() {
@@ -35,6 +40,8 @@ fn main() {
         Command::Solve(args) => cmd::solve::run(args),
         Command::Policy(command) => cmd::policy::run(command),
         Command::Sim(command) => cmd::sim::run(command),
+        Command::Run(args) => cmd::run::run(args),
+        Command::Config(command) => cmd::config::run(command),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

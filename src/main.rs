@@ -32,6 +32,10 @@ enum Command {
     /// Check a daemon configuration file and the policy it names.
     #[command(subcommand)]
     Config(cmd::config::Command),
+    /// The bench's stand-in PX4: modes, offboard rules, a multicopter, PX4 SITL's ports.
+    Vehicle(cmd::vehicle::Args),
+    /// The ground station's synthetic intruder: a simulator scenario flown as ADSB_VEHICLE.
+    Inject(cmd::inject::Args),
 }
 
 fn main() {
@@ -42,6 +46,8 @@ fn main() {
         Command::Sim(command) => cmd::sim::run(command),
         Command::Run(args) => cmd::run::run(args),
         Command::Config(command) => cmd::config::run(command),
+        Command::Vehicle(args) => cmd::vehicle::run(args),
+        Command::Inject(args) => cmd::inject::run(args),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

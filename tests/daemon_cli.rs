@@ -95,7 +95,7 @@ fn a_bad_policy_stops_start_up() {
     let dir = tempfile::tempdir().unwrap();
     let policy = write(dir.path(), "broken.json", "{\"format\": \"px4-cas-policy\"");
     refused(
-        &shipped().replace("policies/default.json", policy.to_str().unwrap()),
+        &shipped().replace("policies/flight.json", policy.to_str().unwrap()),
         &[policy.to_str().unwrap()],
     );
 }
@@ -104,15 +104,15 @@ fn a_bad_policy_stops_start_up() {
 fn a_policy_for_another_model_is_refused_unless_overridden() {
     let dir = tempfile::tempdir().unwrap();
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let model = std::fs::read_to_string(root.join("config/model.toml"))
+    let model = std::fs::read_to_string(root.join("config/model-flight.toml"))
         .unwrap()
         .replace("detection_range_m = 10.0", "detection_range_m = 12.0");
     let model = write(dir.path(), "model.toml", &model);
-    let text = shipped().replace("config/model.toml", model.to_str().unwrap());
+    let text = shipped().replace("config/model-flight.toml", model.to_str().unwrap());
     refused(
         &text,
         &[
-            "policies/default.json",
+            "policies/flight.json",
             "sensor.detection_range_m",
             "allow_model_mismatch = true",
         ],

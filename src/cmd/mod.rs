@@ -2,10 +2,12 @@
 //! configuration (embedded defaults when no file is given) and printing results.
 
 pub mod config;
+pub mod inject;
 pub mod policy;
 pub mod run;
 pub mod sim;
 pub mod solve;
+pub mod vehicle;
 
 use std::path::{Path, PathBuf};
 

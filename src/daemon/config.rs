@@ -183,8 +183,8 @@ impl Default for Links {
 impl Default for Policy {
     fn default() -> Self {
         Policy {
-            file: "policies/default.json".into(),
-            model: "config/model.toml".into(),
+            file: "policies/flight.json".into(),
+            model: "config/model-flight.toml".into(),
             allow_model_mismatch: false,
         }
     }

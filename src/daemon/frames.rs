@@ -79,6 +79,28 @@ pub fn project(reference: LatLon, point: LatLon) -> (f64, f64) {
     (east, north)
 }
 
+/// PX4's `MapProjection::reproject`, the inverse of [`project`]: the point `east_m`,
+/// `north_m` metres from `reference` (the bench places its vehicle and intruders with it).
+pub fn reproject(reference: LatLon, east_m: f64, north_m: f64) -> LatLon {
+    let (x_rad, y_rad) = (north_m / EARTH_RADIUS_M, east_m / EARTH_RADIUS_M);
+    let c = x_rad.hypot(y_rad);
+    if c < f64::EPSILON {
+        return reference;
+    }
+    let (lat0, lon0) = (
+        reference.lat_deg.to_radians(),
+        reference.lon_deg.to_radians(),
+    );
+    let (sin_lat0, cos_lat0) = lat0.sin_cos();
+    let (sin_c, cos_c) = c.sin_cos();
+    let lat = (cos_c * sin_lat0 + x_rad * sin_c * cos_lat0 / c).asin();
+    let lon = lon0 + (y_rad * sin_c).atan2(c * cos_lat0 * cos_c - x_rad * sin_lat0 * sin_c);
+    LatLon {
+        lat_deg: lat.to_degrees(),
+        lon_deg: lon.to_degrees(),
+    }
+}
+
 /// A PX4 flight mode as far as px4-cas cares: the main mode and, in AUTO, the sub mode.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 pub struct Px4Mode {
@@ -91,6 +113,13 @@ impl Px4Mode {
     pub const MISSION: Px4Mode = Px4Mode { main: 4, sub: 4 };
     pub const LOITER: Px4Mode = Px4Mode { main: 4, sub: 3 };
     pub const RTL: Px4Mode = Px4Mode { main: 4, sub: 5 };
+    pub const POSCTL: Px4Mode = Px4Mode { main: 3, sub: 0 };
+
+    /// HEARTBEAT.custom_mode, the inverse of [`Px4Mode::from_custom_mode`] (the bench's
+    /// vehicle sends it).
+    pub fn custom_mode(self) -> u32 {
+        (u32::from(self.sub) << 24) | (u32::from(self.main) << 16)
+    }
 
     /// From HEARTBEAT.custom_mode: main mode in bits 16–23, sub mode in bits 24–31.
     pub fn from_custom_mode(custom_mode: u32) -> Px4Mode {
@@ -190,6 +219,21 @@ mod tests {
     }
 
     #[test]
+    fn reprojection_inverts_the_projection() {
+        let home = LatLon {
+            lat_deg: 47.3977446,
+            lon_deg: 8.5455937,
+        };
+        for (e, n) in [(0.0, 30.0), (-12.5, 3.0), (75.267, 111.195), (0.0, 0.0)] {
+            let (e2, n2) = project(home, reproject(home, e, n));
+            assert!(
+                close(e, e2, 1e-6) && close(n, n2, 1e-6),
+                "{e} {n} → {e2} {n2}"
+            );
+        }
+    }
+
+    #[test]
     fn out_of_range_coordinates_are_rejected() {
         assert!(LatLon::from_e7(i32::MAX, 0).is_none());
         assert!(LatLon::from_e7(0, -1_800_000_001).is_none());
@@ -204,5 +248,9 @@ mod tests {
         assert_eq!(Px4Mode::from_custom_mode(0x0304_0000).name(), "AUTO.LOITER");
         assert_eq!(Px4Mode::from_custom_mode(0x0003_0000).name(), "POSCTL");
         assert_eq!(Px4Mode::OFFBOARD.name(), "OFFBOARD");
+        for m in [Px4Mode::OFFBOARD, Px4Mode::MISSION, Px4Mode::POSCTL] {
+            assert_eq!(Px4Mode::from_custom_mode(m.custom_mode()), m);
+        }
+        assert_eq!(Px4Mode::LOITER.custom_mode(), 0x0304_0000);
     }
 }

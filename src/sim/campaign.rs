@@ -11,9 +11,10 @@ use serde::Serialize;
 
 use super::flight::{ControllerKind, Flight, Simulator};
 use super::metrics::Metrics;
-use super::scenario::Scenario;
+use super::scenario::{Encounter, Scenario};
 use super::stats::{Distribution, Proportion, RiskRatio};
-use crate::rng::{stream, Purpose};
+use crate::encounter::params::ModelParams;
+use crate::rng::{stream, Purpose, Rng};
 
 /// Encounters per unit of parallel work (and per progress update).
 const CHUNK: u64 = 2048;
@@ -29,19 +30,33 @@ impl Simulator {
         controller: ControllerKind,
         trace: bool,
     ) -> Option<Flight> {
-        let key = scenario.stream_key();
-        let encounter = scenario.encounter(
-            self.model.params(),
-            &mut stream(seed, Purpose::Scenario, &[key, index]),
-        );
+        let encounter = campaign_encounter(self.model.params(), scenario, seed, index);
         let mut c = self.controller(controller)?;
         Some(self.fly(
             &encounter,
-            |j| stream(seed, Purpose::Intruder, &[key, index, j as u64]),
+            |j| intruder_draws(scenario, seed, index, j),
             c.as_mut(),
             trace,
         ))
     }
+}
+
+/// The geometry of encounter `index` of a `scenario` campaign with `seed` (the bench's
+/// injector flies the same encounters).
+pub fn campaign_encounter(
+    params: &ModelParams,
+    scenario: Scenario,
+    seed: u64,
+    index: u64,
+) -> Encounter {
+    let key = scenario.stream_key();
+    scenario.encounter(params, &mut stream(seed, Purpose::Scenario, &[key, index]))
+}
+
+/// The turn draws of intruder `j` in encounter `index` of a `scenario` campaign.
+pub fn intruder_draws(scenario: Scenario, seed: u64, index: u64, j: usize) -> Rng {
+    let key = scenario.stream_key();
+    stream(seed, Purpose::Intruder, &[key, index, j as u64])
 }
 
 /// What to fly.

@@ -72,8 +72,9 @@ pub struct Flight {
     pub trace: Option<Trace>,
 }
 
-/// An intruder in flight: its pose at the last decision and its next one.
-struct Flying {
+/// An intruder in flight: its pose at the last decision and its next one. Public so that
+/// the bench's injector flies its intruders with this very code.
+pub struct Flying {
     start: IntruderStart,
     pose: Pose,
     next: Pose,
@@ -81,8 +82,32 @@ struct Flying {
 }
 
 impl Flying {
+    /// An intruder at its start, drawing its turns from `draws`.
+    pub fn new(start: IntruderStart, draws: Rng) -> Flying {
+        Flying {
+            start,
+            pose: start.pose,
+            next: start.pose,
+            draws,
+        }
+    }
+
+    /// The pose the coming step starts from (after [`Flying::decide`]), or the start pose.
+    pub fn pose(&self) -> Pose {
+        self.pose
+    }
+
+    /// The pose at the end of the coming step: where the intruder is at the next decision.
+    pub fn next(&self) -> Pose {
+        self.next
+    }
+
+    pub fn speed_mps(&self) -> f64 {
+        self.start.speed_mps
+    }
+
     /// Chooses the turn for the coming step and where it leads.
-    fn decide(&mut self, own: &Pose, bank_rad: f64, step_s: f64) {
+    pub fn decide(&mut self, own: &Pose, bank_rad: f64, step_s: f64) {
         self.pose = self.next;
         let turn = intruder_turn(
             self.start.behaviour,
@@ -98,7 +123,7 @@ impl Flying {
     }
 
     /// Position a fraction `f` of the way through the step.
-    fn at(&self, f: f64) -> Point {
+    pub fn at(&self, f: f64) -> Point {
         (
             self.pose.x_m + f * (self.next.x_m - self.pose.x_m),
             self.pose.y_m + f * (self.next.y_m - self.pose.y_m),
@@ -164,12 +189,7 @@ impl Simulator {
             .intruders
             .iter()
             .enumerate()
-            .map(|(j, s)| Flying {
-                start: *s,
-                pose: s.pose,
-                next: s.pose,
-                draws: draws(j),
-            })
+            .map(|(j, s)| Flying::new(*s, draws(j)))
             .collect();
         let mut positions: Vec<Point> = intruders.iter().map(|i| i.at(0.0)).collect();
         let mut tracks: Vec<Intruder> = Vec::with_capacity(intruders.len());

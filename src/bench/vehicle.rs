@@ -1,0 +1,541 @@
+//! The bench vehicle's logic: a stand-in PX4 as a sans-IO state machine, fed with decoded
+//! messages and the time, like the daemon's (ARCHITECTURE.md rule 2).
+//!
+//! It behaves like PX4 where the daemon depends on it: PX4's custom-mode HEARTBEAT, the
+//! AUTO.MISSION flight (straight to one waypoint at the mission speed, then loiter there),
+//! DO_SET_MODE with PX4's acceptance rules (OFFBOARD only while valid setpoints stream),
+//! the offboard-loss failsafe (`COM_OF_LOSS_T`, then `COM_OBL_RC_ACT` = Position), and
+//! ADSB_VEHICLE re-sent on the other link. The airframe is the simulator's
+//! [`PointMass`] — the same code the simulator's multicopter flies — and the telemetry it
+//! sends is [`super::telemetry`]'s. Where this differs from PX4, docs/bench.md says so.
+//!
+//! Fault hooks for the end-to-end tests: refuse OFFBOARD, a pilot taking over on the RC
+//! mode switch, the onboard link's position telemetry going silent.
+
+use std::time::Duration;
+
+use mavlink::dialects::common::{
+    AdsbFlags, MavCmd, MavFrame, MavMessage, MavModeFlag, MavResult, MavSeverity,
+    PositionTargetTypemask, COMMAND_ACK_DATA, COMMAND_LONG_DATA, MISSION_ITEM_REACHED_DATA,
+    SET_POSITION_TARGET_LOCAL_NED_DATA,
+};
+use serde::Serialize;
+
+use super::telemetry::{self, Streams};
+use crate::daemon::frames::{heading_from_yaw, LatLon, Px4Mode};
+use crate::daemon::messages::statustext;
+use crate::daemon::Sender;
+use crate::encounter::geometry::Pose;
+use crate::sim::vehicle::{PointMass, PointMassParams, Setpoint};
+
+/// The vehicle's two MAVLink links, as PX4 SITL has them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Link {
+    /// The onboard/API link (`-m onboard`), where the companion computer listens.
+    Onboard = 0,
+    /// The ground station link (`-m normal`).
+    Gcs = 1,
+}
+
+impl Link {
+    pub const ALL: [Link; 2] = [Link::Onboard, Link::Gcs];
+}
+
+/// What can go wrong, on purpose, for the tests.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Faults {
+    /// Answer every OFFBOARD request with TEMPORARILY_REJECTED.
+    pub refuse_offboard: bool,
+    /// This long after entering OFFBOARD, the pilot flips the RC mode switch to POSCTL.
+    pub pilot_takeover_after_s: Option<f64>,
+    /// This long after entering OFFBOARD, position and attitude telemetry stop on the
+    /// onboard link (HEARTBEAT goes on).
+    pub telemetry_loss_after_s: Option<f64>,
+}
+
+/// Everything the vehicle is configured with.
+#[derive(Clone, Debug, PartialEq)]
+pub struct VehicleParams {
+    /// Home (and PX4's local origin).
+    pub home: LatLon,
+    pub home_alt_m: f64,
+    /// The altitude the vehicle hovers and flies at, above home.
+    pub flight_up_m: f64,
+    /// The one mission waypoint, this far North of home.
+    pub mission_length_m: f64,
+    /// Mission speed (the mission item's speed, `MPC_XY_CRUISE`), m/s.
+    pub speed_mps: f64,
+    /// Waypoint acceptance radius (`NAV_ACC_RAD`), m.
+    pub acceptance_radius_m: f64,
+    /// The vehicle boots hovering over home in AUTO.LOITER and starts the mission this
+    /// long after boot (`None`: only when commanded).
+    pub mission_start_s: Option<f64>,
+    /// `COM_OF_LOSS_T`: OFFBOARD is left this long after the last valid setpoint, and a
+    /// stream older than this does not count for entering it.
+    pub offboard_loss_s: f64,
+    /// A stream must have lasted this long before OFFBOARD is accepted (PX4 SITL took 3
+    /// setpoints at 10 Hz).
+    pub offboard_min_stream_s: f64,
+    pub point_mass: PointMassParams,
+    /// Physics rate, Hz.
+    pub physics_hz: f64,
+    pub faults: Faults,
+    /// End the run once the mission is complete and the vehicle settled (the demo's cue).
+    pub exit_when_done: bool,
+}
+
+impl Default for VehicleParams {
+    fn default() -> Self {
+        VehicleParams {
+            // The home of the real PX4 SITL recording in ../shared/fixtures.
+            home: LatLon {
+                lat_deg: 47.397_744_6,
+                lon_deg: 8.545_593_7,
+            },
+            home_alt_m: 489.109,
+            flight_up_m: 10.0,
+            mission_length_m: 30.0,
+            speed_mps: 1.0,
+            acceptance_radius_m: 2.0,
+            mission_start_s: Some(3.0),
+            offboard_loss_s: 1.0,
+            offboard_min_stream_s: 0.2,
+            point_mass: PointMassParams::default(),
+            physics_hz: 100.0,
+            faults: Faults::default(),
+            exit_when_done: false,
+        }
+    }
+}
+
+/// PX4's own ids.
+pub const SYSTEM_ID: u8 = 1;
+pub const COMPONENT_ID: u8 = 1;
+
+/// A mode change, for the summary and the tests.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ModeChange {
+    pub t_s: f64,
+    pub mode: String,
+    /// "boot", "command", "mission complete", "offboard loss", "pilot".
+    pub cause: &'static str,
+}
+
+/// What the vehicle saw of the daemon's setpoint stream and how fast it reacted.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct StreamStats {
+    pub setpoints: u64,
+    /// Setpoints that failed PX4's checks (frame, target, mask, NaN).
+    pub rejected: u64,
+    /// Intervals between consecutive setpoints of one stream, s.
+    pub intervals_s: Vec<f64>,
+    /// For each changed setpoint: time since the last ADSB_VEHICLE re-sent to the daemon, s.
+    pub adsb_to_setpoint_s: Vec<f64>,
+}
+
+/// What a flight came to.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Report {
+    pub modes: Vec<ModeChange>,
+    /// When the waypoint was reached, s since boot.
+    pub reached_s: Option<f64>,
+    pub offboard_requests: u32,
+    pub offboard_refused: u32,
+    pub adsb_relayed: u64,
+    pub stream: StreamStats,
+    /// Where the vehicle is, paper frame (x East, y North) from home.
+    pub final_x_m: f64,
+    pub final_y_m: f64,
+}
+
+/// The last valid setpoint and when the stream it belongs to began.
+#[derive(Clone, Copy, Debug)]
+struct Stream {
+    setpoint: Setpoint,
+    last_s: f64,
+    since_s: f64,
+}
+
+/// The stand-in PX4.
+pub struct BenchVehicle {
+    params: VehicleParams,
+    mode: Px4Mode,
+    armed: bool,
+    body: PointMass,
+    /// Where LOITER/POSCTL hold.
+    hold: Pose,
+    physics_s: f64,
+    mission_started: bool,
+    stream: Option<Stream>,
+    offboard_since_s: Option<f64>,
+    telemetry_lost: bool,
+    last_adsb_s: Option<f64>,
+    streams: Streams,
+    report: Report,
+}
+
+/// One outgoing message and the link it goes out on.
+pub type Out = (Link, MavMessage);
+
+impl BenchVehicle {
+    pub fn new(params: VehicleParams) -> BenchVehicle {
+        let body = PointMass::cruising(0.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0);
+        let mut v = BenchVehicle {
+            streams: Streams::px4(),
+            hold: Pose::new(0.0, 0.0, body.heading_rad),
+            params,
+            mode: Px4Mode::LOITER,
+            armed: true,
+            body,
+            physics_s: 0.0,
+            mission_started: false,
+            stream: None,
+            offboard_since_s: None,
+            telemetry_lost: false,
+            last_adsb_s: None,
+            report: Report::default(),
+        };
+        v.set_mode(0.0, Px4Mode::LOITER, "boot", &mut vec![]);
+        v
+    }
+
+    pub fn mode(&self) -> Px4Mode {
+        self.mode
+    }
+
+    pub fn body(&self) -> &PointMass {
+        &self.body
+    }
+
+    pub fn report(&self) -> Report {
+        Report {
+            final_x_m: self.body.x_m,
+            final_y_m: self.body.y_m,
+            ..self.report.clone()
+        }
+    }
+
+    /// Mission complete and settled over the waypoint.
+    pub fn done(&self) -> bool {
+        self.report.reached_s.is_some() && self.body.speed_mps() < 0.05
+    }
+
+    fn destination(&self) -> (f64, f64) {
+        (0.0, self.params.mission_length_m)
+    }
+
+    fn set_mode(&mut self, now_s: f64, mode: Px4Mode, cause: &'static str, out: &mut Vec<Out>) {
+        self.mission_started |= mode == Px4Mode::MISSION;
+        if mode != Px4Mode::OFFBOARD {
+            self.offboard_since_s = None;
+        } else if self.mode != Px4Mode::OFFBOARD {
+            self.offboard_since_s = Some(now_s);
+        }
+        if matches!(mode, Px4Mode::LOITER | Px4Mode::POSCTL) {
+            self.hold = Pose::new(self.body.x_m, self.body.y_m, self.body.heading_rad);
+        }
+        if self
+            .report
+            .modes
+            .last()
+            .is_some_and(|m| m.mode == mode.name())
+        {
+            self.mode = mode;
+            return;
+        }
+        self.mode = mode;
+        self.report.modes.push(ModeChange {
+            t_s: now_s,
+            mode: mode.name(),
+            cause,
+        });
+        if cause != "command" && cause != "boot" {
+            let text = format!("{}: {}", cause, mode.name());
+            for link in Link::ALL {
+                out.push((link, statustext(MavSeverity::MAV_SEVERITY_WARNING, &text)));
+            }
+        }
+    }
+
+    /// Takes in one message that arrived on `link` from `from`.
+    pub fn handle(
+        &mut self,
+        now: Duration,
+        link: Link,
+        from: Sender,
+        message: &MavMessage,
+        out: &mut Vec<Out>,
+    ) {
+        let now_s = now.as_secs_f64();
+        match message {
+            MavMessage::COMMAND_LONG(c) if for_us(c.target_system, c.target_component) => {
+                let result = self.command(now_s, c, out);
+                out.push((
+                    link,
+                    MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+                        command: c.command,
+                        result,
+                        progress: 0,
+                        result_param2: 0,
+                        target_system: from.system_id,
+                        target_component: from.component_id,
+                    }),
+                ));
+            }
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(s) => self.setpoint(now_s, s),
+            MavMessage::ADSB_VEHICLE(a) => {
+                // PX4 re-publishes traffic on its other links, without the SIMULATED bit.
+                let mut relayed = a.clone();
+                relayed.flags.remove(AdsbFlags::ADSB_FLAGS_SIMULATED);
+                for other in Link::ALL.into_iter().filter(|l| *l != link) {
+                    out.push((other, MavMessage::ADSB_VEHICLE(relayed.clone())));
+                }
+                self.report.adsb_relayed += 1;
+                self.last_adsb_s = Some(now_s);
+            }
+            _ => {}
+        }
+    }
+
+    fn command(&mut self, now_s: f64, c: &COMMAND_LONG_DATA, out: &mut Vec<Out>) -> MavResult {
+        match c.command {
+            MavCmd::MAV_CMD_DO_SET_MODE => {
+                let custom = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.bits() as f32;
+                if c.param1 != custom {
+                    return MavResult::MAV_RESULT_UNSUPPORTED;
+                }
+                let (Some(main), Some(sub)) = (small(c.param2), small(c.param3)) else {
+                    return MavResult::MAV_RESULT_DENIED;
+                };
+                let target = Px4Mode::from_custom_mode(Px4Mode { main, sub }.custom_mode());
+                match target {
+                    Px4Mode::OFFBOARD => {
+                        self.report.offboard_requests += 1;
+                        if self.params.faults.refuse_offboard || !self.streaming(now_s) {
+                            self.report.offboard_refused += 1;
+                            return MavResult::MAV_RESULT_TEMPORARILY_REJECTED;
+                        }
+                    }
+                    Px4Mode::MISSION | Px4Mode::LOITER | Px4Mode::POSCTL | Px4Mode::RTL => {}
+                    _ => return MavResult::MAV_RESULT_UNSUPPORTED,
+                }
+                self.set_mode(now_s, target, "command", out);
+                MavResult::MAV_RESULT_ACCEPTED
+            }
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
+                self.armed = c.param1 == 1.0;
+                MavResult::MAV_RESULT_ACCEPTED
+            }
+            _ => MavResult::MAV_RESULT_UNSUPPORTED,
+        }
+    }
+
+    /// A valid, fresh stream long enough for OFFBOARD.
+    fn streaming(&self, now_s: f64) -> bool {
+        self.stream.is_some_and(|s| {
+            now_s - s.last_s <= self.params.offboard_loss_s
+                && s.last_s - s.since_s >= self.params.offboard_min_stream_s
+        })
+    }
+
+    /// PX4's checks on SET_POSITION_TARGET_LOCAL_NED; a valid one is proof of life.
+    fn setpoint(&mut self, now_s: f64, s: &SET_POSITION_TARGET_LOCAL_NED_DATA) {
+        let ignore_position = PositionTargetTypemask::POSITION_TARGET_TYPEMASK_X_IGNORE
+            | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_Y_IGNORE;
+        let ignore_velocity = PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VX_IGNORE
+            | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VY_IGNORE;
+        let uses_position = !s.type_mask.intersects(ignore_position);
+        let uses_velocity = !s.type_mask.intersects(ignore_velocity);
+        let uses_yaw = !s
+            .type_mask
+            .contains(PositionTargetTypemask::POSITION_TARGET_TYPEMASK_YAW_IGNORE);
+        let valid = s.coordinate_frame == MavFrame::MAV_FRAME_LOCAL_NED
+            && for_us(s.target_system, s.target_component)
+            && (uses_position || uses_velocity)
+            && [s.x, s.y, s.z, s.vx, s.vy, s.yaw]
+                .iter()
+                .all(|v| v.is_finite());
+        if !valid {
+            self.report.stream.rejected += 1;
+            return;
+        }
+        let setpoint = Setpoint {
+            x_m: if uses_position {
+                s.y.into()
+            } else {
+                self.body.x_m
+            },
+            y_m: if uses_position {
+                s.x.into()
+            } else {
+                self.body.y_m
+            },
+            vx_mps: if uses_velocity { s.vy.into() } else { 0.0 },
+            vy_mps: if uses_velocity { s.vx.into() } else { 0.0 },
+            heading_rad: if uses_yaw {
+                heading_from_yaw(s.yaw.into())
+            } else {
+                self.body.heading_rad
+            },
+        };
+        let stats = &mut self.report.stream;
+        stats.setpoints += 1;
+        let fresh = self
+            .stream
+            .filter(|old| now_s - old.last_s <= self.params.offboard_loss_s);
+        if let Some(old) = fresh {
+            stats.intervals_s.push(now_s - old.last_s);
+        }
+        let changed = fresh.is_none_or(|old| old.setpoint != setpoint);
+        if let (true, Some(adsb_s)) = (changed, self.last_adsb_s) {
+            stats.adsb_to_setpoint_s.push(now_s - adsb_s);
+        }
+        self.stream = Some(Stream {
+            setpoint,
+            last_s: now_s,
+            since_s: fresh.map_or(now_s, |old| old.since_s),
+        });
+    }
+
+    /// Runs physics, failsafes, faults and telemetry up to `now`.
+    pub fn poll(&mut self, now: Duration, out: &mut Vec<Out>) {
+        let now_s = now.as_secs_f64();
+        let dt_s = 1.0 / self.params.physics_hz;
+        while self.physics_s + dt_s <= now_s {
+            self.physics_s += dt_s;
+            self.tick(self.physics_s, dt_s, out);
+        }
+        let telemetry = telemetry::State {
+            time_boot_ms: (now_s * 1000.0) as u32,
+            mode: self.mode,
+            armed: self.armed,
+            body: self.body,
+            up_m: self.params.flight_up_m,
+            home: self.params.home,
+            home_alt_m: self.params.home_alt_m,
+            mission_item: u16::from(self.report.reached_s.is_some()),
+        };
+        self.streams
+            .due(now_s, &telemetry, self.telemetry_lost, out);
+    }
+
+    /// One physics step at `t_s`: modes first (failsafe, faults, mission progress), then
+    /// the airframe towards the mode's setpoint.
+    fn tick(&mut self, t_s: f64, dt_s: f64, out: &mut Vec<Out>) {
+        if !self.mission_started && self.params.mission_start_s.is_some_and(|s| t_s >= s) {
+            self.set_mode(t_s, Px4Mode::MISSION, "command", out);
+        }
+        if let Some(since_s) = self.offboard_since_s {
+            let fresh = self
+                .stream
+                .is_some_and(|s| t_s - s.last_s <= self.params.offboard_loss_s);
+            let faults = self.params.faults.clone();
+            if !fresh {
+                self.set_mode(t_s, Px4Mode::POSCTL, "offboard loss", out);
+            } else if faults
+                .pilot_takeover_after_s
+                .is_some_and(|d| t_s - since_s >= d)
+            {
+                self.set_mode(t_s, Px4Mode::POSCTL, "pilot", out);
+            }
+            if faults
+                .telemetry_loss_after_s
+                .is_some_and(|d| t_s - since_s >= d)
+            {
+                self.telemetry_lost = true;
+            }
+        }
+        let (dx, dy) = self.destination();
+        let to_go_m = (self.body.x_m - dx).hypot(self.body.y_m - dy);
+        if self.report.reached_s.is_none() && to_go_m <= self.params.acceptance_radius_m {
+            self.report.reached_s = Some(t_s);
+            for link in Link::ALL {
+                out.push((
+                    link,
+                    MavMessage::MISSION_ITEM_REACHED(MISSION_ITEM_REACHED_DATA { seq: 0 }),
+                ));
+            }
+        }
+        let setpoint = match self.mode {
+            Px4Mode::OFFBOARD => self.stream.map(|s| s.setpoint),
+            // After the last waypoint PX4 stays in AUTO.MISSION, holding over it.
+            Px4Mode::MISSION => Some(self.towards(dx, dy)),
+            Px4Mode::RTL => Some(self.towards(0.0, 0.0)),
+            _ => Some(Setpoint {
+                x_m: self.hold.x_m,
+                y_m: self.hold.y_m,
+                vx_mps: 0.0,
+                vy_mps: 0.0,
+                heading_rad: self.hold.heading_rad,
+            }),
+        };
+        if let (Some(sp), true) = (setpoint, self.armed) {
+            self.body.step(&self.params.point_mass, &sp, dt_s);
+        }
+    }
+
+    /// PX4's mission flight to a waypoint: along the straight line at the mission speed,
+    /// slowing down over the last metre to stop on it.
+    fn towards(&self, x_m: f64, y_m: f64) -> Setpoint {
+        let here = Pose::new(self.body.x_m, self.body.y_m, self.body.heading_rad);
+        let to_go_m = here.distance_to(x_m, y_m);
+        let bearing = if to_go_m > 0.5 {
+            here.bearing_to(x_m, y_m)
+        } else {
+            self.body.heading_rad
+        };
+        let speed = self
+            .params
+            .speed_mps
+            .min(self.params.point_mass.position_gain_per_s * to_go_m);
+        Setpoint {
+            x_m: self.body.x_m,
+            y_m: self.body.y_m,
+            vx_mps: speed * bearing.cos(),
+            vy_mps: speed * bearing.sin(),
+            heading_rad: bearing,
+        }
+    }
+}
+
+/// PX4 takes commands addressed to it or to everyone.
+fn for_us(system_id: u8, component_id: u8) -> bool {
+    (system_id == SYSTEM_ID || system_id == 0)
+        && (component_id == COMPONENT_ID || component_id == 0)
+}
+
+/// A DO_SET_MODE parameter that must be a small whole number.
+fn small(v: f32) -> Option<u8> {
+    (v.is_finite() && v.fract() == 0.0 && (0.0..=255.0).contains(&v)).then_some(v as u8)
+}
+
+impl super::udp::Core for BenchVehicle {
+    fn handle(
+        &mut self,
+        now: Duration,
+        link: usize,
+        from: Sender,
+        message: &MavMessage,
+        out: &mut Vec<(usize, MavMessage)>,
+    ) {
+        let mut mine = vec![];
+        let link = if link == Link::Gcs as usize {
+            Link::Gcs
+        } else {
+            Link::Onboard
+        };
+        BenchVehicle::handle(self, now, link, from, message, &mut mine);
+        out.extend(mine.into_iter().map(|(l, m)| (l as usize, m)));
+    }
+
+    fn poll(&mut self, now: Duration, out: &mut Vec<(usize, MavMessage)>) {
+        let mut mine = vec![];
+        BenchVehicle::poll(self, now, &mut mine);
+        out.extend(mine.into_iter().map(|(l, m)| (l as usize, m)));
+    }
+
+    fn finished(&self) -> bool {
+        self.params.exit_when_done && self.done()
+    }
+}

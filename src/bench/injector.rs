@@ -9,10 +9,11 @@
 //! ADSB_VEHICLE at `rate_hz`.
 //!
 //! The encounter's clock is the vehicle's progress: in the simulator own aircraft is at
-//! home at t = 0 and flies North at the mission speed, so when the vehicle is first seen
-//! moving in AUTO.MISSION the clock starts at (metres flown North) / (mission speed). The
-//! intruders then meet the vehicle where the simulator's meet its own aircraft, whatever
-//! the telemetry's rate.
+//! home at t = 0 and cruises North at the mission speed, so once the vehicle is seen
+//! cruising in AUTO.MISSION (it starts from a hover, and accelerating takes it about half
+//! a metre behind a vehicle that was cruising all along) the clock is set to (metres flown
+//! North) / (mission speed). The intruders then meet the vehicle where the simulator's meet
+//! its own aircraft, whatever the telemetry's rate.
 
 use std::time::Duration;
 
@@ -35,8 +36,8 @@ use crate::sim::scenario::{Encounter, Scenario};
 /// has this + j.
 pub const ICAO_BASE: u32 = 0x4840D6;
 
-/// Own ground speed above which the vehicle counts as moving, m/s.
-const MOVING_MPS: f64 = 0.2;
+/// The fraction of the mission speed at which the vehicle counts as cruising.
+const CRUISING: f64 = 0.95;
 
 #[derive(Clone, Debug)]
 pub struct InjectorParams {
@@ -161,7 +162,7 @@ impl Injector {
         let Some(own) = self.own else { return };
         if self.clock0_s.is_none()
             && self.mode == Some(Px4Mode::MISSION)
-            && own.speed_mps >= MOVING_MPS
+            && own.speed_mps >= CRUISING * self.params.model.dynamics.speed_mps
         {
             let speed = self.params.model.dynamics.speed_mps;
             let clock0_s = now_s - own.pose.y_m.max(0.0) / speed;

@@ -8,6 +8,7 @@
 //! simulator's metric code, and [`rig`] starts vehicle, injector and daemon as processes
 //! for `px4-cas demo` and the end-to-end tests.
 
+pub mod analysis;
 pub mod injector;
 pub mod telemetry;
 pub mod udp;

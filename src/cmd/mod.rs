@@ -1,6 +1,7 @@
 //! One module per subcommand, plus what they share: loading the model and solver
 //! configuration (embedded defaults when no file is given) and printing results.
 
+pub mod analyze;
 pub mod config;
 pub mod inject;
 pub mod policy;

@@ -1,0 +1,276 @@
+//! A flight recorder log read back into the paper's metrics (`px4-cas analyze`, and the
+//! demo's verdict), with the simulator's own metric code ([`MetricsAccumulator`]).
+//!
+//! The log has one line per decision tick (daemon/record.rs): own pose and every track in
+//! the paper frame, the action, PX4's mode and the daemon's control state. Own aircraft is
+//! sampled at each tick until it reaches the destination, as the simulator samples its
+//! flights; each intruder (by ICAO address) is measured over the ticks it was tracked,
+//! with the closest approach found between ticks as well as at them. A log that ends in a
+//! broken line (a killed daemon, a full disk) is analysed up to the last complete line, and
+//! the result says so.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use crate::encounter::geometry::Pose;
+use crate::encounter::params::ModelParams;
+use crate::encounter::EncounterModel;
+use crate::sim::metrics::{Metrics, MetricsAccumulator, Point};
+use crate::sim::svg::{self, Plot, Series, Style};
+
+/// The fields of a recorder line the analysis reads.
+#[derive(Deserialize)]
+struct Line {
+    t_s: f64,
+    mode: Option<String>,
+    own: Option<Pose>,
+    tracks: Vec<TrackLine>,
+    action: Option<String>,
+    control: String,
+    watchdog: WatchdogLine,
+}
+
+#[derive(Deserialize)]
+struct TrackLine {
+    icao: u32,
+    x_m: f64,
+    y_m: f64,
+}
+
+#[derive(Deserialize)]
+struct WatchdogLine {
+    tripped: Option<String>,
+}
+
+/// One change worth a line in the timeline.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Event {
+    pub t_s: f64,
+    /// "mode" (PX4's), "control" (the daemon's) or "watchdog".
+    pub what: &'static str,
+    pub value: String,
+}
+
+/// What a log says about its flight.
+#[derive(Clone, Debug, Serialize)]
+pub struct Analysis {
+    pub metrics: Metrics,
+    pub reached: bool,
+    /// Complete lines analysed.
+    pub lines: usize,
+    /// Why the analysis stopped before the end of the file, if it did.
+    pub truncated: Option<String>,
+    pub timeline: Vec<Event>,
+    /// Own positions at each tick up to arrival, paper frame.
+    #[serde(skip)]
+    pub own: Vec<Point>,
+    /// Positions where the daemon held control (engaging, avoiding, releasing).
+    #[serde(skip)]
+    pub controlled: Vec<Point>,
+    #[serde(skip)]
+    pub intruders: BTreeMap<u32, Vec<Point>>,
+}
+
+/// Analyses the text of a recorder log for the mission and NMAC radius of `params`.
+pub fn analyze(text: &str, params: &ModelParams) -> Result<Analysis, String> {
+    let model = EncounterModel::new(params.clone()).map_err(|e| e.to_string())?;
+    let destination = model.destination();
+    let radius_m = params.reward.nmac_radius_m;
+    let mut own_metrics = MetricsAccumulator::new((0.0, 0.0), destination, radius_m, &[]);
+    let mut intruder_metrics: BTreeMap<u32, MetricsAccumulator> = BTreeMap::new();
+    let mut analysis = Analysis {
+        metrics: own_metrics.finish(),
+        reached: false,
+        lines: 0,
+        truncated: None,
+        timeline: vec![],
+        own: vec![],
+        controlled: vec![],
+        intruders: BTreeMap::new(),
+    };
+    let mut mission_start_s = None;
+    let mut last: (Option<String>, String, Option<String>) = (None, String::new(), None);
+    for (index, raw) in text.split_inclusive('\n').enumerate() {
+        let number = index + 1;
+        let line: Line = match serde_json::from_str(raw.trim_end()) {
+            Ok(l) => l,
+            Err(e) if !raw.ends_with('\n') => {
+                analysis.truncated = Some(format!(
+                    "line {number} is incomplete ({e}): the log was cut mid-line; analysed \
+                     lines 1–{}",
+                    number - 1
+                ));
+                break;
+            }
+            Err(e) => {
+                analysis.truncated = Some(format!(
+                    "line {number} is not a recorder line ({e}); analysed lines 1–{}",
+                    number - 1
+                ));
+                break;
+            }
+        };
+        analysis.lines = number;
+        for (what, before, now) in [
+            ("mode", last.0.clone(), line.mode.clone()),
+            ("control", Some(last.1.clone()), Some(line.control.clone())),
+            ("watchdog", last.2.clone(), line.watchdog.tripped.clone()),
+        ] {
+            if before != now {
+                analysis.timeline.push(Event {
+                    t_s: line.t_s,
+                    what,
+                    value: now.unwrap_or_else(|| "ok".into()),
+                });
+            }
+        }
+        last = (
+            line.mode.clone(),
+            line.control.clone(),
+            line.watchdog.tripped,
+        );
+        if mission_start_s.is_none() && line.mode.as_deref() == Some("AUTO.MISSION") {
+            mission_start_s = Some(line.t_s);
+        }
+        let Some(own) = line.own.filter(|_| !analysis.reached) else {
+            continue;
+        };
+        let here = (own.x_m, own.y_m);
+        own_metrics.sample(here, &[]);
+        analysis.own.push(here);
+        if line.control != "idle" && line.control != "holdoff" {
+            analysis.controlled.push(here);
+        }
+        if matches!(line.action.as_deref(), Some("left" | "right")) {
+            own_metrics.bank();
+        }
+        for t in &line.tracks {
+            let at = (t.x_m, t.y_m);
+            intruder_metrics
+                .entry(t.icao)
+                .and_modify(|m| m.sample(here, &[at]))
+                .or_insert_with(|| MetricsAccumulator::new(here, destination, radius_m, &[at]));
+            analysis.intruders.entry(t.icao).or_default().push(at);
+        }
+        if model.at_destination(&own) {
+            analysis.reached = true;
+            own_metrics.arrive(line.t_s - mission_start_s.unwrap_or(0.0));
+        }
+    }
+    if analysis.lines == 0 {
+        return Err(analysis
+            .truncated
+            .unwrap_or_else(|| "the log is empty".into()));
+    }
+    let closest = intruder_metrics
+        .values()
+        .map(MetricsAccumulator::finish)
+        .min_by(|a, b| a.min_dis_m.total_cmp(&b.min_dis_m));
+    analysis.metrics = Metrics {
+        min_dis_m: closest.map_or(f64::INFINITY, |m| m.min_dis_m),
+        nmac: closest.is_some_and(|m| m.nmac),
+        ..own_metrics.finish()
+    };
+    Ok(analysis)
+}
+
+impl Analysis {
+    /// The flown trajectories: own, each intruder, where the daemon was in control.
+    pub fn plot(&self, title: &str) -> String {
+        let mut series = vec![Series {
+            label: "own (daemon ticks)".into(),
+            color: svg::BLUE,
+            style: Style::LineDots,
+            points: self.own.clone(),
+        }];
+        for (icao, track) in &self.intruders {
+            series.push(Series {
+                label: format!("intruder {icao:06X}"),
+                color: svg::ORANGE,
+                style: Style::Dashed,
+                points: track.clone(),
+            });
+        }
+        series.push(Series {
+            label: "daemon in control".into(),
+            color: svg::RED,
+            style: Style::Dots,
+            points: self.controlled.clone(),
+        });
+        Plot {
+            title: title.into(),
+            x_label: "East (m)".into(),
+            y_label: "North (m)".into(),
+            equal_aspect: true,
+            margin: 2.0,
+            series,
+        }
+        .render()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn line(t_s: f64, y_m: f64, intruder_y_m: f64, action: &str, control: &str) -> String {
+        format!(
+            "{{\"t_s\":{t_s},\"mode\":\"AUTO.MISSION\",\"own\":{{\"x_m\":0.0,\"y_m\":{y_m},\
+             \"heading_rad\":1.57}},\"tracks\":[{{\"icao\":1,\"x_m\":3.0,\"y_m\":{intruder_y_m},\
+             \"up_m\":null,\"age_s\":0.1}}],\"action\":\"{action}\",\"control\":\"{control}\",\
+             \"watchdog\":{{\"tripped\":null}}}}\n"
+        )
+    }
+
+    #[test]
+    fn metrics_and_timeline_from_a_log() {
+        let mut log = String::new();
+        for k in 0..=30 {
+            let control = if (10..13).contains(&k) {
+                "avoiding"
+            } else {
+                "idle"
+            };
+            let action = if k == 10 { "right" } else { "release" };
+            log += &line(
+                f64::from(k),
+                f64::from(k),
+                30.0 - f64::from(k),
+                action,
+                control,
+            );
+        }
+        let a = analyze(&log, &ModelParams::default()).unwrap();
+        assert!(a.reached && a.truncated.is_none());
+        assert_eq!(a.metrics.act_num, 1);
+        // Head-on 3 m apart laterally, closest between the ticks at 15 s.
+        assert!((a.metrics.min_dis_m - 3.0).abs() < 1e-9, "{:?}", a.metrics);
+        assert!(!a.metrics.nmac);
+        let controls: Vec<&str> = a
+            .timeline
+            .iter()
+            .filter(|e| e.what == "control")
+            .map(|e| e.value.as_str())
+            .collect();
+        assert_eq!(controls, ["idle", "avoiding", "idle"]);
+        assert!(a.plot("t").starts_with("<svg"));
+    }
+
+    #[test]
+    fn a_truncated_log_is_analysed_up_to_its_last_complete_line() {
+        let mut log =
+            line(0.0, 0.0, 30.0, "release", "idle") + &line(1.0, 1.0, 29.0, "release", "idle");
+        log += "{\"t_s\":2.0,\"mo";
+        let a = analyze(&log, &ModelParams::default()).unwrap();
+        assert_eq!(a.lines, 2);
+        assert!(a
+            .truncated
+            .as_deref()
+            .unwrap()
+            .contains("line 3 is incomplete"));
+        assert!(!a.reached);
+        let e = analyze("{\"t_s\":", &ModelParams::default()).unwrap_err();
+        assert!(e.contains("line 1 is incomplete"), "{e}");
+    }
+}

@@ -36,6 +36,8 @@ enum Command {
     Vehicle(cmd::vehicle::Args),
     /// The ground station's synthetic intruder: a simulator scenario flown as ADSB_VEHICLE.
     Inject(cmd::inject::Args),
+    /// Fly the whole system end to end: daemon, bench vehicle and intruder, in real time.
+    Demo(cmd::demo::Args),
     /// The paper's metrics, a mode timeline and an SVG from a flight recorder log.
     Analyze(cmd::analyze::Args),
 }
@@ -50,6 +52,7 @@ fn main() {
         Command::Config(command) => cmd::config::run(command),
         Command::Vehicle(args) => cmd::vehicle::run(args),
         Command::Inject(args) => cmd::inject::run(args),
+        Command::Demo(args) => cmd::demo::run(args),
         Command::Analyze(args) => cmd::analyze::run(args),
     };
     if let Err(e) = result {

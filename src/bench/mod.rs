@@ -10,6 +10,7 @@
 
 pub mod analysis;
 pub mod injector;
+pub mod rig;
 pub mod telemetry;
 pub mod udp;
 pub mod vehicle;

@@ -3,6 +3,7 @@
 
 pub mod analyze;
 pub mod config;
+pub mod demo;
 pub mod inject;
 pub mod policy;
 pub mod run;

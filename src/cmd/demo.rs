@@ -1,0 +1,168 @@
+//! `px4-cas demo`: the whole system in one command (README's first). The daemon, the bench
+//! vehicle and the injector fly the opposite-flight encounter in real time on free
+//! 127.0.0.1 ports (`bench::rig`); then the recorder log is analysed with the simulator's
+//! metric code, the flown trajectories are drawn, every process is stopped and reaped, and
+//! the exit status says whether the vehicle reached its destination without an NMAC.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::{Context, Result};
+use px4_cas::bench::rig::{quantile, Ports, Rig, RigSpec};
+use px4_cas::sim::scenario::Scenario;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The encounter (a simulator scenario; the injector flies its encounter 0 for --seed).
+    #[arg(long, default_value = "opposite")]
+    scenario: Scenario,
+    #[arg(long, default_value_t = 2026)]
+    seed: u64,
+    /// Where the recorder log, the SVG, the processes' logs and configuration go.
+    #[arg(long, default_value = "target/demo")]
+    out: PathBuf,
+    /// The daemon's configuration to start from (its links and recorder path are replaced).
+    #[arg(long, default_value = "config/px4-cas.toml")]
+    config: PathBuf,
+    /// Use UDP ports BASE..BASE+3 on 127.0.0.1 (default: free ports).
+    #[arg(long)]
+    base_port: Option<u16>,
+    /// Where in the daemon's one-second decision period the mission starts, s
+    /// (docs/bench.md, "decision phase").
+    #[arg(long, default_value_t = DEFAULT_PHASE_S)]
+    phase_s: f64,
+    /// Give up after this long, s.
+    #[arg(long, default_value_t = 60.0)]
+    timeout_s: f64,
+    /// Print the summary as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+/// The middle of the window of phases (about 0.35–0.45 s) in which the flight policy keeps
+/// the opposite-flight intruder beyond the NMAC radius on the bench. Outside it the bench
+/// flies an NMAC (1.25–1.6 m): docs/bench.md, "decision phase", shows the sweep and why.
+pub const DEFAULT_PHASE_S: f64 = 0.4;
+
+pub fn run(args: Args) -> Result<()> {
+    anyhow::ensure!(
+        args.phase_s.is_finite() && (0.0..1.0).contains(&args.phase_s),
+        "--phase-s {}: expected a fraction of the 1 s decision period, 0 ≤ phase < 1",
+        args.phase_s
+    );
+    anyhow::ensure!(
+        args.timeout_s.is_finite() && args.timeout_s > 0.0,
+        "--timeout-s {}: expected a positive number of seconds",
+        args.timeout_s
+    );
+    let cancelled = Arc::new(AtomicBool::new(false));
+    {
+        let c = cancelled.clone();
+        ctrlc::set_handler(move || c.store(true, Ordering::SeqCst))
+            .context("installing the ctrl-c handler")?;
+    }
+    let ports = Ports::choose(args.base_port)?;
+    let spec = RigSpec {
+        exe: std::env::current_exe().context("locating the px4-cas binary")?,
+        config: args.config.clone(),
+        out_dir: args.out.clone(),
+        scenario: args.scenario,
+        seed: args.seed,
+        ports,
+        phase_s: args.phase_s,
+        vehicle_args: vec![],
+        max_s: args.timeout_s,
+    };
+    eprintln!(
+        "px4-cas demo: {} encounter (seed {}), daemon on 127.0.0.1:{}, vehicle {}/{}, \
+         injector {}; flying in real time (≤ {:.0} s)…",
+        args.scenario,
+        args.seed,
+        ports.daemon,
+        ports.onboard,
+        ports.vehicle_gcs,
+        ports.gcs,
+        args.timeout_s
+    );
+    let mut rig = Rig::start(&spec)?;
+    let done = rig.wait_vehicle(Duration::from_secs_f64(args.timeout_s + 5.0), &|| {
+        cancelled.load(Ordering::SeqCst)
+    });
+    let finished = rig.finish();
+    anyhow::ensure!(
+        !cancelled.load(Ordering::SeqCst),
+        "interrupted; every process was stopped (logs in {})",
+        args.out.display()
+    );
+    let svg = args.out.join("flight.svg");
+    let analysis = super::analyze::analyze_file(&finished.log, None, &svg)?;
+    super::analyze::print_human(&analysis, &svg);
+    let v = &finished.vehicle;
+    let seconds = |key: &str| -> Vec<f64> {
+        v["stream"][key]
+            .as_array()
+            .map(|a| a.iter().filter_map(serde_json::Value::as_f64).collect())
+            .unwrap_or_default()
+    };
+    let intervals = seconds("intervals_s");
+    let latency = seconds("adsb_to_setpoint_s");
+    let mean_interval =
+        (!intervals.is_empty()).then(|| intervals.iter().sum::<f64>() / intervals.len() as f64);
+    let reached = done && v["reached_s"].is_number() && analysis.reached;
+    let nmac = analysis.metrics.nmac;
+    let ok = reached && !nmac;
+    eprintln!(
+        "setpoints seen by the vehicle: {} at {:.1} Hz (longest gap {:.3} s); ADS-B → changed \
+         setpoint p50 {:.3} s, p99 {:.3} s; wall time {:.1} s",
+        v["stream"]["setpoints"],
+        mean_interval.map_or(0.0, |m| 1.0 / m),
+        quantile(&intervals, 1.0).unwrap_or(0.0),
+        quantile(&latency, 0.5).unwrap_or(f64::NAN),
+        quantile(&latency, 0.99).unwrap_or(f64::NAN),
+        finished.wall_s
+    );
+    if args.json {
+        super::print_json(&serde_json::json!({
+            "ok": ok,
+            "scenario": args.scenario.name(),
+            "seed": args.seed,
+            "reached": reached,
+            "nmac": nmac,
+            "metrics": analysis.metrics,
+            "timeline": analysis.timeline,
+            "truncated": analysis.truncated,
+            "wall_s": finished.wall_s,
+            "log": finished.log,
+            "svg": svg,
+            "ports": ports,
+            "vehicle": {
+                "modes": v["modes"],
+                "reached_s": v["reached_s"],
+                "offboard_requests": v["offboard_requests"],
+                "setpoints": v["stream"]["setpoints"],
+                "setpoint_rate_hz": mean_interval.map(|m| 1.0 / m),
+                "setpoint_gap_max_s": quantile(&intervals, 1.0),
+                "adsb_to_setpoint_p50_s": quantile(&latency, 0.5),
+                "adsb_to_setpoint_p99_s": quantile(&latency, 0.99),
+                "adsb_to_setpoint_s": latency,
+            },
+            "injector": finished.injector,
+            "daemon": finished.daemon,
+        }))?;
+    }
+    anyhow::ensure!(
+        ok,
+        "the demo failed: {}",
+        if !reached {
+            "the vehicle did not reach its destination".to_string()
+        } else {
+            format!(
+                "NMAC (closest approach {:.2} m)",
+                analysis.metrics.min_dis_m
+            )
+        }
+    );
+    Ok(())
+}

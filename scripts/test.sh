@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The one test command (README and .ci/run both call it): formatting, lints, every test,
-# and the solver's must-show checks. Installs nothing it does not need; runs offline
-# except for the crates registry.
+# the solver's must-show checks and the independent pymavlink peer. Installs nothing it does
+# not need: pymavlink (pinned) goes into .venv once; otherwise offline except for the crates
+# registry.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -24,3 +25,12 @@ ok = r["value"] >= 19.0 and r["seconds"] <= 10.0 * 3  # 10 s on an idle machine;
 print(("1 passed, 0 failed" if ok else "0 passed, 1 failed") + ": tiger value %.3f ± %.3f in %.1f s" % (r["value"], r["ci95"], r["seconds"]))
 sys.exit(0 if ok else 1)
 PY
+
+echo "== independent pymavlink peer against the daemon (tests/peer/px4_peer.py)"
+PYMAVLINK_VERSION=2.4.50
+if ! .venv/bin/python -c "import importlib.metadata as m, sys; sys.exit(m.version('pymavlink') != '$PYMAVLINK_VERSION')" 2>/dev/null; then
+    python3 -m venv .venv
+    .venv/bin/pip install --quiet "pymavlink==$PYMAVLINK_VERSION"
+fi
+cargo build --release --locked --quiet
+.venv/bin/python tests/peer/px4_peer.py target/release/px4-cas .

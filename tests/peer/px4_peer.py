@@ -1,0 +1,288 @@
+#!/usr/bin/env python3
+"""An independent MAVLink peer: pymavlink plays PX4 towards `px4-cas run`.
+
+Written against pymavlink (not the mavlink crate the daemon uses), so it checks the daemon's
+wire behaviour with a second implementation of the protocol. It starts the daemon on a free
+127.0.0.1 port (killed and reaped on every exit path), talks first as PX4's onboard link does,
+flies a point mass (mission: North at 1 m/s; OFFBOARD: towards the setpoint at 1 m/s), injects
+two head-on intruders as ADSB_VEHICLE, and checks:
+
+  1. the daemon's HEARTBEAT (onboard controller, MAV_AUTOPILOT_INVALID, component 191);
+  2. setpoints stream at >= 10 Hz before the OFFBOARD request;
+  3. the mode command's fields (DO_SET_MODE, param1 1, param2 6, param3 0, target 1/1);
+  4. release to AUTO.MISSION (DO_SET_MODE 1, 4, 4) once the first intruder is clear;
+  5. fallback to AUTO.MISSION within 1.5 s when the peer stops sending position while the
+     daemon holds OFFBOARD for the second intruder.
+
+Usage: px4_peer.py PX4_CAS_BINARY REPO_ROOT. Prints "N passed, M failed"; exit 1 on failure.
+"""
+
+import math
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+
+os.environ["MAVLINK20"] = "1"  # before the import: pymavlink sends MAVLink 1 otherwise
+from pymavlink import mavutil  # noqa: E402
+from pymavlink.dialects.v20 import common as mav  # noqa: E402
+
+LAT0, LON0, ALT0_M = 47.3977446, 8.5455937, 489.109
+R_M = 6371000.0
+OFFBOARD, MISSION = (6, 0), (4, 4)
+DEADLINE_S = 45.0
+
+
+def geodetic(north_m, east_m):
+    lat = LAT0 + math.degrees(north_m / R_M)
+    lon = LON0 + math.degrees(east_m / (R_M * math.cos(math.radians(LAT0))))
+    return int(round(lat * 1e7)), int(round(lon * 1e7))
+
+
+def free_port():
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+class Peer:
+    def __init__(self, port):
+        self.link = mavutil.mavlink_connection(
+            "udpout:127.0.0.1:%d" % port, source_system=1, source_component=1, dialect="common"
+        )
+        self.mode = MISSION
+        self.north_m, self.east_m, self.yaw = 0.0, 0.0, 0.0
+        self.setpoint = None  # (t, north, east, yaw)
+        self.setpoints = []  # receive times
+        self.commands = []  # (t, COMMAND_LONG)
+        self.heartbeats = []  # (sysid, compid, msg)
+        self.texts = []
+        self.modes = [(0.0, MISSION)]
+
+    def send(self, msg):
+        try:
+            self.link.mav.send(msg)
+        except OSError:
+            pass  # refused until the daemon has bound its port: PX4 keeps sending too
+
+    def receive(self, now):
+        while True:
+            m = self.link.recv_match(blocking=False)
+            if m is None:
+                return
+            kind = m.get_type()
+            if kind == "SET_POSITION_TARGET_LOCAL_NED":
+                self.setpoint = (now, m.x, m.y, m.yaw)
+                self.setpoints.append(now)
+            elif kind == "COMMAND_LONG" and m.command == mav.MAV_CMD_DO_SET_MODE:
+                self.commands.append((now, m))
+                target = (int(m.param2), int(m.param3))
+                streaming = self.setpoint is not None and now - self.setpoint[0] < 0.5
+                if target != OFFBOARD or streaming:
+                    self.mode = target
+                    self.modes.append((now, target))
+                self.send(
+                    self.link.mav.command_ack_encode(
+                        mav.MAV_CMD_DO_SET_MODE,
+                        mav.MAV_RESULT_ACCEPTED,
+                        0,
+                        0,
+                        m.get_srcSystem(),
+                        m.get_srcComponent(),
+                    )
+                )
+            elif kind == "HEARTBEAT":
+                self.heartbeats.append((m.get_srcSystem(), m.get_srcComponent(), m))
+            elif kind == "STATUSTEXT":
+                self.texts.append((now, m.text))
+
+    def fly(self, dt):
+        if self.mode == MISSION:
+            self.north_m += dt
+            self.yaw = 0.0
+        elif self.mode == OFFBOARD and self.setpoint:
+            _, n, e, yaw = self.setpoint
+            dn, de = n - self.north_m, e - self.east_m
+            d = math.hypot(dn, de)
+            if d > 1e-6:
+                step = min(dt, d)
+                self.north_m += dn / d * step
+                self.east_m += de / d * step
+            self.yaw = yaw
+
+    def heartbeat(self):
+        main, sub = self.mode
+        return self.link.mav.heartbeat_encode(
+            mav.MAV_TYPE_QUADROTOR,
+            mav.MAV_AUTOPILOT_PX4,
+            mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mav.MAV_MODE_FLAG_SAFETY_ARMED,
+            (sub << 24) | (main << 16),
+            mav.MAV_STATE_ACTIVE,
+        )
+
+    def position(self, now_ms):
+        lat, lon = geodetic(self.north_m, self.east_m)
+        yield self.link.mav.global_position_int_encode(
+            now_ms, lat, lon, int((ALT0_M + 10.0) * 1000), 10000, 0, 0, 0, 0
+        )
+        yield self.link.mav.local_position_ned_encode(
+            now_ms, self.north_m, self.east_m, -10.0, 0, 0, 0
+        )
+        yield self.link.mav.attitude_encode(now_ms, 0, 0, self.yaw, 0, 0, 0)
+
+
+def adsb(peer, icao, north_m, east_m):
+    lat, lon = geodetic(north_m, east_m)
+    flags = (
+        mav.ADSB_FLAGS_VALID_COORDS
+        | mav.ADSB_FLAGS_VALID_ALTITUDE
+        | mav.ADSB_FLAGS_VALID_HEADING
+        | mav.ADSB_FLAGS_VALID_VELOCITY
+    )
+    return peer.link.mav.adsb_vehicle_encode(
+        icao, lat, lon, mav.ADSB_ALTITUDE_TYPE_GEOMETRIC, int((ALT0_M + 10.0) * 1000),
+        18000, 100, 0, b"INTRUDR%d" % (icao & 0xF), mav.ADSB_EMITTER_TYPE_UAV, 0, flags, 0
+    )
+
+
+def config(root, port, recorder):
+    text = open(os.path.join(root, "config", "px4-cas.toml")).read()
+    return text.replace("udpin:127.0.0.1:14540", "udpin:127.0.0.1:%d" % port).replace(
+        "/tmp/px4-cas-flight.jsonl", recorder
+    )
+
+
+def main():
+    binary, root = sys.argv[1], sys.argv[2]
+    results = []
+
+    def check(name, ok, detail=""):
+        results.append(ok)
+        print(("PASS " if ok else "FAIL ") + name + ("" if ok else ": " + detail))
+
+    with tempfile.TemporaryDirectory() as tmp:
+        port = free_port()
+        path = os.path.join(tmp, "px4-cas.toml")
+        with open(path, "w") as f:
+            f.write(config(root, port, os.path.join(tmp, "flight.jsonl")))
+        stderr = open(os.path.join(tmp, "daemon.log"), "w")
+        daemon = subprocess.Popen(
+            [binary, "run", "--config", path], cwd=root, stdout=subprocess.DEVNULL, stderr=stderr
+        )
+        try:
+            peer = Peer(port)
+            run(peer, check)
+        finally:
+            daemon.terminate()
+            try:
+                daemon.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                daemon.kill()
+                daemon.wait()
+            stderr.close()
+        if not all(results):
+            print(open(os.path.join(tmp, "daemon.log")).read()[-3000:])
+    passed = sum(results)
+    print("%d passed, %d failed" % (passed, len(results) - passed))
+    sys.exit(0 if all(results) else 1)
+
+
+def run(peer, check):
+    start = time.monotonic()
+    last = start
+    next_beat = next_adsb = start
+    # Intruder 1: 16 m ahead, 1 m East, flying South at 1 m/s.
+    intruders = {0x4840D6: [16.0, 1.0]}
+    released_s = second_offboard_s = position_stopped_s = None
+    while time.monotonic() - start < DEADLINE_S:
+        now = time.monotonic()
+        t = now - start
+        peer.fly(now - last)
+        for i in intruders.values():
+            i[0] -= now - last
+        last = now
+        if position_stopped_s is None:
+            for m in peer.position(int(t * 1000)):
+                peer.send(m)
+        if now >= next_beat:
+            next_beat += 1.0
+            peer.send(peer.heartbeat())
+            lat, lon = geodetic(0.0, 0.0)
+            peer.send(
+                peer.link.mav.home_position_encode(
+                    lat, lon, int(ALT0_M * 1000), 0, 0, 0, [1, 0, 0, 0], 0, 0, 0
+                )
+            )
+        if now >= next_adsb:
+            next_adsb += 0.5
+            for icao, (n, e) in intruders.items():
+                peer.send(adsb(peer, icao, n, e))
+        peer.receive(t)
+        offboards = [ts for ts, m in peer.modes if m == OFFBOARD]
+        if released_s is None and offboards and peer.mode == MISSION:
+            released_s = t
+            # Intruder 2, once the first encounter is over: 12 m ahead of us.
+            intruders = {0x4840D7: [peer.north_m + 12.0, peer.east_m + 1.0]}
+        if released_s is not None and second_offboard_s is None and peer.mode == OFFBOARD:
+            second_offboard_s = t
+        if second_offboard_s is not None and position_stopped_s is None and t > second_offboard_s + 1.0:
+            position_stopped_s = t
+        if position_stopped_s is not None and (peer.mode == MISSION or t > position_stopped_s + 3.0):
+            break
+        time.sleep(0.02)
+
+    ours = [m for s, c, m in peer.heartbeats if (s, c) == (1, 191)]
+    check(
+        "daemon HEARTBEAT (onboard controller, autopilot INVALID, 1/191)",
+        bool(ours)
+        and all(
+            m.type == mav.MAV_TYPE_ONBOARD_CONTROLLER and m.autopilot == mav.MAV_AUTOPILOT_INVALID
+            for m in ours
+        ),
+        "%d heartbeats from 1/191" % len(ours),
+    )
+    requests = [(ts, c) for ts, c in peer.commands if (int(c.param2), int(c.param3)) == OFFBOARD]
+    if requests:
+        t_req = requests[0][0]
+        before = [ts for ts in peer.setpoints if ts <= t_req]
+        gaps = [b - a for a, b in zip(before, before[1:])]
+        span = t_req - before[0] if before else 0.0
+        rate = len(before) / span if span > 0 else 0.0
+        check(
+            "setpoints at >= 10 Hz before the OFFBOARD request",
+            len(before) >= 3 and rate >= 9.5 and max(gaps or [1.0]) <= 0.15,
+            "%d setpoints in %.3f s (%.1f Hz), gaps %s" % (len(before), span, rate, gaps),
+        )
+        c = requests[0][1]
+        check(
+            "DO_SET_MODE fields (param1 1, param2 6, param3 0, target 1/1)",
+            (c.param1, c.param2, c.param3, c.target_system, c.target_component) == (1, 6, 0, 1, 1),
+            str(c),
+        )
+    else:
+        check("setpoints at >= 10 Hz before the OFFBOARD request", False, "no OFFBOARD request")
+        check("DO_SET_MODE fields (param1 1, param2 6, param3 0, target 1/1)", False, "none")
+    mission = [(ts, c) for ts, c in peer.commands if (c.param1, c.param2, c.param3) == (1, 4, 4)]
+    check(
+        "release to AUTO.MISSION after the first intruder",
+        released_s is not None and any(ts <= released_s for ts, _ in mission),
+        "released at %s, mission commands at %s" % (released_s, [ts for ts, _ in mission]),
+    )
+    fallback = [ts for ts, _ in mission if position_stopped_s is not None and ts > position_stopped_s]
+    delay = fallback[0] - position_stopped_s if fallback else None
+    check(
+        "fallback to AUTO.MISSION within 1.5 s of the position stopping",
+        delay is not None and delay <= 1.5,
+        "second OFFBOARD at %s, position stopped at %s, fallback delay %s"
+        % (second_offboard_s, position_stopped_s, delay),
+    )
+    if delay is not None:
+        print("     (fallback %.3f s after the last position)" % delay)
+
+
+if __name__ == "__main__":
+    main()

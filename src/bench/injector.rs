@@ -256,3 +256,91 @@ impl super::udp::Core for Injector {
             .is_some_and(|t| t > self.params.duration_s)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bench::telemetry::{message, Kind, State};
+    use crate::daemon::frames::heading_from_course_cdeg;
+    use crate::sim::vehicle::PointMass;
+
+    const VEHICLE: Sender = Sender {
+        system_id: 1,
+        component_id: 1,
+    };
+
+    fn state(y_m: f64, mode: Px4Mode) -> State {
+        State {
+            time_boot_ms: 0,
+            mode,
+            armed: true,
+            body: PointMass::cruising(0.0, y_m, std::f64::consts::FRAC_PI_2, 1.0),
+            up_m: 10.0,
+            home: LatLon {
+                lat_deg: 47.397_744_6,
+                lon_deg: 8.545_593_7,
+            },
+            home_alt_m: 489.109,
+            mission_item: 0,
+        }
+    }
+
+    #[test]
+    fn the_opposite_intruder_flies_the_simulators_track_on_the_vehicles_clock() {
+        let mut inj = Injector::new(InjectorParams {
+            scenario: Scenario::Opposite,
+            seed: 2026,
+            model: ModelParams::default(),
+            rate_hz: 2.0,
+            duration_s: 60.0,
+            report_link: 0,
+        });
+        let home = state(0.0, Px4Mode::MISSION).home;
+        let feed = |inj: &mut Injector, t_s: f64, y_m: f64| {
+            let s = state(y_m, Px4Mode::MISSION);
+            for kind in [Kind::Heartbeat, Kind::HomePosition, Kind::GlobalPosition] {
+                inj.handle(Duration::from_secs_f64(t_s), VEHICLE, &message(kind, &s));
+            }
+        };
+        let mut out = vec![];
+        // Cruising 2 m North of home at t = 10 s: the encounter clock reads 2 s.
+        feed(&mut inj, 10.0, 2.0);
+        inj.poll(Duration::from_secs_f64(10.0), &mut out);
+        // (to the centimetre of GLOBAL_POSITION_INT's 1e-7°)
+        let start_s = inj.report().encounter_start_s.unwrap();
+        assert!((start_s - 8.0).abs() < 0.01, "{start_s}");
+        feed(&mut inj, 12.5, 4.5);
+        out.clear();
+        inj.poll(Duration::from_secs_f64(12.5), &mut out);
+        let [(0, MavMessage::ADSB_VEHICLE(a))] = out.as_slice() else {
+            panic!("{out:?}")
+        };
+        let (x_m, y_m) = project(home, LatLon::from_e7(a.lat, a.lon).unwrap());
+        // 4.5 s into the encounter: 30 − 4.5 m North, on the track.
+        assert!(x_m.abs() < 0.02 && (y_m - 25.5).abs() < 0.02, "{x_m} {y_m}");
+        assert!((heading_from_course_cdeg(a.heading) + std::f64::consts::FRAC_PI_2).abs() < 1e-3);
+        assert_eq!(a.hor_velocity, 100);
+        assert_eq!(a.altitude, 499_109, "own altitude");
+        assert_eq!(a.ICAO_address, ICAO_BASE);
+        assert!(a.flags.contains(AdsbFlags::ADSB_FLAGS_VALID_HEADING));
+    }
+
+    #[test]
+    fn nothing_is_sent_before_the_mission() {
+        let mut inj = Injector::new(InjectorParams {
+            scenario: Scenario::Random,
+            seed: 1,
+            model: ModelParams::default(),
+            rate_hz: 2.0,
+            duration_s: 60.0,
+            report_link: 0,
+        });
+        let s = state(0.0, Px4Mode::LOITER);
+        for kind in [Kind::Heartbeat, Kind::HomePosition, Kind::GlobalPosition] {
+            inj.handle(Duration::ZERO, VEHICLE, &message(kind, &s));
+        }
+        let mut out = vec![];
+        inj.poll(Duration::from_secs(1), &mut out);
+        assert!(out.is_empty() && inj.report().encounter_start_s.is_none());
+    }
+}

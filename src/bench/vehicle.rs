@@ -480,11 +480,7 @@ impl BenchVehicle {
     fn towards(&self, x_m: f64, y_m: f64) -> Setpoint {
         let here = Pose::new(self.body.x_m, self.body.y_m, self.body.heading_rad);
         let to_go_m = here.distance_to(x_m, y_m);
-        let bearing = if to_go_m > 0.5 {
-            here.bearing_to(x_m, y_m)
-        } else {
-            self.body.heading_rad
-        };
+        let bearing = here.bearing_to(x_m, y_m);
         let speed = self
             .params
             .speed_mps
@@ -494,7 +490,12 @@ impl BenchVehicle {
             y_m: self.body.y_m,
             vx_mps: speed * bearing.cos(),
             vy_mps: speed * bearing.sin(),
-            heading_rad: bearing,
+            // Over the waypoint PX4 keeps its yaw rather than spin after the last centimetre.
+            heading_rad: if to_go_m > 0.5 {
+                bearing
+            } else {
+                self.body.heading_rad
+            },
         }
     }
 }
@@ -537,5 +538,244 @@ impl super::udp::Core for BenchVehicle {
 
     fn finished(&self) -> bool {
         self.params.exit_when_done && self.done()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mavlink::dialects::common::ADSB_VEHICLE_DATA;
+
+    const DAEMON: Sender = Sender {
+        system_id: 1,
+        component_id: 191,
+    };
+
+    fn at(t_s: f64) -> Duration {
+        Duration::from_secs_f64(t_s)
+    }
+
+    fn set_mode(v: &mut BenchVehicle, t_s: f64, mode: Px4Mode) -> MavResult {
+        let mut out = vec![];
+        let command = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            param1: 1.0,
+            param2: f32::from(mode.main),
+            param3: f32::from(mode.sub),
+            command: MavCmd::MAV_CMD_DO_SET_MODE,
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        });
+        v.handle(at(t_s), Link::Onboard, DAEMON, &command, &mut out);
+        match out.as_slice() {
+            [(Link::Onboard, MavMessage::COMMAND_ACK(a))] => {
+                assert_eq!((a.target_system, a.target_component), (1, 191));
+                a.result
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    fn setpoint(north_m: f32, east_m: f32) -> MavMessage {
+        MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
+            x: north_m,
+            y: east_m,
+            z: -10.0,
+            type_mask: PositionTargetTypemask::from_bits_truncate(0x09F8),
+            coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        })
+    }
+
+    /// Runs the vehicle from `from_s` to `to_s` in 10 ms polls, streaming `sp` at 10 Hz
+    /// when given; returns what it sent.
+    fn run(v: &mut BenchVehicle, from_s: f64, to_s: f64, sp: Option<(f32, f32)>) -> Vec<Out> {
+        let mut out = vec![];
+        let mut t = from_s;
+        let mut k = 0u32;
+        while t < to_s {
+            if let (Some((n, e)), 0) = (sp, k % 10) {
+                v.handle(at(t), Link::Onboard, DAEMON, &setpoint(n, e), &mut out);
+            }
+            v.poll(at(t), &mut out);
+            k += 1;
+            t = from_s + f64::from(k) * 0.01;
+        }
+        out
+    }
+
+    #[test]
+    fn it_flies_the_mission_to_the_waypoint_and_holds_there() {
+        let mut v = BenchVehicle::new(VehicleParams::default());
+        let out = run(&mut v, 0.0, 40.0, None);
+        assert_eq!(v.mode(), Px4Mode::MISSION);
+        let reached_s = v.report().reached_s.unwrap();
+        // 3 s of hover, then 28 m (to the 2 m acceptance radius) at 1 m/s.
+        assert!((30.5..31.6).contains(&reached_s), "{reached_s}");
+        assert!(
+            v.done() && (v.body().y_m - 30.0).abs() < 0.05,
+            "{:?}",
+            v.body()
+        );
+        assert!(out
+            .iter()
+            .any(|(_, m)| matches!(m, MavMessage::MISSION_ITEM_REACHED(_))));
+    }
+
+    #[test]
+    fn offboard_needs_a_stream_and_falls_back_when_it_stops() {
+        let mut v = BenchVehicle::new(VehicleParams::default());
+        run(&mut v, 0.0, 5.0, None);
+        assert_eq!(
+            set_mode(&mut v, 5.0, Px4Mode::OFFBOARD),
+            MavResult::MAV_RESULT_TEMPORARILY_REJECTED
+        );
+        assert_eq!(v.mode(), Px4Mode::MISSION);
+        run(&mut v, 5.0, 5.5, Some((3.0, 1.0)));
+        assert_eq!(
+            set_mode(&mut v, 5.5, Px4Mode::OFFBOARD),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        run(&mut v, 5.5, 10.0, Some((3.0, 1.0)));
+        let b = *v.body();
+        assert_eq!(v.mode(), Px4Mode::OFFBOARD, "{:?}", v.report().modes);
+        assert!(
+            (b.y_m - 3.0).abs() < 0.1 && (b.x_m - 1.0).abs() < 0.1,
+            "{b:?}"
+        );
+        // The last setpoint came at 9.9 s: COM_OF_LOSS_T later, POSCTL (COM_OBL_RC_ACT 0).
+        run(&mut v, 10.0, 10.85, None);
+        assert_eq!(v.mode(), Px4Mode::OFFBOARD);
+        run(&mut v, 10.85, 11.0, None);
+        assert_eq!(v.mode(), Px4Mode::POSCTL);
+        let last = v.report().modes.last().cloned().unwrap();
+        assert_eq!(
+            (last.mode.as_str(), last.cause),
+            ("POSCTL", "offboard loss")
+        );
+        let s = v.report().stream;
+        assert!(
+            s.intervals_s.iter().all(|i| (i - 0.1).abs() < 1e-6),
+            "{s:?}"
+        );
+    }
+
+    #[test]
+    fn faults_refuse_offboard_and_take_over() {
+        let faults = Faults {
+            refuse_offboard: true,
+            ..Faults::default()
+        };
+        let mut v = BenchVehicle::new(VehicleParams {
+            faults,
+            ..VehicleParams::default()
+        });
+        run(&mut v, 0.0, 5.0, Some((3.0, 0.0)));
+        assert_eq!(
+            set_mode(&mut v, 5.0, Px4Mode::OFFBOARD),
+            MavResult::MAV_RESULT_TEMPORARILY_REJECTED
+        );
+        let faults = Faults {
+            pilot_takeover_after_s: Some(1.0),
+            telemetry_loss_after_s: Some(0.5),
+            ..Faults::default()
+        };
+        let mut v = BenchVehicle::new(VehicleParams {
+            faults,
+            ..VehicleParams::default()
+        });
+        run(&mut v, 0.0, 5.0, Some((3.0, 0.0)));
+        set_mode(&mut v, 5.0, Px4Mode::OFFBOARD);
+        let out = run(&mut v, 5.0, 6.2, Some((3.0, 0.0)));
+        assert_eq!(v.mode(), Px4Mode::POSCTL);
+        assert_eq!(v.report().modes.last().unwrap().cause, "pilot");
+        let late: Vec<_> = run(&mut v, 6.2, 7.2, None);
+        assert!(out
+            .iter()
+            .any(|(l, m)| *l == Link::Onboard && matches!(m, MavMessage::GLOBAL_POSITION_INT(_))));
+        assert!(!late.iter().any(|(l, m)| *l == Link::Onboard
+            && matches!(
+                m,
+                MavMessage::GLOBAL_POSITION_INT(_) | MavMessage::ATTITUDE(_)
+            )));
+        assert!(late
+            .iter()
+            .any(|(l, m)| *l == Link::Onboard && matches!(m, MavMessage::HEARTBEAT(_))));
+    }
+
+    #[test]
+    fn adsb_is_relayed_to_the_other_link_and_telemetry_has_px4s_rates() {
+        let mut v = BenchVehicle::new(VehicleParams::default());
+        let mut out = vec![];
+        let report = ADSB_VEHICLE_DATA {
+            ICAO_address: 7,
+            flags: AdsbFlags::ADSB_FLAGS_VALID_COORDS | AdsbFlags::ADSB_FLAGS_SIMULATED,
+            ..Default::default()
+        };
+        let gcs = Sender {
+            system_id: 255,
+            component_id: 190,
+        };
+        v.handle(
+            at(0.0),
+            Link::Gcs,
+            gcs,
+            &MavMessage::ADSB_VEHICLE(report),
+            &mut out,
+        );
+        match out.as_slice() {
+            [(Link::Onboard, MavMessage::ADSB_VEHICLE(a))] => {
+                assert_eq!(a.flags, AdsbFlags::ADSB_FLAGS_VALID_COORDS)
+            }
+            other => panic!("{other:?}"),
+        }
+        let out = run(&mut v, 0.0, 10.0, None);
+        // Within one message of the rate over 10 s (the schedule is in floating point).
+        let count = |link: Link, f: fn(&MavMessage) -> bool| {
+            out.iter().filter(|(l, m)| *l == link && f(m)).count() as i64
+        };
+        let near = |n: i64, expected: i64| (n - expected).abs() <= 1;
+        assert!(near(
+            count(Link::Onboard, |m| matches!(m, MavMessage::ATTITUDE(_))),
+            1000
+        ));
+        assert!(near(
+            count(Link::Onboard, |m| matches!(
+                m,
+                MavMessage::GLOBAL_POSITION_INT(_)
+            )),
+            500
+        ));
+        assert!(near(
+            count(Link::Onboard, |m| matches!(m, MavMessage::ODOMETRY(_))),
+            300
+        ));
+        assert!(near(
+            count(Link::Onboard, |m| matches!(m, MavMessage::HEARTBEAT(_))),
+            10
+        ));
+        assert!(near(
+            count(Link::Onboard, |m| matches!(m, MavMessage::HOME_POSITION(_))),
+            5
+        ));
+        assert!(near(
+            count(Link::Gcs, |m| matches!(
+                m,
+                MavMessage::GLOBAL_POSITION_INT(_)
+            )),
+            50
+        ));
+        let beat = out.iter().find_map(|(_, m)| match m {
+            MavMessage::HEARTBEAT(h) => Some(h.clone()),
+            _ => None,
+        });
+        let beat = beat.unwrap();
+        assert_eq!(
+            beat.autopilot,
+            mavlink::dialects::common::MavAutopilot::MAV_AUTOPILOT_PX4
+        );
+        assert_eq!(beat.custom_mode, 0x0304_0000, "boots in AUTO.LOITER");
     }
 }

@@ -25,8 +25,9 @@ use px4_cas::sim::scenario::Scenario;
 use serde_json::Value;
 
 const EXE: &str = env!("CARGO_BIN_EXE_px4-cas");
-/// The flight policy keeps 2 m in the opposite encounter for phases 0.35–0.45 s.
-const PHASE_S: f64 = 0.4;
+/// The flight policy keeps 2 m in the opposite encounter for phases 0.15–0.45 s
+/// (tests/bench_cosim.rs).
+const PHASE_S: f64 = 0.3;
 
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))

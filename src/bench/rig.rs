@@ -287,12 +287,17 @@ impl Rig {
             }
             std::thread::sleep(Duration::from_millis(5));
         };
-        // The mission starts at a whole number of the daemon's seconds plus the phase,
-        // at least two seconds from now (telemetry and home reach everyone first).
+        // The vehicle boots half a period after a daemon tick, so that its 1 Hz HEARTBEAT
+        // (which confirms every mode change) arrives mid-period, not at the decision; the
+        // mission starts at a whole number of the daemon's seconds plus the phase, at least
+        // two seconds after boot (telemetry and home reach everyone first).
+        let ready = ready_sod.unwrap_or_else(now_seconds_of_day);
+        let boot = ready + (now_seconds_of_day() - ready + 0.5).ceil() - 0.5;
+        std::thread::sleep(Duration::from_secs_f64(
+            (boot - now_seconds_of_day()).clamp(0.0, 1.0),
+        ));
         let now = now_seconds_of_day();
-        let ready = ready_sod.unwrap_or(now);
-        let whole = (now - ready + 2.0).ceil();
-        let start_after_s = (ready + whole + spec.phase_s - now).max(0.0);
+        let start_after_s = (boot + 2.5 + spec.phase_s - now).max(0.0);
         let p = spec.ports;
         let mut vehicle_args: Vec<String> = [
             "vehicle",

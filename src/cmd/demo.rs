@@ -41,10 +41,10 @@ pub struct Args {
     json: bool,
 }
 
-/// The middle of the window of phases (about 0.35–0.45 s) in which the flight policy keeps
-/// the opposite-flight intruder beyond the NMAC radius on the bench. Outside it the bench
-/// flies an NMAC (1.25–1.6 m): docs/bench.md, "decision phase", shows the sweep and why.
-pub const DEFAULT_PHASE_S: f64 = 0.4;
+/// The middle of the window of phases (0.15–0.45 s) in which the flight policy keeps the
+/// opposite-flight intruder beyond the NMAC radius on the bench. Outside it the bench flies
+/// an NMAC (1.5–2.0 m): docs/bench.md, "decision phase", shows the sweep and why.
+pub const DEFAULT_PHASE_S: f64 = 0.3;
 
 pub fn run(args: Args) -> Result<()> {
     anyhow::ensure!(

@@ -795,8 +795,15 @@ impl Daemon {
                 Some((_, sp)),
             ) if self.vehicle.mode == Some(Px4Mode::OFFBOARD) => {
                 self.stream = Some(sp);
-                self.request = None;
-                self.control = Control::Avoiding;
+                // PX4 may have switched to the mission already: its HEARTBEAT says so up to
+                // a second later. Ask for OFFBOARD again (the stream never stopped) and let
+                // the HEARTBEAT confirm, or the mission we asked for reads as a pilot's.
+                self.control = Control::Engaging;
+                self.request = Some(ModeRequest {
+                    target: Px4Mode::OFFBOARD,
+                    sent: 0,
+                    due_s: now_s,
+                });
                 self.notify(
                     out,
                     MavSeverity::MAV_SEVERITY_INFO,

@@ -1,0 +1,213 @@
+//! The daemon, the bench vehicle and the injector wired together in memory, all three
+//! sans-IO cores on one simulated clock: a whole flight in a fraction of a second,
+//! deterministic, with every message delayed by a fixed link latency. It pins timings the
+//! real-time tests can only hit by chance: where the vehicle's HEARTBEAT falls against the
+//! daemon's decision tick, and where the encounter falls in the daemon's decision period.
+
+use std::collections::VecDeque;
+use std::path::Path;
+use std::sync::Arc;
+use std::time::Duration;
+
+use mavlink::dialects::common::MavMessage;
+use px4_cas::bench::analysis::analyze;
+use px4_cas::bench::injector::{Injector, InjectorParams};
+use px4_cas::bench::vehicle::{BenchVehicle, Link, VehicleParams};
+use px4_cas::daemon::frames::Px4Mode;
+use px4_cas::daemon::{Daemon, DaemonConfig, Dest, Outputs, Sender};
+use px4_cas::encounter::params::ModelParams;
+use px4_cas::sim::scenario::Scenario;
+
+const STEP_S: f64 = 0.0005;
+const LATENCY_S: f64 = 0.001;
+const PX4: Sender = Sender {
+    system_id: 1,
+    component_id: 1,
+};
+const DAEMON: Sender = Sender {
+    system_id: 1,
+    component_id: 191,
+};
+const GCS: Sender = Sender {
+    system_id: 255,
+    component_id: 190,
+};
+
+#[derive(Clone, Copy, PartialEq)]
+enum To {
+    Daemon,
+    VehicleOnboard,
+    VehicleGcs,
+    Injector,
+}
+
+struct Flight {
+    notices: Vec<String>,
+    modes: Vec<String>,
+    reached: bool,
+    /// The daemon's recorder log, as the file would hold it.
+    log: String,
+}
+
+/// Flies the opposite encounter; the vehicle boots `vehicle_boot_s` after the daemon and
+/// starts its mission `mission_start_s` after boot.
+fn fly(vehicle_boot_s: f64, mission_start_s: f64) -> Flight {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let config = DaemonConfig::load(&root.join("config/px4-cas.toml")).unwrap();
+    let config = DaemonConfig {
+        policy: px4_cas::daemon::config::Policy {
+            file: root.join(&config.policy.file),
+            model: root.join(&config.policy.model),
+            ..config.policy.clone()
+        },
+        ..config
+    };
+    let (policy, _) = config.load_policy().unwrap();
+    let mut daemon = Daemon::new(&config, Arc::new(policy));
+    let mut vehicle = BenchVehicle::new(VehicleParams {
+        mission_start_s: Some(mission_start_s),
+        ..VehicleParams::default()
+    });
+    let mut injector = Injector::new(InjectorParams {
+        scenario: Scenario::Opposite,
+        seed: 2026,
+        model: ModelParams::default(),
+        rate_hz: 2.0,
+        duration_s: 60.0,
+        report_link: 0,
+    });
+    let mut queue: VecDeque<(f64, To, Sender, MavMessage)> = VecDeque::new();
+    let mut out = Outputs::default();
+    let mut notices = vec![];
+    let mut log = String::new();
+    let (mut vehicle_out, mut injector_out) = (vec![], vec![]);
+    let since = |t: f64, t0: f64| Duration::from_secs_f64((t - t0).max(0.0));
+    let mut k = 0u64;
+    loop {
+        let t = k as f64 * STEP_S;
+        if t > 60.0 || vehicle.done() {
+            break;
+        }
+        while queue.front().is_some_and(|(at, ..)| *at <= t) {
+            let (_, to, from, m) = queue.pop_front().unwrap();
+            match to {
+                To::Daemon => daemon.handle(since(t, 0.0), from, &m, &mut out),
+                To::VehicleOnboard | To::VehicleGcs if t >= vehicle_boot_s => {
+                    let link = if to == To::VehicleGcs {
+                        Link::Gcs
+                    } else {
+                        Link::Onboard
+                    };
+                    vehicle.handle(since(t, vehicle_boot_s), link, from, &m, &mut vehicle_out)
+                }
+                To::Injector => injector.handle(since(t, vehicle_boot_s), from, &m),
+                _ => {}
+            }
+        }
+        // The shells' poll periods: daemon 20 ms, vehicle 5 ms, injector 10 ms.
+        if k % 40 == 0 {
+            daemon.poll(since(t, 0.0), &mut out);
+        }
+        if t >= vehicle_boot_s && k % 10 == 0 {
+            vehicle.poll(since(t, vehicle_boot_s), &mut vehicle_out);
+        }
+        if k % 20 == 0 {
+            injector.poll(since(t, vehicle_boot_s), &mut injector_out);
+        }
+        let at = t + LATENCY_S;
+        for o in out.messages.drain(..) {
+            if o.to == Dest::Autopilot || o.to == Dest::All {
+                queue.push_back((at, To::VehicleOnboard, DAEMON, o.message));
+            }
+        }
+        notices.extend(out.notices.drain(..).map(|n| n.text));
+        for r in out.records.drain(..) {
+            log += &serde_json::to_string(&r).unwrap();
+            log.push('\n');
+        }
+        for (link, m) in vehicle_out.drain(..) {
+            let to = if link == Link::Gcs {
+                To::Injector
+            } else {
+                To::Daemon
+            };
+            queue.push_back((at, to, PX4, m));
+        }
+        for (_, m) in injector_out.drain(..) {
+            queue.push_back((at, To::VehicleGcs, GCS, m));
+        }
+        k += 1;
+    }
+    let report = vehicle.report();
+    Flight {
+        notices,
+        modes: report.modes.iter().map(|m| m.mode.clone()).collect(),
+        reached: report.reached_s.is_some(),
+        log,
+    }
+}
+
+#[test]
+fn a_commanded_release_is_not_taken_for_a_pilot_when_the_heartbeat_comes_late() {
+    // The vehicle's HEARTBEAT leaves 0.5 ms after each daemon tick: the one after a release
+    // still shows OFFBOARD, the next one (showing AUTO.MISSION) reaches the daemon just
+    // after the tick at which the intruder is seen again.
+    for mission_start_s in [3.4, 3.3, 3.5] {
+        let f = fly(0.0005, mission_start_s);
+        assert!(
+            !f.notices.iter().any(|n| n.contains("pilot took over")),
+            "mission start {mission_start_s}: {:#?}",
+            f.notices
+        );
+        assert!(f.reached, "{:?}", f.modes);
+        assert!(f.modes.iter().any(|m| m == "OFFBOARD"), "{:?}", f.modes);
+        assert_eq!(
+            f.modes.last().map(String::as_str),
+            Some(Px4Mode::MISSION.name().as_str())
+        );
+    }
+}
+
+/// The demo's phase (`px4-cas demo --phase-s`): where in the daemon's decision period the
+/// mission starts. Here the vehicle boots half a period after the daemon.
+fn demo_phase(mission_start_s: f64) -> f64 {
+    (mission_start_s + 0.5).rem_euclid(1.0)
+}
+
+#[test]
+fn the_opposite_encounter_over_the_decision_phase() {
+    let mut table = String::new();
+    let mut nmac_in_window = vec![];
+    for i in 0..20 {
+        let mission_start_s = 3.0 + f64::from(i) * 0.05;
+        let phase = demo_phase(mission_start_s);
+        let f = fly(0.5, mission_start_s);
+        let a = analyze(&f.log, &ModelParams::default()).unwrap();
+        let m = a.metrics;
+        table += &format!(
+            "| {phase:.2} | {:.2} | {} | {} | {:.2} | {:.2} |\n",
+            m.min_dis_m,
+            if m.nmac { "yes" } else { "no" },
+            m.act_num,
+            m.max_dvt_dis_m,
+            m.inc_flt_dis_m
+        );
+        assert!(f.reached && a.reached, "phase {phase:.2}: {:?}", f.modes);
+        assert!(
+            !f.notices.iter().any(|n| n.contains("hands off")),
+            "phase {phase:.2}: {:#?}",
+            f.notices
+        );
+        // The window the demo and the end-to-end tests fly in (docs/bench.md).
+        if (0.15..=0.45).contains(&phase) && m.nmac {
+            nmac_in_window.push(phase);
+        }
+    }
+    eprintln!(
+        "| phase (s) | minDis (m) | NMAC | actNum | maxDvtDis (m) | incFltDis (m) |\n{table}"
+    );
+    assert!(
+        nmac_in_window.is_empty(),
+        "NMAC at {nmac_in_window:?}\n{table}"
+    );
+}

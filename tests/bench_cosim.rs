@@ -105,13 +105,13 @@ fn fly(vehicle_boot_s: f64, mission_start_s: f64) -> Flight {
             }
         }
         // The shells' poll periods: daemon 20 ms, vehicle 5 ms, injector 10 ms.
-        if k % 40 == 0 {
+        if k.is_multiple_of(40) {
             daemon.poll(since(t, 0.0), &mut out);
         }
-        if t >= vehicle_boot_s && k % 10 == 0 {
+        if t >= vehicle_boot_s && k.is_multiple_of(10) {
             vehicle.poll(since(t, vehicle_boot_s), &mut vehicle_out);
         }
-        if k % 20 == 0 {
+        if k.is_multiple_of(20) {
             injector.poll(since(t, vehicle_boot_s), &mut injector_out);
         }
         let at = t + LATENCY_S;

@@ -20,7 +20,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use px4_cas::bench::rig::{Finished, Ports, Rig, RigSpec};
+use px4_cas::bench::rig::{quantile, Finished, Ports, Rig, RigSpec};
 use px4_cas::sim::scenario::Scenario;
 use serde_json::Value;
 
@@ -178,11 +178,15 @@ fn normal(scenario: Scenario, seed: u64) -> Result<(), String> {
     )?;
     offboard_entered_and_left(&f)?;
     near_the_simulator(&f, scenario, seed)?;
-    let rate = f.finished.vehicle["stream"]["intervals_s"]
+    let intervals: Vec<f64> = f.finished.vehicle["stream"]["intervals_s"]
         .as_array()
-        .map(|a| a.len() as f64 / a.iter().filter_map(Value::as_f64).sum::<f64>())
-        .unwrap_or(0.0);
-    check(rate >= 9.0, format!("setpoints at {rate:.1} Hz"))
+        .map(|a| a.iter().filter_map(Value::as_f64).collect())
+        .unwrap_or_default();
+    let median = quantile(&intervals, 0.5).unwrap_or(f64::INFINITY);
+    check(
+        median <= 0.105,
+        format!("setpoints every {median:.3} s (median), not at 10 Hz"),
+    )
 }
 
 fn refused() -> Result<(), String> {

@@ -108,17 +108,18 @@ pub fn run(args: Args) -> Result<()> {
     };
     let intervals = seconds("intervals_s");
     let latency = seconds("adsb_to_setpoint_s");
-    let mean_interval =
-        (!intervals.is_empty()).then(|| intervals.iter().sum::<f64>() / intervals.len() as f64);
+    // The median interval: a stream that stops and starts again within the offboard-loss
+    // timeout leaves one long interval that is not a rate.
+    let median_interval = quantile(&intervals, 0.5);
     let reached = done && v["reached_s"].is_number() && analysis.reached;
     let nmac = analysis.metrics.nmac;
     let ok = reached && !nmac;
     eprintln!(
-        "setpoints seen by the vehicle: {} at {:.1} Hz (longest gap {:.3} s); ADS-B → changed \
+        "setpoints seen by the vehicle: {} at {:.1} Hz (interval p99 {:.3} s); ADS-B → changed \
          setpoint p50 {:.3} s, p99 {:.3} s; wall time {:.1} s",
         v["stream"]["setpoints"],
-        mean_interval.map_or(0.0, |m| 1.0 / m),
-        quantile(&intervals, 1.0).unwrap_or(0.0),
+        median_interval.map_or(0.0, |m| 1.0 / m),
+        quantile(&intervals, 0.99).unwrap_or(0.0),
         quantile(&latency, 0.5).unwrap_or(f64::NAN),
         quantile(&latency, 0.99).unwrap_or(f64::NAN),
         finished.wall_s
@@ -142,8 +143,10 @@ pub fn run(args: Args) -> Result<()> {
                 "reached_s": v["reached_s"],
                 "offboard_requests": v["offboard_requests"],
                 "setpoints": v["stream"]["setpoints"],
-                "setpoint_rate_hz": mean_interval.map(|m| 1.0 / m),
-                "setpoint_gap_max_s": quantile(&intervals, 1.0),
+                "setpoint_rate_hz": median_interval.map(|m| 1.0 / m),
+                "setpoint_interval_p50_s": median_interval,
+                "setpoint_interval_p99_s": quantile(&intervals, 0.99),
+                "setpoint_interval_max_s": quantile(&intervals, 1.0),
                 "adsb_to_setpoint_p50_s": quantile(&latency, 0.5),
                 "adsb_to_setpoint_p99_s": quantile(&latency, 0.99),
                 "adsb_to_setpoint_s": latency,

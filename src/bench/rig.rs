@@ -4,7 +4,8 @@
 //! Processes rather than tasks in one runtime, because that is how they meet in the field:
 //! three programs, three sockets, nothing shared but UDP — and the daemon is exactly
 //! `px4-cas run --config F`. Every child is held by a [`Reaped`] guard, so an error, a
-//! panic in a test or a ctrl-c still kills and reaps it.
+//! panic in a test or a ctrl-c still kills and reaps it, and asks the kernel to stop it
+//! if the rig dies outright (`PR_SET_PDEATHSIG`).
 //!
 //! The daemon decides once per second on its own clock; where the encounter falls in that
 //! second changes what the sensor sees (docs/bench.md, "decision phase"). The rig starts
@@ -13,6 +14,7 @@
 
 use std::io::Read as _;
 use std::net::UdpSocket;
+use std::os::unix::process::CommandExt as _;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -33,10 +35,6 @@ impl Reaped {
             child: Some(child),
             name,
         }
-    }
-
-    pub fn id(&self) -> Option<u32> {
-        self.child.as_ref().map(Child::id)
     }
 
     /// Exited already?
@@ -63,7 +61,7 @@ impl Reaped {
                 std::thread::sleep(Duration::from_millis(10));
             }
             if child.try_wait().ok().flatten().is_none() {
-                tracing::warn!("{} did not stop on SIGTERM; killing it", self.name);
+                eprintln!("the {} did not stop on SIGTERM; killing it", self.name);
                 let _ = child.kill();
             }
         }
@@ -236,7 +234,16 @@ fn spawn(
 ) -> Result<Reaped> {
     let err =
         std::fs::File::create(stderr).with_context(|| format!("creating {}", stderr.display()))?;
-    let child = Command::new(exe)
+    let mut command = Command::new(exe);
+    // SAFETY: prctl(2) is async-signal-safe; between fork and exec nothing else runs.
+    unsafe {
+        command.pre_exec(|| {
+            // If the rig itself is killed outright, the kernel stops the child too.
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+            Ok(())
+        });
+    }
+    let child = command
         .args(args)
         .stdin(Stdio::null())
         .stdout(if stdout {

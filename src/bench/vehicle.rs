@@ -200,14 +200,6 @@ impl BenchVehicle {
         v
     }
 
-    pub fn mode(&self) -> Px4Mode {
-        self.mode
-    }
-
-    pub fn body(&self) -> &PointMass {
-        &self.body
-    }
-
     pub fn report(&self) -> Report {
         Report {
             final_x_m: self.body.x_m,
@@ -610,15 +602,11 @@ mod tests {
     fn it_flies_the_mission_to_the_waypoint_and_holds_there() {
         let mut v = BenchVehicle::new(VehicleParams::default());
         let out = run(&mut v, 0.0, 40.0, None);
-        assert_eq!(v.mode(), Px4Mode::MISSION);
+        assert_eq!(v.mode, Px4Mode::MISSION);
         let reached_s = v.report().reached_s.unwrap();
         // 3 s of hover, then 28 m (to the 2 m acceptance radius) at 1 m/s.
         assert!((30.5..31.6).contains(&reached_s), "{reached_s}");
-        assert!(
-            v.done() && (v.body().y_m - 30.0).abs() < 0.05,
-            "{:?}",
-            v.body()
-        );
+        assert!(v.done() && (v.body.y_m - 30.0).abs() < 0.05, "{:?}", v.body);
         assert!(out
             .iter()
             .any(|(_, m)| matches!(m, MavMessage::MISSION_ITEM_REACHED(_))));
@@ -632,24 +620,24 @@ mod tests {
             set_mode(&mut v, 5.0, Px4Mode::OFFBOARD),
             MavResult::MAV_RESULT_TEMPORARILY_REJECTED
         );
-        assert_eq!(v.mode(), Px4Mode::MISSION);
+        assert_eq!(v.mode, Px4Mode::MISSION);
         run(&mut v, 5.0, 5.5, Some((3.0, 1.0)));
         assert_eq!(
             set_mode(&mut v, 5.5, Px4Mode::OFFBOARD),
             MavResult::MAV_RESULT_ACCEPTED
         );
         run(&mut v, 5.5, 10.0, Some((3.0, 1.0)));
-        let b = *v.body();
-        assert_eq!(v.mode(), Px4Mode::OFFBOARD, "{:?}", v.report().modes);
+        let b = v.body;
+        assert_eq!(v.mode, Px4Mode::OFFBOARD, "{:?}", v.report().modes);
         assert!(
             (b.y_m - 3.0).abs() < 0.1 && (b.x_m - 1.0).abs() < 0.1,
             "{b:?}"
         );
         // The last setpoint came at 9.9 s: COM_OF_LOSS_T later, POSCTL (COM_OBL_RC_ACT 0).
         run(&mut v, 10.0, 10.85, None);
-        assert_eq!(v.mode(), Px4Mode::OFFBOARD);
+        assert_eq!(v.mode, Px4Mode::OFFBOARD);
         run(&mut v, 10.85, 11.0, None);
-        assert_eq!(v.mode(), Px4Mode::POSCTL);
+        assert_eq!(v.mode, Px4Mode::POSCTL);
         let last = v.report().modes.last().cloned().unwrap();
         assert_eq!(
             (last.mode.as_str(), last.cause),
@@ -689,7 +677,7 @@ mod tests {
         run(&mut v, 0.0, 5.0, Some((3.0, 0.0)));
         set_mode(&mut v, 5.0, Px4Mode::OFFBOARD);
         let out = run(&mut v, 5.0, 6.2, Some((3.0, 0.0)));
-        assert_eq!(v.mode(), Px4Mode::POSCTL);
+        assert_eq!(v.mode, Px4Mode::POSCTL);
         assert_eq!(v.report().modes.last().unwrap().cause, "pilot");
         let late: Vec<_> = run(&mut v, 6.2, 7.2, None);
         assert!(out

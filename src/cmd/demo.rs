@@ -93,7 +93,7 @@ pub fn run(args: Args) -> Result<()> {
     let finished = rig.finish();
     anyhow::ensure!(
         !cancelled.load(Ordering::SeqCst),
-        "interrupted; every process was stopped (logs in {})",
+        "interrupted (SIGINT/SIGTERM); every process was stopped (logs in {})",
         args.out.display()
     );
     let svg = args.out.join("flight.svg");

@@ -1,11 +1,15 @@
 //! One module per subcommand, plus what they share: loading the model and solver
 //! configuration (embedded defaults when no file is given) and printing results.
 
+pub mod analyze;
 pub mod config;
+pub mod demo;
+pub mod inject;
 pub mod policy;
 pub mod run;
 pub mod sim;
 pub mod solve;
+pub mod vehicle;
 
 use std::path::{Path, PathBuf};
 

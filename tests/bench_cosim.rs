@@ -177,7 +177,7 @@ fn demo_phase(mission_start_s: f64) -> f64 {
 #[test]
 fn the_opposite_encounter_over_the_decision_phase() {
     let mut table = String::new();
-    let mut nmac_in_window = vec![];
+    let mut too_close = vec![];
     for i in 0..20 {
         let mission_start_s = 3.0 + f64::from(i) * 0.05;
         let phase = demo_phase(mission_start_s);
@@ -198,16 +198,17 @@ fn the_opposite_encounter_over_the_decision_phase() {
             "phase {phase:.2}: {:#?}",
             f.notices
         );
-        // The window the demo and the end-to-end tests fly in (docs/bench.md).
-        if (0.15..=0.45).contains(&phase) && m.nmac {
-            nmac_in_window.push(phase);
+        // Clear at every phase: a first detection does not wait for the decision clock and
+        // the steps chain into one path (docs/bench.md, "decision phase").
+        if m.nmac || m.min_dis_m < 3.0 {
+            too_close.push(phase);
         }
     }
     eprintln!(
         "| phase (s) | minDis (m) | NMAC | actNum | maxDvtDis (m) | incFltDis (m) |\n{table}"
     );
     assert!(
-        nmac_in_window.is_empty(),
-        "NMAC at {nmac_in_window:?}\n{table}"
+        too_close.is_empty(),
+        "closer than 3 m at phases {too_close:?}\n{table}"
     );
 }

@@ -130,7 +130,8 @@ pub struct StreamStats {
     pub rejected: u64,
     /// Intervals between consecutive setpoints of one stream, s.
     pub intervals_s: Vec<f64>,
-    /// For each changed setpoint: time since the last ADSB_VEHICLE re-sent to the daemon, s.
+    /// For each stream that starts (an engagement): time since the last ADSB_VEHICLE re-sent
+    /// to the daemon, s.
     pub adsb_to_setpoint_s: Vec<f64>,
 }
 
@@ -379,8 +380,9 @@ impl BenchVehicle {
         if let Some(old) = fresh {
             stats.intervals_s.push(now_s - old.last_s);
         }
-        let changed = fresh.is_none_or(|old| old.setpoint != setpoint);
-        if let (true, Some(adsb_s)) = (changed, self.last_adsb_s) {
+        // A stream that starts is an engagement: how long after the last report it came.
+        // (Each setpoint of a stream differs from the one before: the reference moves.)
+        if let (None, Some(adsb_s)) = (fresh, self.last_adsb_s) {
             stats.adsb_to_setpoint_s.push(now_s - adsb_s);
         }
         self.stream = Some(Stream {

@@ -41,9 +41,8 @@ pub struct Args {
     json: bool,
 }
 
-/// The middle of the window of phases (0.15–0.45 s) in which the flight policy keeps the
-/// opposite-flight intruder beyond the NMAC radius on the bench. Outside it the bench flies
-/// an NMAC (1.5–2.0 m): docs/bench.md, "decision phase", shows the sweep and why.
+/// A fixed phase, so that the demo's figures repeat. Every phase now keeps the intruder
+/// beyond 3 m (docs/bench.md, "decision phase": the sweep before and after the daemon's fixes).
 pub const DEFAULT_PHASE_S: f64 = 0.3;
 
 pub fn run(args: Args) -> Result<()> {

@@ -118,6 +118,27 @@ impl Peer {
         }
     }
 
+    /// The 50 Hz messages: position (global and local) and attitude, from the peer's state.
+    fn telemetry(&self) {
+        let (lat, lon) = geodetic(self.north_m, self.east_m);
+        self.send(&MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
+            lat,
+            lon,
+            alt: 499_000,
+            ..Default::default()
+        }));
+        self.send(&MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+            x: self.north_m as f32,
+            y: self.east_m as f32,
+            z: -10.0,
+            ..Default::default()
+        }));
+        self.send(&MavMessage::ATTITUDE(ATTITUDE_DATA {
+            yaw: self.yaw_rad,
+            ..Default::default()
+        }));
+    }
+
     /// The 1 Hz messages: HEARTBEAT and HOME_POSITION.
     fn beat(&self) {
         self.send(&self.heartbeat());
@@ -222,23 +243,7 @@ fn the_daemon_flies_over_udp_and_hands_back_on_sigterm() {
         last = now;
         peer.fly(dt_s);
         intruder_north_m -= dt_s;
-        let (lat, lon) = geodetic(peer.north_m, peer.east_m);
-        peer.send(&MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
-            lat,
-            lon,
-            alt: 499_000,
-            ..Default::default()
-        }));
-        peer.send(&MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
-            x: peer.north_m as f32,
-            y: peer.east_m as f32,
-            z: -10.0,
-            ..Default::default()
-        }));
-        peer.send(&MavMessage::ATTITUDE(ATTITUDE_DATA {
-            yaw: peer.yaw_rad,
-            ..Default::default()
-        }));
+        peer.telemetry();
         if now >= next_beat {
             next_beat += Duration::from_secs(1);
             peer.beat();
@@ -390,19 +395,8 @@ fn soak_resident_memory_with_100_tracks() {
             next_telemetry += Duration::from_millis(20);
             let t_s = (now - start).as_secs_f64();
             let north_m = t_s % 100.0;
-            let (lat, lon) = geodetic(north_m, 0.0);
-            peer.send(&MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
-                lat,
-                lon,
-                alt: 499_000,
-                ..Default::default()
-            }));
-            peer.send(&MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
-                x: north_m as f32,
-                z: -10.0,
-                ..Default::default()
-            }));
-            peer.send(&MavMessage::ATTITUDE(ATTITUDE_DATA::default()));
+            peer.north_m = north_m;
+            peer.telemetry();
             // 100 tracks at 1 Hz each: two reports per 20 ms.
             for _ in 0..2 {
                 track = (track + 1) % 100;

@@ -114,8 +114,8 @@ pub fn run(args: Args) -> Result<()> {
     let nmac = analysis.metrics.nmac;
     let ok = reached && !nmac;
     eprintln!(
-        "setpoints seen by the vehicle: {} at {:.1} Hz (interval p99 {:.3} s); ADS-B → changed \
-         setpoint p50 {:.3} s, p99 {:.3} s; wall time {:.1} s",
+        "setpoints seen by the vehicle: {} at {:.1} Hz (interval p99 {:.3} s); ADS-B → first \
+         setpoint of an engagement p50 {:.3} s, p99 {:.3} s; wall time {:.1} s",
         v["stream"]["setpoints"],
         median_interval.map_or(0.0, |m| 1.0 / m),
         quantile(&intervals, 0.99).unwrap_or(0.0),

@@ -1,6 +1,7 @@
 //! Properties of the decision core that must hold for every input, checked on random
-//! cases (proptest, fixed seed so a run is reproducible): the classifier depends only on
-//! where the aircraft are relative to each other, and the executor never leaves the graph.
+//! cases (proptest, fixed seed so a run is reproducible): PX4's frames convert to the
+//! paper's and back without loss, the classifier depends only on where the aircraft are
+//! relative to each other, and the executor never leaves the graph.
 
 use std::f64::consts::PI;
 use std::path::Path;
@@ -11,7 +12,11 @@ use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
 use px4_cas::cas::classifier::{classify, Intruder};
 use px4_cas::cas::executor::McviExecutor;
 use px4_cas::cas::{Avoidance, Command};
-use px4_cas::encounter::geometry::{Observation, Pose, Turn};
+use px4_cas::daemon::frames::{
+    heading_from_course_cdeg, heading_from_yaw, project, reproject, yaw_from_heading,
+    yaw_from_quaternion, LatLon, Px4Mode,
+};
+use px4_cas::encounter::geometry::{wrap_angle, Observation, Pose, Turn};
 use px4_cas::encounter::policy::EncounterPolicy;
 
 const RANGE_M: f64 = 10.0;
@@ -39,6 +44,97 @@ fn moved(x: f64, y: f64, phi: f64, dx: f64, dy: f64) -> (f64, f64) {
 fn near_boundary(own: &Pose, i: &Intruder, eps: f64) -> bool {
     let (xr, yr) = own.body_frame(i.x_m, i.y_m);
     yr.abs() < eps || xr.abs() < eps || (xr.hypot(yr) - RANGE_M).abs() < eps
+}
+
+/// The smallest difference between two angles, in radians.
+fn angle_between(a: f64, b: f64) -> f64 {
+    wrap_angle(a - b).abs()
+}
+
+#[test]
+fn headings_and_yaws_convert_back_and_forth() {
+    runner(4000)
+        .run(&(-20.0 * PI..20.0 * PI), |heading| {
+            let back = heading_from_yaw(yaw_from_heading(heading));
+            prop_assert!(angle_between(back, heading) < 1e-9);
+            prop_assert!(back > -PI && back <= PI, "wrapped into (-pi, pi]");
+            Ok(())
+        })
+        .unwrap();
+    runner(4000)
+        .run(&(0u16..36_000), |course_cdeg| {
+            // An ADS-B course is a yaw in centidegrees: both roads give the same heading.
+            let yaw = (f64::from(course_cdeg) / 100.0).to_radians();
+            let via_course = heading_from_course_cdeg(course_cdeg);
+            prop_assert!(angle_between(via_course, heading_from_yaw(yaw)) < 1e-12);
+            Ok(())
+        })
+        .unwrap();
+}
+
+#[test]
+fn the_yaw_of_an_attitude_quaternion_is_its_euler_yaw() {
+    let tilt = -1.0..1.0f64; // up to 57 degrees of roll and pitch
+    runner(4000)
+        .run(&(tilt.clone(), tilt, -PI..PI), |(roll, pitch, yaw)| {
+            // ZYX (yaw, pitch, roll) as PX4 composes its attitude.
+            let (sr, cr) = (roll / 2.0).sin_cos();
+            let (sp, cp) = (pitch / 2.0).sin_cos();
+            let (sy, cy) = (yaw / 2.0).sin_cos();
+            let q = [
+                cr * cp * cy + sr * sp * sy,
+                sr * cp * cy - cr * sp * sy,
+                cr * sp * cy + sr * cp * sy,
+                cr * cp * sy - sr * sp * cy,
+            ]
+            .map(|c| c as f32);
+            // f32 components: the yaw survives to about 1e-6 rad.
+            prop_assert!(angle_between(yaw_from_quaternion(q), yaw) < 1e-5);
+            Ok(())
+        })
+        .unwrap();
+}
+
+#[test]
+fn local_metres_project_back_to_themselves() {
+    let metres = -10_000.0..10_000.0f64;
+    // Anywhere, and often next to the antimeridian, where longitudes wrap.
+    let longitude = prop_oneof![-180.0..180.0f64, 179.8..180.0f64, -180.0..-179.8f64];
+    let strategy = ((-80.0..80.0f64, longitude), metres.clone(), metres);
+    runner(4000)
+        .run(&strategy, |((lat_deg, lon_deg), east_m, north_m)| {
+            let reference = LatLon { lat_deg, lon_deg };
+            let point = reproject(reference, east_m, north_m);
+            let (e, n) = project(reference, point);
+            prop_assert!(
+                (e - east_m).abs() < 1e-3 && (n - north_m).abs() < 1e-3,
+                "({east_m}, {north_m}) came back as ({e}, {n})"
+            );
+            // MAVLink carries 1e-7 degree integers: a centimetre at most survives that.
+            let wire = LatLon::from_e7(
+                (point.lat_deg * 1e7).round() as i32,
+                (point.lon_deg * 1e7).round() as i32,
+            );
+            prop_assert!(wire.is_some(), "a reprojected point is a valid coordinate");
+            let (e, n) = project(reference, wire.unwrap());
+            prop_assert!((e - east_m).abs() < 0.02 && (n - north_m).abs() < 0.02);
+            Ok(())
+        })
+        .unwrap();
+}
+
+#[test]
+fn px4_custom_modes_encode_and_decode() {
+    runner(2000)
+        .run(&(0u8..=255, 0u8..=255), |(main, sub)| {
+            let mode = Px4Mode::from_custom_mode(Px4Mode { main, sub }.custom_mode());
+            prop_assert_eq!(mode.main, main);
+            // The sub mode only exists in AUTO.
+            prop_assert_eq!(mode.sub, if main == 4 { sub } else { 0 });
+            prop_assert_eq!(Px4Mode::from_custom_mode(mode.custom_mode()), mode);
+            Ok(())
+        })
+        .unwrap();
 }
 
 #[test]

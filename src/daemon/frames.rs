@@ -97,7 +97,8 @@ pub fn reproject(reference: LatLon, east_m: f64, north_m: f64) -> LatLon {
     let lon = lon0 + (y_rad * sin_c).atan2(c * cos_lat0 * cos_c - x_rad * sin_lat0 * sin_c);
     LatLon {
         lat_deg: lat.to_degrees(),
-        lon_deg: lon.to_degrees(),
+        // Across the antimeridian the longitude wraps, as on the wire.
+        lon_deg: wrap_angle(lon).to_degrees(),
     }
 }
 

@@ -36,6 +36,8 @@ pub enum Purpose {
     Scenario = 9,
     /// A simulated intruder's turn draws, one per step.
     Intruder = 10,
+    /// The bench's ADS-B flood (`px4-cas inject --flood-per-s`).
+    Flood = 11,
 }
 
 /// SplitMix64 finaliser: a bijective mixer with full avalanche.

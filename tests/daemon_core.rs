@@ -11,14 +11,16 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use mavlink::dialects::common::*;
+use px4_cas::bench::flood::Flood;
 use px4_cas::cas::executor::McviExecutor;
 use px4_cas::cas::Avoidance;
 use px4_cas::daemon::config::{Fallback, Mode};
-use px4_cas::daemon::frames::{Px4Mode, EARTH_RADIUS_M};
+use px4_cas::daemon::frames::{LatLon, Px4Mode, EARTH_RADIUS_M};
 use px4_cas::daemon::machine::Control;
 use px4_cas::daemon::messages::Setpoint;
 use px4_cas::daemon::record::TickRecord;
 use px4_cas::daemon::{Daemon, DaemonConfig, Outputs, Sender};
+use px4_cas::encounter::geometry::Observation;
 use px4_cas::encounter::policy::EncounterPolicy;
 
 const DT_S: f64 = 0.02;
@@ -59,6 +61,8 @@ struct Sim {
     down_m: f64,
     yaw_rad: f64,
     intruder: Option<(f64, f64, f64, f64)>, // north, east, v_north, v_east
+    /// One-off ADS-B addresses around the vehicle, fed with the intruder's reports.
+    flood: Option<Flood>,
     adsb_flags: AdsbFlags,
     telemetry: bool,
     heartbeats: bool,
@@ -94,6 +98,7 @@ impl Sim {
             down_m: -10.0,
             yaw_rad: 0.0,
             intruder: Some((20.0, 1.0, -1.0, 0.0)),
+            flood: None,
             adsb_flags: AdsbFlags::ADSB_FLAGS_VALID_COORDS
                 | AdsbFlags::ADSB_FLAGS_VALID_ALTITUDE
                 | AdsbFlags::ADSB_FLAGS_VALID_HEADING
@@ -281,6 +286,15 @@ impl Sim {
                     callsign: "INTRUDR1".into(),
                     ..Default::default()
                 }));
+            }
+        }
+        if let Some(flood) = self.flood.as_mut() {
+            let (lat, lon) = Sim::geodetic(self.north_m, self.east_m);
+            let mut reports = vec![];
+            let around = LatLon::from_e7(lat, lon).unwrap();
+            flood.due(self.t_s, around, 499_000, &mut reports);
+            for r in reports {
+                self.feed(MavMessage::ADSB_VEHICLE(r));
             }
         }
         if !self.stalled {
@@ -585,9 +599,9 @@ fn shutdown_hands_back_to_the_mission() {
 /// Each other watchdog input, tripped while avoiding: the stream stops and the fallback
 /// mode is commanded.
 #[test]
-fn a_silent_link_a_late_loop_or_jumping_traffic_trip_the_watchdog() {
+fn a_silent_link_or_a_late_loop_trip_the_watchdog() {
     type Fault = fn(&mut Sim);
-    let faults: [(&str, Fault, f64); 3] = [
+    let faults: [(&str, Fault, f64); 2] = [
         (
             "link silent",
             |s| s.heartbeats = false,
@@ -595,15 +609,6 @@ fn a_silent_link_a_late_loop_or_jumping_traffic_trip_the_watchdog() {
         ),
         // stalled 0.3 s (> tick_overrun_s 0.25 s): caught at the first poll after
         ("tick overrun", |s| s.stalled = true, 0.3 + DT_S),
-        (
-            "traffic inconsistent",
-            |s| {
-                if let Some(i) = s.intruder.as_mut() {
-                    i.1 += 500.0; // half a kilometre in one report
-                }
-            },
-            0.5 + 2.0 * DT_S,
-        ),
     ];
     for (name, fault, within_s) in faults {
         let mut sim = Sim::new(Mode::Active);
@@ -638,6 +643,108 @@ fn a_silent_link_a_late_loop_or_jumping_traffic_trip_the_watchdog() {
             "{name}: stream stopped until the fallback was confirmed at {confirmed_s:.2} s"
         );
     }
+}
+
+/// Forged reports of the threat's own address, half a kilometre East and a kilometre
+/// West of it, are rejected and counted; the track keeps its last good state, the avoidance goes on
+/// and the watchdog stays quiet (a spoofer cannot force the fallback).
+#[test]
+fn a_jumping_report_is_rejected_without_tripping_the_watchdog() {
+    let mut sim = Sim::new(Mode::Active);
+    sim.run_until_that(20.0, avoiding);
+    let requests = sim.set_mode_commands().len();
+    let from_s = sim.t_s;
+    for east_m in [500.0, -1000.0] {
+        let (n, e, ..) = sim.intruder.unwrap();
+        let (lat, lon) = Sim::geodetic(n, e + east_m);
+        sim.feed(MavMessage::ADSB_VEHICLE(ADSB_VEHICLE_DATA {
+            ICAO_address: 0x4840D6,
+            lat,
+            lon,
+            altitude: 499_000,
+            flags: AdsbFlags::ADSB_FLAGS_VALID_COORDS | AdsbFlags::ADSB_FLAGS_VALID_ALTITUDE,
+            ..Default::default()
+        }));
+    }
+    let track = sim.daemon.traffic.get(0x4840D6).unwrap();
+    assert!(track.x_m < 5.0, "last good state kept: {track:?}");
+    sim.run_until(from_s + 2.0);
+    assert_eq!(sim.daemon.traffic.rejected().jump, 2);
+    assert!(
+        sim.records
+            .iter()
+            .filter(|r| r.t_s > from_s)
+            .all(|r| r.watchdog.tripped.is_none() && r.rejected.jump == 2),
+        "quiet watchdog, counted in the recorder"
+    );
+    assert_eq!(sim.set_mode_commands().len(), requests, "no fallback");
+    assert!(avoiding(&sim));
+}
+
+/// 10 000 one-off ADS-B addresses a second spread over 2 km around the vehicle, for the
+/// whole of the paper's opposite-flight encounter (the intruder from the destination 30 m
+/// North, 1 m East so that it is not on the sensor's boundary): the table stays within
+/// `max_tracks`, nothing of the flood becomes a threat, and the daemon sees, decides and
+/// flies exactly what it does without the flood.
+#[test]
+fn a_flood_of_ten_thousand_addresses_a_second_changes_nothing() {
+    let run = |flood: Option<Flood>| {
+        let mut sim = Sim::new(Mode::Active);
+        sim.intruder = Some((30.0, 1.0, -1.0, 0.0));
+        sim.flood = flood;
+        let max_tracks = DaemonConfig::default().traffic.max_tracks;
+        let mut engaged_s = None;
+        while sim.t_s < 30.0 {
+            sim.step();
+            assert!(sim.daemon.traffic.len() <= max_tracks, "t = {}", sim.t_s);
+            if avoiding(&sim) {
+                engaged_s.get_or_insert(sim.t_s);
+            }
+        }
+        (sim, engaged_s)
+    };
+    let (quiet, quiet_engaged_s) = run(None);
+    let (flooded, flooded_engaged_s) = run(Some(Flood::new(10_000.0, 2_000.0, 1)));
+    assert!(flooded.flood.as_ref().unwrap().sent() >= 299_900);
+
+    // Within 10 m once (30 − 2t)² + 1 ≤ 100: at t = 10.025 s, on the RIGHT.
+    let entered_s = (30.0 - 99f64.sqrt()) / 2.0;
+    let detection = flooded
+        .records
+        .iter()
+        .find(|r| r.observation.is_some_and(|o| o.is_detection()))
+        .unwrap();
+    assert!(
+        detection.t_s >= entered_s && detection.t_s <= entered_s + 2.0 * DT_S,
+        "detected at {:.3} s",
+        detection.t_s
+    );
+    assert_eq!(detection.observation, Some(Observation::Right));
+    assert_eq!(detection.threat.as_ref().map(|t| t.icao), Some(0x4840D6));
+    assert!(flooded_engaged_s.is_some(), "the daemon took OFFBOARD");
+    assert_eq!(flooded_engaged_s, quiet_engaged_s);
+
+    let decisions = |sim: &Sim| -> Vec<_> {
+        sim.records
+            .iter()
+            .map(|r| {
+                (
+                    r.t_s,
+                    r.observation,
+                    r.threat.as_ref().map(|t| t.icao),
+                    r.node,
+                    r.action,
+                    r.setpoint,
+                    r.control,
+                )
+            })
+            .collect()
+    };
+    assert_eq!(decisions(&flooded), decisions(&quiet), "the flood changed nothing");
+    let rejected = flooded.records.last().unwrap().rejected;
+    assert!(rejected.table_full > 250_000, "{rejected:?}");
+    assert!(rejected.first_sight_close > 0, "{rejected:?}");
+    assert_eq!(quiet.records.last().unwrap().rejected, Default::default());
 }
 
 #[test]

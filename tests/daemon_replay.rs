@@ -142,17 +142,28 @@ fn replay_of_real_px4_output_sees_the_intruder_on_the_right_at_27_7_s() {
         "mission progress"
     );
 
-    // The intruder is tracked from its first report (16.41 s).
+    // The intruder is tracked from its second report (16.91 s; the first is at 16.41 s),
+    // first seen far beyond `traffic.first_sight_min_m` and never refused.
     let first_track = r
         .records
         .iter()
         .find(|x| x.tracks.iter().any(|t| t.icao == INTRUDER))
         .unwrap();
     assert!(
-        (16.4..17.5).contains(&first_track.t_s),
+        (16.9..17.95).contains(&first_track.t_s),
         "{}",
         first_track.t_s
     );
+    let (own, track) = (first_track.own.unwrap(), &first_track.tracks[0]);
+    let first_m = (track.x_m - own.x_m).hypot(track.y_m - own.y_m);
+    eprintln!(
+        "intruder first in a record at t = {:.2} s, {first_m:.1} m away",
+        first_track.t_s
+    );
+    let first_sight_min_m = DaemonConfig::default().traffic.first_sight_min_m;
+    assert!(first_m > first_sight_min_m + 5.0, "{first_m} m");
+    let rejected = r.records.last().unwrap().rejected;
+    assert_eq!(rejected, Default::default(), "nothing refused: {rejected:?}");
 
     // Detected on the right at 27.73 s: at once, since a first detection does not wait for
     // the decision clock (27.63 s here: the track is propagated between 2 Hz reports).

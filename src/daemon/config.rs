@@ -91,6 +91,13 @@ pub struct Traffic {
     pub max_tracks: usize,
     pub vertical_window_m: f64,
     pub max_speed_mps: f64,
+    /// A new track nearer than this is not a threat until confirmed (docs/safety.md).
+    pub first_sight_min_m: f64,
+    /// How long such a track must be reported consistently before it is believed.
+    pub first_sight_confirm_s: f64,
+    /// The band of plausible ADS-B altitudes (AMSL).
+    pub min_altitude_m: f64,
+    pub max_altitude_m: f64,
 }
 
 #[derive(Clone, Debug, PartialEq, Deserialize)]
@@ -203,6 +210,10 @@ impl Default for Traffic {
             max_tracks: 128,
             vertical_window_m: 30.0,
             max_speed_mps: 100.0,
+            first_sight_min_m: 15.0,
+            first_sight_confirm_s: 1.0,
+            min_altitude_m: -500.0,
+            max_altitude_m: 20_000.0,
         }
     }
 }
@@ -375,6 +386,23 @@ impl DaemonConfig {
             self.traffic.vertical_window_m,
         )?;
         positive("traffic", "max_speed_mps", self.traffic.max_speed_mps)?;
+        let t = &self.traffic;
+        within("traffic", "first_sight_min_m", t.first_sight_min_m, 0.0, 10_000.0)?;
+        within(
+            "traffic",
+            "first_sight_confirm_s",
+            t.first_sight_confirm_s,
+            0.0,
+            60.0,
+        )?;
+        within("traffic", "min_altitude_m", t.min_altitude_m, -10_000.0, 100_000.0)?;
+        within(
+            "traffic",
+            "max_altitude_m",
+            t.max_altitude_m,
+            t.min_altitude_m,
+            100_000.0,
+        )?;
         let o = &self.offboard;
         within(
             "offboard",

@@ -125,7 +125,6 @@ pub enum Trip {
     TelemetryStale,
     LinkSilent,
     TickOverrun,
-    TrafficInconsistent,
 }
 
 impl Trip {
@@ -134,7 +133,6 @@ impl Trip {
             Trip::TelemetryStale => "telemetry stale",
             Trip::LinkSilent => "link silent",
             Trip::TickOverrun => "tick overrun",
-            Trip::TrafficInconsistent => "traffic inconsistent",
         }
     }
 }
@@ -235,8 +233,9 @@ impl Daemon {
         if let MavMessage::ADSB_VEHICLE(report) = message {
             let origin = self.vehicle.origin.map(|(o, _)| o);
             let own = self.vehicle.pose().map(|p| (p.x_m, p.y_m));
-            // A rejected report is as if it had not arrived; the inconsistent ones are
-            // remembered by the table for the watchdog.
+            // A rejected report is as if it had not arrived; the table counts it by reason.
+            // Implausible traffic never trips the watchdog: a spoofer could otherwise force
+            // the fallback at will (docs/safety.md).
             let _ = self.traffic.update(now_s, origin, own, report);
             return;
         }
@@ -286,7 +285,9 @@ impl Daemon {
         let next_decision_s = *self.next_decision_s.get_or_insert(now_s);
         let due = now_s >= next_decision_s;
         if due || self.new_detection(now_s) {
-            self.decide(now_s, out);
+            // A first detection comes before its schedule: not late.
+            let late_s = if due { now_s - next_decision_s } else { 0.0 };
+            self.decide(now_s, late_s, out);
             // A first detection starts the sensor period afresh, so the reaction does not
             // wait for the phase of the clock; the policy's observations stay one period
             // apart from there.
@@ -523,13 +524,6 @@ impl Daemon {
         if self.worst_gap_s > w.tick_overrun_s {
             return Some(Trip::TickOverrun);
         }
-        if self
-            .traffic
-            .inconsistent_s
-            .is_some_and(|t| now_s - t <= self.config.traffic.stale_s)
-        {
-            return Some(Trip::TrafficInconsistent);
-        }
         None
     }
 
@@ -699,7 +693,7 @@ impl Daemon {
             })
     }
 
-    fn decide(&mut self, now_s: f64, out: &mut Outputs) {
+    fn decide(&mut self, now_s: f64, late_s: f64, out: &mut Outputs) {
         self.traffic.expire(now_s);
         let own = self.fresh_pose(now_s);
         let intruders = self.traffic.intruders(now_s, self.vehicle.up_m());
@@ -728,6 +722,7 @@ impl Daemon {
         }
         out.records.push(TickRecord {
             t_s: now_s,
+            late_s,
             advisory: self.advisory(),
             mode: self.vehicle.mode.map(Px4Mode::name),
             armed: self.vehicle.armed,
@@ -764,6 +759,7 @@ impl Daemon {
                 link_age_s: self.vehicle.heartbeat_s.map(|t| now_s - t),
                 tripped: self.trip(now_s).map(Trip::name),
             },
+            rejected: self.traffic.rejected(),
         });
     }
 

@@ -6,6 +6,7 @@
 use serde::Serialize;
 
 use super::messages::Setpoint;
+use super::traffic::Rejections;
 use super::vehicle::Ned;
 use crate::encounter::geometry::{Observation, Pose};
 use crate::pomdp::graph::NodeId;
@@ -41,6 +42,9 @@ pub struct WatchdogRecord {
 pub struct TickRecord {
     /// Daemon time (seconds since start; the log's clock in a replay).
     pub t_s: f64,
+    /// How long after its schedule the tick ran (0 for a first detection, which is acted
+    /// on before its schedule): the daemon's own loop delay.
+    pub late_s: f64,
     pub advisory: bool,
     /// PX4's mode, e.g. "AUTO.MISSION".
     pub mode: Option<String>,
@@ -65,4 +69,6 @@ pub struct TickRecord {
     /// Why the daemon is not allowed to act, if it is not.
     pub passive: Option<String>,
     pub watchdog: WatchdogRecord,
+    /// ADS-B reports refused since start, by reason (cumulative).
+    pub rejected: Rejections,
 }

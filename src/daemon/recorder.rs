@@ -89,6 +89,7 @@ mod tests {
     fn record(t_s: f64) -> TickRecord {
         TickRecord {
             t_s,
+            late_s: 0.0,
             advisory: false,
             mode: Some("AUTO.MISSION".into()),
             armed: true,
@@ -108,6 +109,7 @@ mod tests {
                 link_age_s: None,
                 tripped: None,
             },
+            rejected: Default::default(),
         }
     }
 

@@ -8,6 +8,7 @@
 //! OFFBOARD back to the mission first (bounded by `offboard.shutdown_timeout_s`), then the
 //! writers drain, the recorder is already flushed line by line, and `run` returns.
 
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -21,6 +22,7 @@ use tokio::time::{Instant, MissedTickBehavior};
 use super::config::DaemonConfig;
 use super::machine::{Daemon, Dest, Outputs, Sender};
 use super::recorder::Recorder;
+use super::traffic::Rejections;
 use crate::encounter::policy::EncounterPolicy;
 
 /// How often the state machine is polled: 50 Hz, so the 10 Hz setpoint stream keeps its
@@ -31,12 +33,23 @@ pub const POLL_PERIOD: Duration = Duration::from_millis(20);
 /// link must not stall the daemon).
 const WRITE_QUEUE: usize = 256;
 
+/// The receive channel to the main loop, shared by every link's receiver.
+const RECEIVE_QUEUE: usize = 1024;
+
+/// Slots of the receive channel that ADS-B traffic may not take: kept for the autopilot's
+/// telemetry, HEARTBEATs and acks (docs/safety.md, "Bounded resources").
+const TELEMETRY_RESERVE: usize = 256;
+
 /// What the daemon did, for `px4-cas run --json`.
 #[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct Summary {
     pub received: u64,
     pub sent: u64,
     pub dropped: u64,
+    /// ADSB_VEHICLE messages shed before the main loop because the receive queue was busy.
+    pub traffic_shed: u64,
+    /// What the traffic table refused, by reason.
+    pub rejected: Rejections,
     pub ticks: u64,
     pub notices: u64,
     pub settled_on_exit: bool,
@@ -59,7 +72,18 @@ async fn connect(address: &str) -> Result<Link> {
 }
 
 /// Receives from `link` until the channel closes; errors are logged and skipped.
-async fn receive(index: usize, address: String, link: Link, to: mpsc::Sender<Received>) {
+///
+/// Under a flood the main loop falls behind and the channel fills. Traffic is shed first:
+/// an ADSB_VEHICLE never waits and never takes the last [`TELEMETRY_RESERVE`] slots (it is
+/// dropped and counted in `shed`), so this task keeps draining the socket and the kernel
+/// does not drop the autopilot's telemetry for us; everything else waits for a slot.
+async fn receive(
+    index: usize,
+    address: String,
+    link: Link,
+    to: mpsc::Sender<Received>,
+    shed: Arc<AtomicU64>,
+) {
     loop {
         match link.recv().await {
             Ok((header, message)) => {
@@ -70,7 +94,12 @@ async fn receive(index: usize, address: String, link: Link, to: mpsc::Sender<Rec
                     system_id,
                     component_id: header.component_id,
                 };
-                if to.send(Received { sender, message }).await.is_err() {
+                let received = Received { sender, message };
+                if matches!(received.message, MavMessage::ADSB_VEHICLE(_)) {
+                    if to.capacity() <= TELEMETRY_RESERVE || to.try_send(received).is_err() {
+                        shed.fetch_add(1, Ordering::Relaxed);
+                    }
+                } else if to.send(received).await.is_err() {
                     return;
                 }
             }
@@ -177,7 +206,8 @@ pub async fn run(config: DaemonConfig, policy: Arc<EncounterPolicy>) -> Result<S
         component_id: config.identity.component_id,
         sequence: 0,
     };
-    let (to_core, mut received) = mpsc::channel::<Received>(1024);
+    let (to_core, mut received) = mpsc::channel::<Received>(RECEIVE_QUEUE);
+    let shed = Arc::new(AtomicU64::new(0));
     let mut writers = vec![];
     let mut tasks = vec![];
     for (index, address) in addresses.iter().enumerate() {
@@ -185,7 +215,13 @@ pub async fn run(config: DaemonConfig, policy: Arc<EncounterPolicy>) -> Result<S
         let (tx, rx) = mpsc::channel(WRITE_QUEUE);
         writers.push(tx);
         tasks.push(tokio::spawn(write(link.clone(), header, rx)));
-        tokio::spawn(receive(index, address.clone(), link, to_core.clone()));
+        tokio::spawn(receive(
+            index,
+            address.clone(),
+            link,
+            to_core.clone(),
+            shed.clone(),
+        ));
         tracing::info!(link = index, %address, "link open");
     }
     drop(to_core);
@@ -247,8 +283,12 @@ pub async fn run(config: DaemonConfig, policy: Arc<EncounterPolicy>) -> Result<S
     }
     // Let the writers send what is queued (bounded: a stuck link does not hold the exit).
     let Dispatch {
-        writers, summary, ..
+        writers,
+        mut summary,
+        ..
     } = dispatch;
+    summary.traffic_shed = shed.load(Ordering::Relaxed);
+    summary.rejected = daemon.traffic.rejected();
     drop(writers);
     for t in tasks {
         let _ = tokio::time::timeout(Duration::from_millis(500), t).await;

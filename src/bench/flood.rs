@@ -1,0 +1,110 @@
+//! An ADS-B flood: `per_s` reports a second, each from a new ICAO address, at random
+//! positions spread over a disc of `radius_m` around the vehicle, at its altitude (inside
+//! the vertical window: the worst case), flying random courses. Sans-IO and deterministic
+//! (one random stream per seed), so the in-process test (`tests/daemon_core.rs`) and
+//! `px4-cas inject --flood-per-s` send the same kind of flood.
+
+use mavlink::dialects::common::{AdsbAltitudeType, AdsbEmitterType, AdsbFlags, ADSB_VEHICLE_DATA};
+use rand::Rng as _;
+
+use crate::daemon::frames::{reproject, LatLon};
+use crate::rng::{stream, Purpose, Rng};
+
+/// The flood's first ICAO address; the bench's real intruders use 0x4840D6 and up.
+pub const FLOOD_ICAO_BASE: u32 = 0x80_0000;
+
+/// Distinct addresses before they repeat (the upper half of the 24-bit space): 838 s at
+/// 10 000 a second.
+const FLOOD_ICAOS: u64 = 0x80_0000;
+
+/// Fastest flooded track, m/s (below `traffic.max_speed_mps`, so the speed is plausible).
+const FLOOD_MAX_SPEED_MPS: f64 = 50.0;
+
+pub struct Flood {
+    per_s: f64,
+    radius_m: f64,
+    rng: Rng,
+    start_s: Option<f64>,
+    sent: u64,
+}
+
+impl Flood {
+    pub fn new(per_s: f64, radius_m: f64, seed: u64) -> Flood {
+        Flood {
+            per_s,
+            radius_m,
+            rng: stream(seed, Purpose::Flood, &[]),
+            start_s: None,
+            sent: 0,
+        }
+    }
+
+    /// Reports sent so far.
+    pub fn sent(&self) -> u64 {
+        self.sent
+    }
+
+    /// Appends the reports due by `now_s` (the flood starts at the first call) around
+    /// `centre` at `altitude_mm` AMSL.
+    pub fn due(
+        &mut self,
+        now_s: f64,
+        centre: LatLon,
+        altitude_mm: i32,
+        out: &mut Vec<ADSB_VEHICLE_DATA>,
+    ) {
+        let start_s = *self.start_s.get_or_insert(now_s);
+        let due = ((now_s - start_s).max(0.0) * self.per_s) as u64;
+        while self.sent < due {
+            let r_m = self.radius_m * self.rng.gen::<f64>().sqrt();
+            let (s, c) = self.rng.gen_range(0.0..std::f64::consts::TAU).sin_cos();
+            let at = reproject(centre, r_m * c, r_m * s);
+            out.push(ADSB_VEHICLE_DATA {
+                ICAO_address: FLOOD_ICAO_BASE + (self.sent % FLOOD_ICAOS) as u32,
+                lat: (at.lat_deg * 1e7).round() as i32,
+                lon: (at.lon_deg * 1e7).round() as i32,
+                altitude: altitude_mm,
+                heading: self.rng.gen_range(0..36_000),
+                hor_velocity: (self.rng.gen::<f64>() * FLOOD_MAX_SPEED_MPS * 100.0) as u16,
+                ver_velocity: 0,
+                flags: AdsbFlags::ADSB_FLAGS_VALID_COORDS
+                    | AdsbFlags::ADSB_FLAGS_VALID_ALTITUDE
+                    | AdsbFlags::ADSB_FLAGS_VALID_HEADING
+                    | AdsbFlags::ADSB_FLAGS_VALID_VELOCITY,
+                squawk: 0,
+                altitude_type: AdsbAltitudeType::ADSB_ALTITUDE_TYPE_GEOMETRIC,
+                callsign: "FLOOD".into(),
+                emitter_type: AdsbEmitterType::ADSB_EMITTER_TYPE_UAV,
+                tslc: 0,
+            });
+            self.sent += 1;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::daemon::frames::project;
+
+    #[test]
+    fn reports_arrive_at_the_rate_from_new_addresses_within_the_radius() {
+        let centre = LatLon {
+            lat_deg: 47.397_744_6,
+            lon_deg: 8.545_593_7,
+        };
+        let mut flood = Flood::new(10_000.0, 2_000.0, 7);
+        let mut out = vec![];
+        flood.due(5.0, centre, 499_000, &mut out);
+        assert!(out.is_empty(), "starts at the first call");
+        flood.due(5.5, centre, 499_000, &mut out);
+        assert_eq!(out.len(), 5_000);
+        let mut icaos: Vec<u32> = out.iter().map(|r| r.ICAO_address).collect();
+        icaos.dedup();
+        assert_eq!(icaos.len(), 5_000, "all distinct");
+        for r in &out {
+            let (x, y) = project(centre, LatLon::from_e7(r.lat, r.lon).unwrap());
+            assert!(x.hypot(y) <= 2_000.0 + 1e-3);
+        }
+    }
+}

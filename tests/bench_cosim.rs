@@ -75,6 +75,7 @@ fn fly(vehicle_boot_s: f64, mission_start_s: f64) -> Flight {
         rate_hz: 2.0,
         duration_s: 60.0,
         report_link: 0,
+        flood_per_s: 0.0,
     });
     let mut queue: VecDeque<(f64, To, Sender, MavMessage)> = VecDeque::new();
     let mut out = Outputs::default();

@@ -740,7 +740,11 @@ fn a_flood_of_ten_thousand_addresses_a_second_changes_nothing() {
             })
             .collect()
     };
-    assert_eq!(decisions(&flooded), decisions(&quiet), "the flood changed nothing");
+    assert_eq!(
+        decisions(&flooded),
+        decisions(&quiet),
+        "the flood changed nothing"
+    );
     let rejected = flooded.records.last().unwrap().rejected;
     assert!(rejected.table_full > 250_000, "{rejected:?}");
     assert!(rejected.first_sight_close > 0, "{rejected:?}");

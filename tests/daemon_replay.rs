@@ -163,7 +163,11 @@ fn replay_of_real_px4_output_sees_the_intruder_on_the_right_at_27_7_s() {
     let first_sight_min_m = DaemonConfig::default().traffic.first_sight_min_m;
     assert!(first_m > first_sight_min_m + 5.0, "{first_m} m");
     let rejected = r.records.last().unwrap().rejected;
-    assert_eq!(rejected, Default::default(), "nothing refused: {rejected:?}");
+    assert_eq!(
+        rejected,
+        Default::default(),
+        "nothing refused: {rejected:?}"
+    );
 
     // Detected on the right at 27.73 s: at once, since a first detection does not wait for
     // the decision clock (27.63 s here: the track is propagated between 2 Hz reports).

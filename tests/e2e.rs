@@ -49,6 +49,7 @@ fn spec(dir: &Path, scenario: Scenario, seed: u64, vehicle_args: &[&str]) -> Rig
         ports: Ports::choose(None).unwrap(),
         phase_s: PHASE_S,
         vehicle_args: vehicle_args.iter().map(|s| s.to_string()).collect(),
+        injector_args: vec![],
         max_s: 50.0,
     }
 }

@@ -13,6 +13,8 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
+use super::rig::quantile;
+use crate::daemon::traffic::Rejections;
 use crate::encounter::geometry::Pose;
 use crate::encounter::params::ModelParams;
 use crate::encounter::EncounterModel;
@@ -29,6 +31,11 @@ struct Line {
     action: Option<String>,
     control: String,
     watchdog: WatchdogLine,
+    /// Absent from logs older than the field.
+    #[serde(default)]
+    late_s: Option<f64>,
+    #[serde(default)]
+    rejected: Option<Rejections>,
 }
 
 #[derive(Deserialize)]
@@ -52,6 +59,26 @@ pub struct Event {
     pub value: String,
 }
 
+/// How late the decision ticks ran after their schedule (the recorder's `late_s`), s.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Lateness {
+    pub ticks: usize,
+    pub p50_s: f64,
+    pub p99_s: f64,
+    pub max_s: f64,
+}
+
+impl Lateness {
+    fn of(late_s: &[f64]) -> Option<Lateness> {
+        Some(Lateness {
+            ticks: late_s.len(),
+            p50_s: quantile(late_s, 0.5)?,
+            p99_s: quantile(late_s, 0.99)?,
+            max_s: quantile(late_s, 1.0)?,
+        })
+    }
+}
+
 /// What a log says about its flight.
 #[derive(Clone, Debug, Serialize)]
 pub struct Analysis {
@@ -62,6 +89,10 @@ pub struct Analysis {
     /// Why the analysis stopped before the end of the file, if it did.
     pub truncated: Option<String>,
     pub timeline: Vec<Event>,
+    /// The decision ticks' lateness (None for logs without `late_s`).
+    pub tick_late: Option<Lateness>,
+    /// ADS-B reports the daemon refused, by reason, at the last line.
+    pub rejected: Option<Rejections>,
     /// Own positions at each tick up to arrival, paper frame.
     #[serde(skip)]
     pub own: Vec<Point>,
@@ -85,11 +116,14 @@ pub fn analyze(text: &str, params: &ModelParams) -> Result<Analysis, String> {
         lines: 0,
         truncated: None,
         timeline: vec![],
+        tick_late: None,
+        rejected: None,
         own: vec![],
         controlled: vec![],
         intruders: BTreeMap::new(),
     };
     let mut mission_start_s = None;
+    let mut late_s = vec![];
     let mut last: (Option<String>, String, Option<String>) = (None, String::new(), None);
     for (index, raw) in text.split_inclusive('\n').enumerate() {
         let number = index + 1;
@@ -112,6 +146,8 @@ pub fn analyze(text: &str, params: &ModelParams) -> Result<Analysis, String> {
             }
         };
         analysis.lines = number;
+        late_s.extend(line.late_s);
+        analysis.rejected = line.rejected.or(analysis.rejected);
         for (what, before, now) in [
             ("mode", last.0.clone(), line.mode.clone()),
             ("control", Some(last.1.clone()), Some(line.control.clone())),
@@ -163,6 +199,7 @@ pub fn analyze(text: &str, params: &ModelParams) -> Result<Analysis, String> {
             .truncated
             .unwrap_or_else(|| "the log is empty".into()));
     }
+    analysis.tick_late = Lateness::of(&late_s);
     let closest = intruder_metrics
         .values()
         .map(MetricsAccumulator::finish)

@@ -6,7 +6,9 @@
 //! ([`crate::sim::campaign::campaign_encounter`]) relative to home, and flies them with the
 //! simulator's own intruder code ([`Flying`]: one turn decision per decision period from
 //! the same random streams, positions interpolated in between). Each intruder goes out as
-//! ADSB_VEHICLE at `rate_hz`.
+//! ADSB_VEHICLE at `rate_hz`. With `flood_per_s` it adds a [`Flood`] of one-off addresses
+//! spread over [`FLOOD_RADIUS_M`] around the vehicle from the encounter's start, to show
+//! that the real intruder is still avoided under it (docs/safety.md).
 //!
 //! The encounter's clock is the vehicle's progress: in the simulator own aircraft is at
 //! home at t = 0 and cruises North at the mission speed, so once the vehicle is seen
@@ -22,6 +24,7 @@ use mavlink::dialects::common::{
 };
 use serde::Serialize;
 
+use super::flood::Flood;
 use crate::daemon::frames::{
     heading_from_yaw, project, reproject, yaw_from_heading, LatLon, Px4Mode,
 };
@@ -39,6 +42,9 @@ pub const ICAO_BASE: u32 = 0x4840D6;
 /// The fraction of the mission speed at which the vehicle counts as cruising.
 const CRUISING: f64 = 0.95;
 
+/// How far around the vehicle the flood spreads, m.
+pub const FLOOD_RADIUS_M: f64 = 2_000.0;
+
 #[derive(Clone, Debug)]
 pub struct InjectorParams {
     pub scenario: Scenario,
@@ -50,6 +56,8 @@ pub struct InjectorParams {
     /// Which link the reports go out on (0: the vehicle's GCS link; 1: straight to the
     /// daemon).
     pub report_link: usize,
+    /// One-off ADS-B addresses a second added from the encounter's start (0: none).
+    pub flood_per_s: f64,
 }
 
 /// Own vehicle as the ground station sees it.
@@ -68,6 +76,8 @@ pub struct InjectorReport {
     /// Injector time at which the encounter clock read 0, s.
     pub encounter_start_s: Option<f64>,
     pub reports: u64,
+    /// Flood reports sent (`flood_per_s`).
+    pub flood_reports: u64,
     /// Where each intruder started (paper frame, from home).
     pub starts: Vec<Pose>,
 }
@@ -76,6 +86,7 @@ pub struct Injector {
     params: InjectorParams,
     encounter: Encounter,
     intruders: Vec<Flying>,
+    flood: Option<Flood>,
     home: Option<(LatLon, i32)>,
     own: Option<Own>,
     mode: Option<Px4Mode>,
@@ -101,10 +112,13 @@ impl Injector {
             starts: encounter.intruders.iter().map(|i| i.pose).collect(),
             ..InjectorReport::default()
         };
+        let flood = (params.flood_per_s > 0.0)
+            .then(|| Flood::new(params.flood_per_s, FLOOD_RADIUS_M, params.seed));
         Injector {
             params,
             encounter,
             intruders,
+            flood,
             home: None,
             own: None,
             mode: None,
@@ -195,7 +209,22 @@ impl Injector {
             }
             self.decisions += 1;
         }
-        if now_s < self.next_report_s || t_s > self.params.duration_s {
+        if t_s > self.params.duration_s {
+            return;
+        }
+        if let Some(flood) = self.flood.as_mut() {
+            let mut reports = vec![];
+            let around = reproject(home, own.pose.x_m, own.pose.y_m);
+            flood.due(now_s, around, own.alt_mm, &mut reports);
+            let link = self.params.report_link;
+            out.extend(
+                reports
+                    .into_iter()
+                    .map(|r| (link, MavMessage::ADSB_VEHICLE(r))),
+            );
+            self.report.flood_reports = flood.sent();
+        }
+        if now_s < self.next_report_s {
             return;
         }
         self.next_report_s = (self.next_report_s + 1.0 / self.params.rate_hz).max(now_s);
@@ -294,6 +323,7 @@ mod tests {
             rate_hz: 2.0,
             duration_s: 60.0,
             report_link: 0,
+            flood_per_s: 0.0,
         });
         let home = state(0.0, Px4Mode::MISSION).home;
         let feed = |inj: &mut Injector, t_s: f64, y_m: f64| {
@@ -334,6 +364,7 @@ mod tests {
             rate_hz: 2.0,
             duration_s: 60.0,
             report_link: 0,
+            flood_per_s: 0.0,
         });
         let s = state(0.0, Px4Mode::LOITER);
         for kind in [Kind::Heartbeat, Kind::HomePosition, Kind::GlobalPosition] {

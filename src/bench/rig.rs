@@ -44,6 +44,20 @@ impl Reaped {
             .is_none_or(|c| c.try_wait().ok().flatten().is_some())
     }
 
+    /// Its peak resident memory so far (VmHWM of /proc/PID/status), KiB.
+    pub fn peak_rss_kib(&self) -> Option<u64> {
+        let pid = self.child.as_ref()?.id();
+        let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix("VmHWM:"))?
+            .trim()
+            .trim_end_matches("kB")
+            .trim()
+            .parse()
+            .ok()
+    }
+
     /// SIGTERM, then up to `grace` to exit, then SIGKILL; returns its stdout.
     pub fn stop(&mut self, grace: Duration) -> String {
         let Some(mut child) = self.child.take() else {
@@ -142,6 +156,8 @@ pub struct RigSpec {
     pub phase_s: f64,
     /// Extra arguments for the vehicle (fault hooks).
     pub vehicle_args: Vec<String>,
+    /// Extra arguments for the injector (e.g. `--flood-per-s N`).
+    pub injector_args: Vec<String>,
     /// The vehicle gives up after this long.
     pub max_s: f64,
 }
@@ -334,7 +350,7 @@ impl Rig {
             &out("vehicle.log"),
             true,
         )?;
-        let injector_args: Vec<String> = [
+        let mut injector_args: Vec<String> = [
             "inject",
             "--json",
             "--scenario",
@@ -347,6 +363,7 @@ impl Rig {
         .iter()
         .map(|s| s.to_string())
         .collect();
+        injector_args.extend(spec.injector_args.iter().cloned());
         let injector = spawn(
             "injector",
             &spec.exe,
@@ -384,8 +401,10 @@ impl Rig {
         let parse = |s: String| serde_json::from_str(&s).unwrap_or(serde_json::Value::Null);
         let vehicle = parse(self.vehicle.stop(grace));
         let injector = parse(self.injector.stop(grace));
+        let daemon_peak_rss_kib = self.daemon.peak_rss_kib();
         let daemon = parse(self.daemon.stop(grace));
         Finished {
+            daemon_peak_rss_kib,
             vehicle,
             injector,
             daemon,
@@ -401,6 +420,8 @@ pub struct Finished {
     pub vehicle: serde_json::Value,
     pub injector: serde_json::Value,
     pub daemon: serde_json::Value,
+    /// The daemon's peak resident memory (VmHWM) just before it was stopped, KiB.
+    pub daemon_peak_rss_kib: Option<u64>,
     pub wall_s: f64,
     pub log: PathBuf,
 }

@@ -41,6 +41,28 @@ pub fn print_human(a: &Analysis, svg: &Path) {
     for e in &a.timeline {
         eprintln!("  {:7.2} s  {:<8} {}", e.t_s, e.what, e.value);
     }
+    if let Some(l) = &a.tick_late {
+        eprintln!(
+            "decision ticks late after their schedule: p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms \
+             ({} ticks)",
+            l.p50_s * 1e3,
+            l.p99_s * 1e3,
+            l.max_s * 1e3,
+            l.ticks
+        );
+    }
+    if let Some(r) = &a.rejected {
+        eprintln!(
+            "ADS-B refused: {} out of range, {} jumps, {} table full, {} without coordinates, \
+             {} before an origin; {} tracks first seen close (held)",
+            r.out_of_range,
+            r.jump,
+            r.table_full,
+            r.no_coordinates,
+            r.no_origin,
+            r.first_sight_close
+        );
+    }
     if let Some(why) = &a.truncated {
         eprintln!("warning: {why}");
     }

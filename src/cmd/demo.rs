@@ -33,6 +33,10 @@ pub struct Args {
     /// (docs/bench.md, "decision phase").
     #[arg(long, default_value_t = DEFAULT_PHASE_S)]
     phase_s: f64,
+    /// Also flood the daemon with this many ADSB_VEHICLE reports a second, each from a new
+    /// ICAO address spread over 2 km (through the vehicle, as PX4 relays traffic).
+    #[arg(long, default_value_t = 0.0)]
+    flood_per_s: f64,
     /// Give up after this long, s.
     #[arg(long, default_value_t = 60.0)]
     timeout_s: f64,
@@ -72,6 +76,7 @@ pub fn run(args: Args) -> Result<()> {
         ports,
         phase_s: args.phase_s,
         vehicle_args: vec![],
+        injector_args: vec!["--flood-per-s".into(), args.flood_per_s.to_string()],
         max_s: args.timeout_s,
     };
     eprintln!(
@@ -123,6 +128,13 @@ pub fn run(args: Args) -> Result<()> {
         quantile(&latency, 0.99).unwrap_or(f64::NAN),
         finished.wall_s
     );
+    if let Some(kib) = finished.daemon_peak_rss_kib {
+        eprintln!(
+            "daemon: peak RSS {:.1} MiB; {} ADS-B reports shed by the shell",
+            kib as f64 / 1024.0,
+            finished.daemon["traffic_shed"]
+        );
+    }
     if args.json {
         super::print_json(&serde_json::json!({
             "ok": ok,
@@ -134,6 +146,10 @@ pub fn run(args: Args) -> Result<()> {
             "timeline": analysis.timeline,
             "truncated": analysis.truncated,
             "wall_s": finished.wall_s,
+            "flood_per_s": args.flood_per_s,
+            "daemon_peak_rss_kib": finished.daemon_peak_rss_kib,
+            "tick_late": analysis.tick_late,
+            "rejected": analysis.rejected,
             "log": finished.log,
             "svg": svg,
             "ports": ports,

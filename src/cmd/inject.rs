@@ -39,6 +39,10 @@ pub struct Args {
     /// ADSB_VEHICLE reports per second and intruder.
     #[arg(long, default_value_t = 2.0)]
     rate_hz: f64,
+    /// Also flood: this many ADSB_VEHICLE reports a second, each from a new ICAO address,
+    /// spread over 2 km around the vehicle (docs/safety.md, "Bounded resources / flood").
+    #[arg(long, default_value_t = 0.0)]
+    flood_per_s: f64,
     /// Stop this long after the encounter began, s.
     #[arg(long, default_value_t = 120.0)]
     duration_s: f64,
@@ -57,6 +61,11 @@ pub fn run(args: Args) -> Result<()> {
         args.duration_s.is_finite() && args.duration_s > 0.0,
         "--duration-s {}: expected a positive number of seconds",
         args.duration_s
+    );
+    anyhow::ensure!(
+        args.flood_per_s.is_finite() && (0.0..=100_000.0).contains(&args.flood_per_s),
+        "--flood-per-s {}: expected 0 to 100000 reports per second",
+        args.flood_per_s
     );
     let model = super::model_params(args.model.as_deref())?;
     let mut links = vec![LinkSpec {
@@ -78,6 +87,7 @@ pub fn run(args: Args) -> Result<()> {
         rate_hz: args.rate_hz,
         duration_s: args.duration_s,
         report_link: links.len() - 1,
+        flood_per_s: args.flood_per_s,
     });
     for (j, i) in injector.encounter().intruders.iter().enumerate() {
         eprintln!(
@@ -110,8 +120,9 @@ pub fn run(args: Args) -> Result<()> {
     ))?;
     let report = injector.report();
     eprintln!(
-        "px4-cas inject: {} reports sent; encounter started at {}",
-        report.reports,
+        "px4-cas inject: {} reports sent ({} of the flood); encounter started at {}",
+        report.reports + report.flood_reports,
+        report.flood_reports,
         report.encounter_start_s.map_or(
             "never (no vehicle in AUTO.MISSION seen)".into(),
             |t| format!("{t:.2} s")

@@ -387,7 +387,13 @@ impl DaemonConfig {
         )?;
         positive("traffic", "max_speed_mps", self.traffic.max_speed_mps)?;
         let t = &self.traffic;
-        within("traffic", "first_sight_min_m", t.first_sight_min_m, 0.0, 10_000.0)?;
+        within(
+            "traffic",
+            "first_sight_min_m",
+            t.first_sight_min_m,
+            0.0,
+            10_000.0,
+        )?;
         within(
             "traffic",
             "first_sight_confirm_s",
@@ -395,7 +401,13 @@ impl DaemonConfig {
             0.0,
             60.0,
         )?;
-        within("traffic", "min_altitude_m", t.min_altitude_m, -10_000.0, 100_000.0)?;
+        within(
+            "traffic",
+            "min_altitude_m",
+            t.min_altitude_m,
+            -10_000.0,
+            100_000.0,
+        )?;
         within(
             "traffic",
             "max_altitude_m",

@@ -82,7 +82,7 @@ pub enum Rejected {
 }
 
 /// Cumulative counts of what the table refused, by reason (the recorder's `rejected`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Rejections {
     pub no_coordinates: u64,
     pub out_of_range: u64,
@@ -447,8 +447,13 @@ mod tests {
         assert!(t.intruders(0.5, None).is_empty(), "held");
         assert_eq!(t.rejected().first_sight_close, 1);
         // Reported consistently for first_sight_confirm_s: believed.
-        t.update(s.first_sight_confirm_s, origin(), OWN, &report(9, 4.0, all()))
-            .unwrap();
+        t.update(
+            s.first_sight_confirm_s,
+            origin(),
+            OWN,
+            &report(9, 4.0, all()),
+        )
+        .unwrap();
         assert_eq!(t.intruders(s.first_sight_confirm_s, None).len(), 1);
         // Before our own position is known every first sighting counts as close.
         t.update(0.0, origin(), None, &report(10, 500.0, all()))

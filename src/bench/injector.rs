@@ -212,6 +212,12 @@ impl Injector {
         if t_s > self.params.duration_s {
             return;
         }
+        if now_s >= self.next_report_s {
+            self.next_report_s = (self.next_report_s + 1.0 / self.params.rate_hz).max(now_s);
+            self.report_intruders(t_s, own, home, out);
+        }
+        // The flood goes after the intruders' reports: a burst that overflows a socket
+        // buffer loses its tail, and the bench is to measure the daemon, not that.
         if let Some(flood) = self.flood.as_mut() {
             let mut reports = vec![];
             let around = reproject(home, own.pose.x_m, own.pose.y_m);
@@ -224,10 +230,17 @@ impl Injector {
             );
             self.report.flood_reports = flood.sent();
         }
-        if now_s < self.next_report_s {
-            return;
-        }
-        self.next_report_s = (self.next_report_s + 1.0 / self.params.rate_hz).max(now_s);
+    }
+
+    /// One ADSB_VEHICLE per intruder, at encounter time `t_s`.
+    fn report_intruders(
+        &mut self,
+        t_s: f64,
+        own: Own,
+        home: LatLon,
+        out: &mut Vec<(usize, MavMessage)>,
+    ) {
+        let period_s = self.params.model.dynamics.decision_period_s;
         let f = (t_s / period_s - (self.decisions - 1) as f64).clamp(0.0, 1.0);
         for (j, i) in self.intruders.iter().enumerate() {
             let (x_m, y_m) = i.at(f);

@@ -95,12 +95,10 @@ async fn receive(
                     component_id: header.component_id,
                 };
                 let received = Received { sender, message };
-                if matches!(received.message, MavMessage::ADSB_VEHICLE(_)) {
-                    if to.capacity() <= TELEMETRY_RESERVE || to.try_send(received).is_err() {
-                        shed.fetch_add(1, Ordering::Relaxed);
+                if let Some(waits) = offer_traffic(&to, received, &shed) {
+                    if to.send(waits).await.is_err() {
+                        return;
                     }
-                } else if to.send(received).await.is_err() {
-                    return;
                 }
             }
             Err(e) => {
@@ -110,6 +108,22 @@ async fn receive(
             }
         }
     }
+}
+
+/// Queues an ADSB_VEHICLE without waiting, or sheds and counts it when the channel is
+/// down to its [`TELEMETRY_RESERVE`]; gives back any other message, which is to wait.
+fn offer_traffic(
+    to: &mpsc::Sender<Received>,
+    received: Received,
+    shed: &AtomicU64,
+) -> Option<Received> {
+    if !matches!(received.message, MavMessage::ADSB_VEHICLE(_)) {
+        return Some(received);
+    }
+    if to.capacity() <= TELEMETRY_RESERVE || to.try_send(received).is_err() {
+        shed.fetch_add(1, Ordering::Relaxed);
+    }
+    None
 }
 
 /// Sends what arrives on `from` until the channel closes.
@@ -295,4 +309,37 @@ pub async fn run(config: DaemonConfig, policy: Arc<EncounterPolicy>) -> Result<S
     }
     tracing::info!(?summary, "px4-cas stopped");
     Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mavlink::dialects::common::{ADSB_VEHICLE_DATA, ATTITUDE_DATA};
+
+    fn from_px4(message: MavMessage) -> Received {
+        Received {
+            sender: Sender {
+                system_id: 1,
+                component_id: 1,
+            },
+            message,
+        }
+    }
+
+    #[test]
+    fn traffic_is_shed_before_it_takes_the_telemetry_reserve() {
+        let (to, _main_loop) = mpsc::channel::<Received>(RECEIVE_QUEUE);
+        let shed = AtomicU64::new(0);
+        let adsb = || from_px4(MavMessage::ADSB_VEHICLE(ADSB_VEHICLE_DATA::default()));
+        for _ in 0..RECEIVE_QUEUE {
+            assert!(offer_traffic(&to, adsb(), &shed).is_none(), "never waits");
+        }
+        let queued = RECEIVE_QUEUE - to.capacity();
+        assert_eq!(queued, RECEIVE_QUEUE - TELEMETRY_RESERVE);
+        assert_eq!(shed.load(Ordering::Relaxed), TELEMETRY_RESERVE as u64);
+        // Telemetry is given back to wait for a slot, and the reserve has room for it.
+        let attitude = from_px4(MavMessage::ATTITUDE(ATTITUDE_DATA::default()));
+        let waits = offer_traffic(&to, attitude, &shed).expect("telemetry waits");
+        assert!(to.try_send(waits).is_ok());
+    }
 }

@@ -42,8 +42,9 @@ pub struct WatchdogRecord {
 pub struct TickRecord {
     /// Daemon time (seconds since start; the log's clock in a replay).
     pub t_s: f64,
-    /// How long after its schedule the tick ran (0 for a first detection, which is acted
-    /// on before its schedule): the daemon's own loop delay.
+    /// How long after its schedule the tick ran: up to one shell poll (20 ms) by
+    /// construction, more only if the daemon's loop was late; 0 for a first detection,
+    /// which is acted on before its schedule.
     pub late_s: f64,
     pub advisory: bool,
     /// PX4's mode, e.g. "AUTO.MISSION".

@@ -4,7 +4,9 @@
 //!   resulting setpoint, while avoiding with 100 ADS-B tracks; then the same through a
 //!   decision tick (the worst case, a new setpoint computed);
 //! - `decision tick`: the poll that classifies 100 tracks, steps the executor, runs the
-//!   guidance and builds the recorder line.
+//!   guidance and builds the recorder line;
+//! - `flood report`: one ADS-B report from a new address into a full track table (the
+//!   eviction's pass over the table), at the default 128 tracks and at the 4096 maximum.
 //!
 //! Criterion reports means; the p50/p99 of the latency are measured on 100 000 single
 //! samples and printed, since the target (≤ 1 ms p99) is about the tail.
@@ -15,8 +17,11 @@ use std::time::{Duration, Instant};
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use mavlink::dialects::common::*;
-use px4_cas::daemon::frames::EARTH_RADIUS_M;
+use px4_cas::bench::flood::Flood;
+use px4_cas::daemon::frames::{LatLon, EARTH_RADIUS_M};
 use px4_cas::daemon::machine::Control;
+use px4_cas::daemon::traffic::TrafficTable;
+use px4_cas::daemon::vehicle::Geodetic;
 use px4_cas::daemon::{Daemon, DaemonConfig, Outputs, Sender};
 use px4_cas::encounter::policy::EncounterPolicy;
 
@@ -239,5 +244,50 @@ fn decision_tick(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, message_to_setpoint, decision_tick);
+/// A full table of `max_tracks` one-off tracks within 2 km, and 10 s of a 10 000/s flood to
+/// feed it.
+fn flooded_table(max_tracks: usize) -> (TrafficTable, Vec<ADSB_VEHICLE_DATA>) {
+    let config = DaemonConfig::default();
+    let mut table = TrafficTable::new(&px4_cas::daemon::config::Traffic {
+        max_tracks,
+        ..config.traffic
+    });
+    let mut flood = Flood::new(10_000.0, 2_000.0, 1);
+    let mut reports = vec![];
+    flood.due(0.0, home().at, 499_000, &mut reports);
+    flood.due(10.0, home().at, 499_000, &mut reports);
+    for r in &reports[..max_tracks] {
+        let _ = table.update(0.0, Some(home()), Some((0.0, 0.0)), r);
+    }
+    assert_eq!(table.len(), max_tracks);
+    (table, reports[max_tracks..].to_vec())
+}
+
+fn home() -> Geodetic {
+    Geodetic {
+        at: LatLon {
+            lat_deg: LAT0_DEG,
+            lon_deg: LON0_DEG,
+        },
+        alt_m: 489.0,
+    }
+}
+
+fn flood_report(c: &mut Criterion) {
+    for max_tracks in [128, 4096] {
+        let (mut table, reports) = flooded_table(max_tracks);
+        let mut next = reports.iter().cycle();
+        c.bench_function(
+            &format!("flood report into a full table ({max_tracks} tracks)"),
+            |b| {
+                b.iter(|| {
+                    let r = next.next().expect("cycles");
+                    black_box(table.update(0.5, Some(home()), Some((0.0, 0.0)), r))
+                })
+            },
+        );
+    }
+}
+
+criterion_group!(benches, message_to_setpoint, decision_tick, flood_report);
 criterion_main!(benches);

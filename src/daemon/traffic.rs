@@ -16,12 +16,13 @@
 //! - the table is bounded: when full, a new track replaces the farthest track without a
 //!   history if it is nearer, else the farthest one if it is nearer, else it is refused. A
 //!   flood of one-off addresses therefore only ever displaces itself, never a track that has
-//!   been reported twice (the real intruder).
+//!   been reported twice (the real intruder). The one-off tracks are indexed by their
+//!   distance when seen, so a flood costs O(log n) per report at any `max_tracks`.
 //!
 //! At decision time each threat is propagated to "now" with its reported velocity, so a
 //! 2 Hz report rate does not blur the 1 Hz observation.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
 use mavlink::dialects::common::{AdsbFlags, ADSB_VEHICLE_DATA};
 
@@ -48,6 +49,8 @@ pub struct Track {
     pub reports: u32,
     /// First seen closer than `first_sight_min_m` (or before our own position was known).
     pub first_seen_close: bool,
+    /// Distance from us when first seen (0 if our position was not known yet).
+    pub first_seen_m: f64,
     #[serde(skip)]
     raw: (i32, i32, i32),
 }
@@ -142,7 +145,15 @@ pub fn plausible(report: &ADSB_VEHICLE_DATA, settings: &Settings) -> Option<LatL
 pub struct TrafficTable {
     settings: Settings,
     tracks: BTreeMap<u32, Track>,
+    /// The tracks without a history, by distance when seen (the bits of a non-negative
+    /// f64 order as the number does) then address: the eviction's first candidates.
+    one_off: BTreeSet<(u64, u32)>,
     rejected: Rejections,
+}
+
+/// `track`'s key in [`TrafficTable::one_off`].
+fn one_off_key(track: &Track) -> (u64, u32) {
+    (track.first_seen_m.to_bits(), track.icao)
 }
 
 /// Shortest interval over which a jump is judged (reports can arrive in bursts).
@@ -153,6 +164,7 @@ impl TrafficTable {
         TrafficTable {
             settings: settings.clone(),
             tracks: BTreeMap::new(),
+            one_off: BTreeSet::new(),
             rejected: Rejections::default(),
         }
     }
@@ -228,6 +240,9 @@ impl TrafficTable {
             }
             (old.x_m, old.y_m, old.up_m, old.velocity_mps) = (x_m, y_m, up_m, velocity_mps);
             (old.seen_s, old.raw) = (now_s, raw);
+            if !old.has_history() {
+                self.one_off.remove(&one_off_key(old));
+            }
             old.reports = old.reports.saturating_add(1);
             return Ok(());
         }
@@ -247,35 +262,55 @@ impl TrafficTable {
             first_seen_s: now_s,
             reports: 1,
             first_seen_close,
+            first_seen_m: distance_m.unwrap_or(0.0),
             raw,
         };
+        self.one_off.insert(one_off_key(&track));
         self.tracks.insert(track.icao, track);
         Ok(())
     }
 
     /// Frees one slot for a new track `new_m` from `own`: the farthest track without a
-    /// history goes if there is one, else the farthest track — in either case only if it is
-    /// farther than the new one. One pass over the table (at most `max_tracks`, 128 by
-    /// default: a few hundred nanoseconds).
+    /// history goes if there is one (from the index: O(log n)), else the farthest track (a
+    /// pass over the table: only when it is full of tracks reported more than once) — in
+    /// either case only if it is farther than the new one.
     fn make_room(&mut self, own: Option<(f64, f64)>, new_m: f64) -> Result<(), Rejected> {
-        let distance = |t: &Track| own.map_or(0.0, |(ox, oy)| (t.x_m - ox).hypot(t.y_m - oy));
-        let (_, victim_m, victim) = self
-            .tracks
-            .values()
-            .map(|t| (!t.has_history(), distance(t), t.icao))
-            .max_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)))
-            .ok_or(Rejected::TableFull)?;
+        let (victim, victim_m) = match self.one_off.last() {
+            Some(&(bits, icao)) => (icao, f64::from_bits(bits)),
+            None => {
+                let distance =
+                    |t: &Track| own.map_or(0.0, |(ox, oy)| (t.x_m - ox).hypot(t.y_m - oy));
+                self.tracks
+                    .values()
+                    .map(|t| (t.icao, distance(t)))
+                    .max_by(|a, b| a.1.total_cmp(&b.1))
+                    .ok_or(Rejected::TableFull)?
+            }
+        };
         if new_m >= victim_m {
             return Err(Rejected::TableFull);
         }
-        self.tracks.remove(&victim);
+        self.remove(victim);
         Ok(())
+    }
+
+    fn remove(&mut self, icao: u32) {
+        if let Some(t) = self.tracks.remove(&icao) {
+            self.one_off.remove(&one_off_key(&t));
+        }
     }
 
     /// Drops the tracks not reported for `stale_s`.
     pub fn expire(&mut self, now_s: f64) {
         let stale_s = self.settings.stale_s;
-        self.tracks.retain(|_, t| now_s - t.seen_s <= stale_s);
+        let one_off = &mut self.one_off;
+        self.tracks.retain(|_, t| {
+            let fresh = now_s - t.seen_s <= stale_s;
+            if !fresh {
+                one_off.remove(&one_off_key(t));
+            }
+            fresh
+        });
     }
 
     /// The confirmed intruders at `now_s` (propagated with their velocity), leaving out
@@ -475,6 +510,7 @@ mod tests {
             assert!(t.len() <= 8);
         }
         assert!(t.get(1).is_some(), "the real intruder stays");
+        assert_eq!(t.one_off.len(), 7, "the index holds the one-off tracks");
         assert!(t.rejected().table_full > 900, "{:?}", t.rejected());
         // The seven flood slots hold the nearest of the flood.
         let flood_max_m = (0x10_0000..0x10_0000 + 1000)
@@ -482,6 +518,8 @@ mod tests {
             .map(|f| f.y_m)
             .fold(0.0, f64::max);
         assert!(flood_max_m < 30.0, "{flood_max_m}");
+        t.expire(10.0);
+        assert!(t.is_empty() && t.one_off.is_empty(), "expired, index too");
     }
 
     #[test]

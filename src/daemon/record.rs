@@ -6,6 +6,7 @@
 use serde::Serialize;
 
 use super::messages::Setpoint;
+use super::traffic::Rejections;
 use super::vehicle::Ned;
 use crate::encounter::geometry::{Observation, Pose};
 use crate::pomdp::graph::NodeId;
@@ -41,6 +42,10 @@ pub struct WatchdogRecord {
 pub struct TickRecord {
     /// Daemon time (seconds since start; the log's clock in a replay).
     pub t_s: f64,
+    /// How long after its schedule the tick ran: up to one shell poll (20 ms) by
+    /// construction, more only if the daemon's loop was late; 0 for a first detection,
+    /// which is acted on before its schedule.
+    pub late_s: f64,
     pub advisory: bool,
     /// PX4's mode, e.g. "AUTO.MISSION".
     pub mode: Option<String>,
@@ -65,4 +70,6 @@ pub struct TickRecord {
     /// Why the daemon is not allowed to act, if it is not.
     pub passive: Option<String>,
     pub watchdog: WatchdogRecord,
+    /// ADS-B reports refused since start, by reason (cumulative).
+    pub rejected: Rejections,
 }

@@ -16,6 +16,7 @@ pub mod record;
 pub mod recorder;
 pub mod reference;
 pub mod shell;
+pub mod signing;
 pub mod traffic;
 pub mod vehicle;
 

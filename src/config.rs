@@ -94,39 +94,50 @@ impl Source {
 
     /// The `section.key` set on 1-based line `line`.
     fn key_at(&self, line: usize) -> Option<String> {
-        let lines: Vec<&str> = self.text.lines().collect();
-        let text = lines.get(line - 1)?;
+        let text = self.text.lines().nth(line - 1)?;
         let key = text.split('=').next()?.trim();
         if key.is_empty() || key.starts_with('[') || !text.contains('=') {
             return None;
         }
-        let section = lines[..line - 1]
-            .iter()
-            .rev()
-            .find_map(|l| l.trim().strip_prefix('[').and_then(|l| l.strip_suffix(']')))
-            .map(str::trim);
-        Some(match section {
+        Some(match sections(&self.text).nth(line - 1).flatten() {
             Some(s) => format!("{s}.{key}"),
             None => key.to_string(),
         })
     }
 
-    /// The 1-based line setting `key` inside `[section]`.
+    /// The 1-based line setting `key` inside `[section]` (the n-th `[[array]]` table is
+    /// `array[n]`, counting from 0).
     fn line_of(&self, section: &str, key: &str) -> Option<usize> {
-        let mut current = String::new();
-        for (i, l) in self.text.lines().enumerate() {
-            let t = l.trim();
-            if let Some(s) = t.strip_prefix('[').and_then(|t| t.strip_suffix(']')) {
-                current = s.trim().to_string();
-            } else if current == section
-                && t.split('=').next().map(str::trim) == Some(key)
-                && t.contains('=')
-            {
-                return Some(i + 1);
-            }
-        }
-        None
+        let want = (!section.is_empty()).then_some(section);
+        self.text
+            .lines()
+            .zip(sections(&self.text))
+            .position(|(l, s)| {
+                s.as_deref() == want
+                    && l.contains('=')
+                    && l.split('=').next().map(str::trim) == Some(key)
+            })
+            .map(|i| i + 1)
     }
+}
+
+/// The section each line of a TOML text belongs to: `[a.b]` → `a.b`, the n-th `[[a.b]]` →
+/// `a.b[n]`; `None` before the first header (and on header lines no key is set).
+fn sections(text: &str) -> impl Iterator<Item = Option<String>> + '_ {
+    let mut current: Option<String> = None;
+    let mut arrays: std::collections::HashMap<String, usize> = Default::default();
+    text.lines().map(move |l| {
+        let t = l.trim();
+        if let Some(name) = t.strip_prefix("[[").and_then(|t| t.strip_suffix("]]")) {
+            let name = name.trim().to_string();
+            let n = arrays.entry(name.clone()).or_insert(0);
+            current = Some(format!("{name}[{n}]"));
+            *n += 1;
+        } else if let Some(name) = t.strip_prefix('[').and_then(|t| t.strip_suffix(']')) {
+            current = Some(name.trim().to_string());
+        }
+        current.clone()
+    })
 }
 
 /// Reads and parses `path` into `T`.
@@ -198,5 +209,14 @@ mod tests {
         );
         assert_eq!(s.invalid("", "top", "x").line, Some(1));
         assert_eq!(s.invalid("section", "absent", "x").line, None);
+    }
+
+    #[test]
+    fn array_tables_are_numbered_from_zero() {
+        let s = source("[links.a]\nk = 1\n[[links.extra]]\nk = 2\n[[links.extra]]\nk = 3\n");
+        assert_eq!(s.invalid("links.a", "k", "x").line, Some(2));
+        assert_eq!(s.invalid("links.extra[0]", "k", "x").line, Some(4));
+        assert_eq!(s.invalid("links.extra[1]", "k", "x").line, Some(6));
+        assert_eq!(s.key_at(6).as_deref(), Some("links.extra[1].k"));
     }
 }

@@ -47,7 +47,10 @@ fn the_shipped_configuration_checks() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["ok"], true);
-    assert_eq!(v["links"][0], "udpin:127.0.0.1:14540");
+    assert_eq!(v["links"][0]["address"], "udpin:127.0.0.1:14540");
+    assert_eq!(v["links"][0]["signing"], "off");
+    assert_eq!(v["links"][0]["telemetry_from"][0], "1:1");
+    assert_eq!(v["warnings"], serde_json::json!([]));
     assert_eq!(v["model_checked"], true);
     assert!(v["model_mismatch"].is_null());
 }
@@ -57,7 +60,7 @@ fn unknown_keys_and_bad_values_are_located() {
     refused(
         &shipped().replace("stale_s = 3.0", "stale = 3.0"),
         &[
-            "px4-cas.toml:38: key `traffic.stale`",
+            "px4-cas.toml:54: key `traffic.stale`",
             "unknown field `stale`",
         ],
     );
@@ -71,7 +74,7 @@ fn unknown_keys_and_bad_values_are_located() {
     );
     refused(
         &shipped().replace("udpin:127.0.0.1:14540", "udp:14540"),
-        &["key `links.autopilot`", "expected udpin:HOST:PORT"],
+        &["key `links.autopilot.address`", "expected udpin:HOST:PORT"],
     );
     refused(
         &shipped().replace("setpoint_rate_hz = 10.0", "setpoint_rate_hz = 2.0"),

@@ -203,10 +203,12 @@ fn daemon_config(spec: &RigSpec, log: &Path) -> Result<String> {
         })
     };
     let mut links = section(table, "links")?;
-    links.insert(
-        "autopilot".into(),
+    let mut autopilot = section(&mut links, "autopilot")?;
+    autopilot.insert(
+        "address".into(),
         format!("udpin:127.0.0.1:{}", spec.ports.daemon).into(),
     );
+    links.insert("autopilot".into(), autopilot.into());
     links.insert("extra".into(), toml::Value::Array(vec![]));
     table.insert("links".into(), links.into());
     let mut recorder = section(table, "recorder")?;

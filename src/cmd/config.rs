@@ -1,8 +1,10 @@
 //! `px4-cas config check F`: everything `run` checks at start-up, without flying.
 //!
 //! Parses the daemon configuration (unknown keys and bad values rejected with file:line),
-//! loads the policy it names and compares it with its model, so a configuration can be
-//! validated on the ground (or in CI) before it is installed.
+//! reads the links' key files, loads the policy it names and compares it with its model, so
+//! a configuration can be validated on the ground (or in CI) before it is installed. What is
+//! allowed but probably not meant (e.g. listening beyond this machine without requiring
+//! signatures) is printed as a warning.
 
 use std::path::PathBuf;
 
@@ -26,12 +28,14 @@ pub fn run(command: Command) -> Result<()> {
     let Command::Check { file, json } = command;
     let config = DaemonConfig::load(&file)?;
     let (policy, mismatch) = config.load_policy()?;
+    let warnings = config.warnings();
     if json {
         return super::print_json(&json!({
             "ok": true,
             "file": file,
             "mode": config.mode,
-            "links": std::iter::once(&config.links.autopilot).chain(&config.links.extra).collect::<Vec<_>>(),
+            "links": config.links.all().collect::<Vec<_>>(),
+            "warnings": warnings,
             "policy": config.policy.file,
             "nodes": policy.graph.len(),
             "fingerprint": policy.file.model.fingerprint,
@@ -39,11 +43,15 @@ pub fn run(command: Command) -> Result<()> {
             "model_mismatch": mismatch,
         }));
     }
+    for w in &warnings {
+        eprintln!("{}: warning: {w}", file.display());
+    }
     eprintln!(
-        "{}: ok — {:?} mode, autopilot {}, {} extra link(s); policy {} ({} nodes) {}",
+        "{}: ok — {:?} mode, autopilot {} (signing {:?}), {} extra link(s); policy {} ({} nodes) {}",
         file.display(),
         config.mode,
-        config.links.autopilot,
+        config.links.autopilot.address,
+        config.links.autopilot.signing,
         config.links.extra.len(),
         config.policy.file.display(),
         policy.graph.len(),

@@ -42,6 +42,9 @@ pub fn run(args: Args) -> Result<()> {
     let config = DaemonConfig::load(&args.config)?;
     let (policy, mismatch) = config.load_policy()?;
     init_logs(config.log.format);
+    for warning in config.warnings() {
+        tracing::warn!("{}: {warning}", args.config.display());
+    }
     if let Some(warning) = mismatch {
         tracing::warn!("{warning}; flying it anyway because allow_model_mismatch = true");
     }

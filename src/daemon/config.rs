@@ -4,11 +4,13 @@
 //! out of range stops start-up with `file:line: key `section.key`: what was expected`. Each
 //! key is documented in `docs/daemon.md`; the defaults here are the shipped file's values.
 
+use std::borrow::Cow;
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
 use super::frames::Px4Mode;
+use super::signing::Key;
 use crate::config::{ConfigError, Source};
 use crate::encounter::params::ModelParams;
 use crate::encounter::policy::EncounterPolicy;
@@ -50,14 +52,143 @@ pub enum LogFormat {
     Json,
 }
 
+/// What a link does with MAVLink 2 signatures.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Signing {
+    /// Neither sign nor check.
+    #[default]
+    Off,
+    /// Sign what we send; accept unsigned frames (counted), drop badly signed and replayed ones.
+    Sign,
+    /// Sign what we send; drop every unsigned, badly signed or replayed frame.
+    Require,
+}
+
+/// Senders allowed for one class of messages: `"sys:comp"`, each an id 1–255 or `*`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[serde(try_from = "String", into = "String")]
+pub struct Allow {
+    /// `None`: any.
+    pub system_id: Option<u8>,
+    pub component_id: Option<u8>,
+}
+
+impl Allow {
+    /// Any sender.
+    pub const ANY: Allow = Allow {
+        system_id: None,
+        component_id: None,
+    };
+
+    pub fn exactly(ids: Ids) -> Allow {
+        Allow {
+            system_id: Some(ids.system_id),
+            component_id: Some(ids.component_id),
+        }
+    }
+
+    pub fn admits(&self, system_id: u8, component_id: u8) -> bool {
+        self.system_id.is_none_or(|s| s == system_id)
+            && self.component_id.is_none_or(|c| c == component_id)
+    }
+}
+
+impl TryFrom<String> for Allow {
+    type Error = String;
+
+    fn try_from(text: String) -> Result<Allow, String> {
+        let expected = "expected \"SYS:COMP\" with each an id 1–255 or *, e.g. \"1:1\" or \"*:*\"";
+        let id = |part: &str| -> Result<Option<u8>, String> {
+            match part.trim() {
+                "*" => Ok(None),
+                p => match p.parse::<u8>() {
+                    Ok(0) => Err(format!(
+                        "{text:?}: 0 is the broadcast id, never a sender; {expected}"
+                    )),
+                    Ok(v) => Ok(Some(v)),
+                    Err(_) => Err(format!("{text:?}: {expected}")),
+                },
+            }
+        };
+        let (system, component) = text
+            .split_once(':')
+            .ok_or_else(|| format!("{text:?}: {expected}"))?;
+        Ok(Allow {
+            system_id: id(system)?,
+            component_id: id(component)?,
+        })
+    }
+}
+
+impl From<Allow> for String {
+    fn from(a: Allow) -> String {
+        let id = |v: Option<u8>| v.map_or("*".to_string(), |v| v.to_string());
+        format!("{}:{}", id(a.system_id), id(a.component_id))
+    }
+}
+
+/// One MAVLink link: where, how it is signed, and whom it believes for what.
+#[derive(Clone, Debug, PartialEq, Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Link {
+    /// The mavlink crate's address syntax; required in every link table.
+    pub address: String,
+    pub signing: Signing,
+    /// The shared secret (docs/safety.md); required unless `signing = "off"`.
+    pub key_file: PathBuf,
+    /// Senders believed about the vehicle (every message but the two classes below).
+    pub telemetry_from: Vec<Allow>,
+    /// Senders of COMMAND_ACK, COMMAND_LONG and COMMAND_INT.
+    pub commands_from: Vec<Allow>,
+    /// Senders of ADSB_VEHICLE.
+    pub traffic_from: Vec<Allow>,
+    /// The key read from `key_file` by [`DaemonConfig::load`].
+    #[serde(skip)]
+    pub key: Option<Key>,
+}
+
+impl Default for Link {
+    fn default() -> Self {
+        let autopilot = Allow::exactly(Ids {
+            system_id: 1,
+            component_id: 1,
+        });
+        Link {
+            address: String::new(),
+            signing: Signing::Off,
+            key_file: PathBuf::new(),
+            telemetry_from: vec![autopilot],
+            commands_from: vec![autopilot],
+            traffic_from: vec![Allow::ANY],
+            key: None,
+        }
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Links {
-    /// The autopilot, in the mavlink crate's address syntax.
-    pub autopilot: String,
-    /// More links (ground station, traffic injector): traffic is read from them and reports
-    /// are sent to them; commands go to the autopilot only.
-    pub extra: Vec<String>,
+    /// The autopilot: commands and setpoints go here.
+    pub autopilot: Link,
+    /// More links (ground station, traffic injector): reports are sent to them; commands go
+    /// to the autopilot only.
+    pub extra: Vec<Link>,
+}
+
+impl Links {
+    /// Every link, the autopilot's first (the shell's link index).
+    pub fn all(&self) -> impl Iterator<Item = &Link> {
+        std::iter::once(&self.autopilot).chain(&self.extra)
+    }
+
+    /// The config section of link `index` (0: the autopilot).
+    pub fn section(index: usize) -> Cow<'static, str> {
+        match index {
+            0 => "links.autopilot".into(),
+            i => format!("links.extra[{}]", i - 1).into(),
+        }
+    }
 }
 
 /// A MAVLink system and component id.
@@ -174,7 +305,10 @@ impl Default for DaemonConfig {
 impl Default for Links {
     fn default() -> Self {
         Links {
-            autopilot: "udpin:127.0.0.1:14540".into(),
+            autopilot: Link {
+                address: "udpin:127.0.0.1:14540".into(),
+                ..Link::default()
+            },
             extra: vec![],
         }
     }
@@ -250,14 +384,14 @@ impl Default for Log {
     }
 }
 
-type Check = Result<(), (&'static str, &'static str, String)>;
+type Check = Result<(), (Cow<'static, str>, &'static str, String)>;
 
 fn positive(section: &'static str, key: &'static str, v: f64) -> Check {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
         Err((
-            section,
+            section.into(),
             key,
             format!("{v} must be a positive, finite number"),
         ))
@@ -268,7 +402,11 @@ fn within(section: &'static str, key: &'static str, v: f64, lo: f64, hi: f64) ->
     if v.is_finite() && (lo..=hi).contains(&v) {
         Ok(())
     } else {
-        Err((section, key, format!("{v} must be between {lo} and {hi}")))
+        Err((
+            section.into(),
+            key,
+            format!("{v} must be between {lo} and {hi}"),
+        ))
     }
 }
 
@@ -298,15 +436,114 @@ pub fn check_address(address: &str) -> Result<(), String> {
     Ok(())
 }
 
+/// The host a `udpin:`/`tcpin:` address listens on (`None` for the other kinds).
+fn listen_host(address: &str) -> Option<&str> {
+    let (protocol, rest) = address.split_once(':')?;
+    let (host, _) = rest.rsplit_once(':')?;
+    matches!(protocol, "udpin" | "tcpin").then_some(host)
+}
+
+fn is_wildcard(host: &str) -> bool {
+    matches!(host, "0.0.0.0" | "::" | "[::]")
+}
+
+fn is_loopback(host: &str) -> bool {
+    host == "localhost"
+        || host
+            .trim_start_matches('[')
+            .trim_end_matches(']')
+            .parse::<std::net::IpAddr>()
+            .is_ok_and(|ip| ip.is_loopback())
+}
+
 impl DaemonConfig {
-    /// Reads, parses and validates `path`.
+    /// Reads, parses and validates `path`, and reads the key file of every link that signs.
     pub fn load(path: &Path) -> Result<DaemonConfig, ConfigError> {
         let source = Source::read(path)?;
-        let config: DaemonConfig = source.parse()?;
+        let mut config: DaemonConfig = source.parse()?;
         config
             .validate()
-            .map_err(|(section, key, message)| source.invalid(section, key, message))?;
+            .map_err(|(section, key, message)| source.invalid(&section, key, message))?;
+        let links = std::iter::once(&mut config.links.autopilot).chain(&mut config.links.extra);
+        for (index, link) in links.enumerate() {
+            if link.signing != Signing::Off {
+                let key = Key::read(&link.key_file)
+                    .map_err(|m| source.invalid(&Links::section(index), "key_file", m))?;
+                link.key = Some(key);
+            }
+        }
         Ok(config)
+    }
+
+    /// What is allowed but probably not meant: listening beyond this machine without
+    /// requiring signatures, a key file that is not used.
+    pub fn warnings(&self) -> Vec<String> {
+        let mut warnings = vec![];
+        for (index, link) in self.links.all().enumerate() {
+            let section = Links::section(index);
+            if let Some(host) = listen_host(&link.address) {
+                if !is_loopback(host) && link.signing != Signing::Require {
+                    warnings.push(format!(
+                        "{section}.address: {} listens beyond this machine and signing is not \"require\": \
+                         anyone on that network can send to the daemon (docs/safety.md)",
+                        link.address
+                    ));
+                }
+            }
+            if link.signing == Signing::Off && !link.key_file.as_os_str().is_empty() {
+                warnings.push(format!("{section}.key_file: ignored, signing is \"off\""));
+            }
+        }
+        warnings
+    }
+
+    fn validate_link(&self, section: Cow<'static, str>, link: &Link) -> Check {
+        let fail = |key, message: String| Err((section.clone(), key, message));
+        if link.address.is_empty() {
+            return fail(
+                "address",
+                "a link address is required, e.g. \"udpin:127.0.0.1:14541\"".into(),
+            );
+        }
+        if let Err(m) = check_address(&link.address) {
+            return fail("address", m);
+        }
+        if listen_host(&link.address).is_some_and(is_wildcard) && link.signing != Signing::Require {
+            return fail(
+                "address",
+                format!(
+                    "{:?} listens on every interface: anyone on any network this computer joins \
+                     could send as the autopilot; listen on 127.0.0.1 (or one interface's address), \
+                     or set signing = \"require\"",
+                    link.address
+                ),
+            );
+        }
+        if link.signing != Signing::Off && link.key_file.as_os_str().is_empty() {
+            return fail(
+                "key_file",
+                format!(
+                    "signing = {:?} needs a key file (32 bytes shared with the autopilot: docs/safety.md)",
+                    link.signing
+                )
+                .to_lowercase(),
+            );
+        }
+        if section == Links::section(0) {
+            let (s, c) = (self.vehicle.system_id, self.vehicle.component_id);
+            for (key, list) in [
+                ("telemetry_from", &link.telemetry_from),
+                ("commands_from", &link.commands_from),
+            ] {
+                if !list.iter().any(|a| a.admits(s, c)) {
+                    return fail(
+                        key,
+                        format!("must admit the autopilot [vehicle] {s}:{c}, or the daemon never believes it"),
+                    );
+                }
+            }
+        }
+        Ok(())
     }
 
     /// Loads the policy and checks it against `policy.model`. A mismatch is an error unless
@@ -329,21 +566,20 @@ impl DaemonConfig {
 
     /// Checks every value's range; the first violation is returned as (section, key, message).
     pub fn validate(&self) -> Check {
-        check_address(&self.links.autopilot).map_err(|m| ("links", "autopilot", m))?;
-        for a in &self.links.extra {
-            check_address(a).map_err(|m| ("links", "extra", m))?;
+        for (index, link) in self.links.all().enumerate() {
+            self.validate_link(Links::section(index), link)?;
         }
         for (section, ids) in [("identity", self.identity), ("vehicle", self.vehicle)] {
             if ids.system_id == 0 {
                 return Err((
-                    section,
+                    section.into(),
                     "system_id",
                     "0 is the broadcast id; use 1–255".into(),
                 ));
             }
             if ids.component_id == 0 {
                 return Err((
-                    section,
+                    section.into(),
                     "component_id",
                     "0 is the broadcast id; use 1–255".into(),
                 ));
@@ -351,20 +587,20 @@ impl DaemonConfig {
         }
         if self.identity == self.vehicle {
             return Err((
-                "identity",
+                "identity".into(),
                 "component_id",
                 "must differ from the vehicle's (we would read our own messages as the autopilot's)"
                     .into(),
             ));
         }
         if self.policy.file.as_os_str().is_empty() {
-            return Err(("policy", "file", "a policy file is required".into()));
+            return Err(("policy".into(), "file", "a policy file is required".into()));
         }
         positive("decision", "period_s", self.decision.period_s)?;
         positive("traffic", "stale_s", self.traffic.stale_s)?;
         if !(1..=4096).contains(&self.traffic.max_tracks) {
             return Err((
-                "traffic",
+                "traffic".into(),
                 "max_tracks",
                 format!("{} must be between 1 and 4096", self.traffic.max_tracks),
             ));
@@ -387,7 +623,7 @@ impl DaemonConfig {
         positive("offboard", "mode_timeout_s", o.mode_timeout_s)?;
         if !(1..=10).contains(&o.max_attempts) {
             return Err((
-                "offboard",
+                "offboard".into(),
                 "max_attempts",
                 format!("{} must be between 1 and 10", o.max_attempts),
             ));
@@ -406,18 +642,18 @@ impl DaemonConfig {
         positive("watchdog", "link_silent_s", w.link_silent_s)?;
         positive("watchdog", "tick_overrun_s", w.tick_overrun_s)?;
         if self.recorder.path.as_os_str().is_empty() {
-            return Err(("recorder", "path", "a file path is required".into()));
+            return Err(("recorder".into(), "path", "a file path is required".into()));
         }
         if self.recorder.max_bytes < 4096 {
             return Err((
-                "recorder",
+                "recorder".into(),
                 "max_bytes",
                 format!("{} must be at least 4096", self.recorder.max_bytes),
             ));
         }
         if !(1..=100).contains(&self.recorder.keep) {
             return Err((
-                "recorder",
+                "recorder".into(),
                 "keep",
                 format!("{} must be between 1 and 100", self.recorder.keep),
             ));
@@ -436,7 +672,7 @@ mod tests {
             text: text.into(),
         };
         let c: DaemonConfig = source.parse()?;
-        c.validate().map_err(|(s, k, m)| source.invalid(s, k, m))?;
+        c.validate().map_err(|(s, k, m)| source.invalid(&s, k, m))?;
         Ok(c)
     }
 
@@ -451,13 +687,86 @@ mod tests {
         let e = parse("mode = \"advisory\"\n[watchdog]\ntelemetry_stale_s = -1\n").unwrap_err();
         assert_eq!(e.line, Some(3), "{e}");
         assert!(e.to_string().contains("watchdog.telemetry_stale_s"), "{e}");
-        let e = parse("[links]\nautopilot = \"udp:1.2.3.4\"\n").unwrap_err();
+        let e = parse("[links.autopilot]\naddress = \"udp:1.2.3.4\"\n").unwrap_err();
         assert_eq!(e.line, Some(2), "{e}");
         assert!(e.message.contains("unknown protocol"), "{e}");
         let e = parse("[offboard]\nfallback_mode = \"land\"\n").unwrap_err();
         assert_eq!(e.line, Some(2), "{e}");
         let e = parse("[traffic]\nstale = 3\n").unwrap_err();
         assert!(e.message.contains("unknown field `stale`"), "{e}");
+    }
+
+    #[test]
+    fn links_are_checked_and_located() {
+        let two = "[[links.extra]]\naddress = \"udpin:127.0.0.1:14541\"\n\
+                   [[links.extra]]\naddress = \"udpin:127.0.0.1:14542\"\n";
+        let c = parse(two).unwrap();
+        assert_eq!(c.links.extra[1].address, "udpin:127.0.0.1:14542");
+        assert_eq!(c.links.extra[1].traffic_from, vec![Allow::ANY]);
+        let e = parse(&format!("{two}signing = \"always\"\n")).unwrap_err();
+        assert_eq!(
+            (e.line, e.key.as_deref()),
+            (Some(5), Some("links.extra[1].signing")),
+            "{e}"
+        );
+        let e = parse(&format!("{two}signing = \"sign\"\n")).unwrap_err();
+        assert_eq!(e.key.as_deref(), Some("links.extra[1].key_file"), "{e}");
+        assert!(e.message.contains("signing = sign needs a key file"), "{e}");
+        let e = parse("[[links.extra]]\ntraffic_from = [\"*:*\"]\n").unwrap_err();
+        assert_eq!(e.key.as_deref(), Some("links.extra[0].address"), "{e}");
+        assert!(e.message.contains("a link address is required"), "{e}");
+        let e = parse("[links.autopilot]\naddress = \"udpin:0.0.0.0:14540\"\n").unwrap_err();
+        assert_eq!(e.line, Some(2), "{e}");
+        assert!(e.message.contains("every interface"), "{e}");
+        let e = parse(
+            "[links.autopilot]\naddress = \"udpin:127.0.0.1:14540\"\ntelemetry_from = [\"2:1\"]\n",
+        )
+        .unwrap_err();
+        assert_eq!(e.line, Some(3), "{e}");
+        assert!(
+            e.message.contains("must admit the autopilot [vehicle] 1:1"),
+            "{e}"
+        );
+        // The old single-string form is refused where it stands.
+        let e = parse("[links]\nautopilot = \"udpin:127.0.0.1:14540\"\n").unwrap_err();
+        assert_eq!(e.line, Some(2), "{e}");
+    }
+
+    #[test]
+    fn allow_lists() {
+        let parse_one = |t: &str| Allow::try_from(t.to_string());
+        assert_eq!(parse_one("*:*"), Ok(Allow::ANY));
+        let a = parse_one("1:*").unwrap();
+        assert!(a.admits(1, 1) && a.admits(1, 191) && !a.admits(2, 1));
+        assert_eq!(String::from(a), "1:*");
+        for bad in ["1", "0:1", "1:256", "x:1", ""] {
+            let e = parse_one(bad).unwrap_err();
+            assert!(e.contains("expected \"SYS:COMP\""), "{bad}: {e}");
+        }
+        let e =
+            parse("[links.autopilot]\naddress = \"udpin:127.0.0.1:1\"\ntraffic_from = [\"*\"]\n")
+                .unwrap_err();
+        assert_eq!(e.line, Some(3), "{e}");
+    }
+
+    #[test]
+    fn listening_beyond_this_machine_is_a_warning_unless_signed() {
+        let c = parse("[links.autopilot]\naddress = \"udpin:10.41.10.1:14540\"\n").unwrap();
+        let w = c.warnings();
+        assert_eq!(w.len(), 1, "{w:?}");
+        assert!(w[0].starts_with("links.autopilot.address: udpin:10.41.10.1:14540 listens beyond"));
+        assert!(DaemonConfig::default().warnings().is_empty());
+        let mut signed = c.clone();
+        signed.links.autopilot.signing = Signing::Require;
+        signed.links.autopilot.key_file = "k".into();
+        assert!(signed.warnings().is_empty());
+        assert_eq!(signed.validate(), Ok(()));
+        signed.links.autopilot.address = "udpin:0.0.0.0:14540".into();
+        assert_eq!(
+            signed.validate(),
+            Ok(()),
+            "a wildcard bind is allowed when signed"
+        );
     }
 
     #[test]

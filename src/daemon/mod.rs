@@ -10,6 +10,7 @@
 
 pub mod config;
 pub mod frames;
+pub mod gate;
 pub mod machine;
 pub mod messages;
 pub mod record;

@@ -1,25 +1,29 @@
 //! The tokio shell around the state machine: links, timers, signals, the recorder file and
 //! systemd notification — and nothing else (ARCHITECTURE.md rule 2).
 //!
-//! One task per link receives (the mavlink crate's `recv()` is cancel-safe in practice) and
-//! one writer task per link sends, fed by a channel, because `send()` is not cancel-safe.
-//! The main loop is the only owner of the [`Daemon`]: it hands it each message with the
-//! monotonic time since start and polls it every [`POLL_PERIOD`]. A SIGTERM or SIGINT hands
-//! OFFBOARD back to the mission first (bounded by `offboard.shutdown_timeout_s`), then the
-//! writers drain, the recorder is already flushed line by line, and `run` returns.
+//! One task per link receives raw frames (the mavlink crate's `recv_raw()` is cancel-safe
+//! in practice) and one writer task per link sends, fed by a channel, because `send_raw()`
+//! is not cancel-safe. The main loop is the only owner of the [`Daemon`] and of the
+//! [`Gate`]: each frame passes the gate (signature, allowed sender) with the wall time, then
+//! goes to the daemon with the monotonic time since start; every outgoing message is
+//! encoded (and signed) by the gate. The daemon is polled every [`POLL_PERIOD`]. A SIGTERM
+//! or SIGINT hands OFFBOARD back to the mission first (bounded by
+//! `offboard.shutdown_timeout_s`), then the writers drain, the recorder is already flushed
+//! line by line, and `run` returns.
 
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use anyhow::{Context, Result};
 use mavlink::dialects::common::{MavMessage, MavSeverity};
-use mavlink::{AsyncMavConnection, MavHeader, MavlinkVersion};
+use mavlink::{AsyncMavConnection, MAVLinkMessageRaw, MavlinkVersion};
 use tokio::signal::unix::{signal, SignalKind};
 use tokio::sync::mpsc;
 use tokio::time::{Instant, MissedTickBehavior};
 
 use super::config::DaemonConfig;
-use super::machine::{Daemon, Dest, Outputs, Sender};
+use super::gate::{Gate, LinkCounters};
+use super::machine::{Daemon, Dest, Outputs};
 use super::recorder::Recorder;
 use crate::encounter::policy::EncounterPolicy;
 
@@ -34,6 +38,7 @@ const WRITE_QUEUE: usize = 256;
 /// What the daemon did, for `px4-cas run --json`.
 #[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct Summary {
+    /// Messages handed to the state machine (the frames every gate let through).
     pub received: u64,
     pub sent: u64,
     pub dropped: u64,
@@ -41,11 +46,20 @@ pub struct Summary {
     pub notices: u64,
     pub settled_on_exit: bool,
     pub recorder: String,
+    /// Per link, in the order of the configuration (the autopilot first).
+    pub links: Vec<LinkCounters>,
 }
 
 struct Received {
-    sender: Sender,
-    message: MavMessage,
+    link: usize,
+    frame: MAVLinkMessageRaw,
+}
+
+/// The wall time, for signatures (their timestamps count from 2015 in UTC).
+fn wall_time() -> Duration {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap_or_default()
 }
 
 type Link = Arc<mavlink::AsyncConnection<MavMessage>>;
@@ -58,24 +72,17 @@ async fn connect(address: &str) -> Result<Link> {
     Ok(Arc::new(link))
 }
 
-/// Receives from `link` until the channel closes; errors are logged and skipped.
-async fn receive(index: usize, address: String, link: Link, to: mpsc::Sender<Received>) {
+/// Receives raw frames from `link` until the channel closes; errors are logged and skipped.
+async fn receive(link: usize, address: String, connection: Link, to: mpsc::Sender<Received>) {
     loop {
-        match link.recv().await {
-            Ok((header, message)) => {
-                let Ok(system_id) = u8::try_from(header.system_id) else {
-                    continue;
-                };
-                let sender = Sender {
-                    system_id,
-                    component_id: header.component_id,
-                };
-                if to.send(Received { sender, message }).await.is_err() {
+        match connection.recv_raw().await {
+            Ok(frame) => {
+                if to.send(Received { link, frame }).await.is_err() {
                     return;
                 }
             }
             Err(e) => {
-                tracing::debug!(link = index, %address, error = %e, "receive error");
+                tracing::debug!(link, %address, error = %e, "receive error");
                 // A dead serial port or a closed TCP peer would otherwise spin.
                 tokio::time::sleep(POLL_PERIOD).await;
             }
@@ -83,10 +90,10 @@ async fn receive(index: usize, address: String, link: Link, to: mpsc::Sender<Rec
     }
 }
 
-/// Sends what arrives on `from` until the channel closes.
-async fn write(link: Link, header: MavHeader, mut from: mpsc::Receiver<MavMessage>) {
-    while let Some(message) = from.recv().await {
-        if let Err(e) = link.send(&header, &message).await {
+/// Sends the frames that arrive on `from` until the channel closes.
+async fn write(link: Link, mut from: mpsc::Receiver<MAVLinkMessageRaw>) {
+    while let Some(frame) = from.recv().await {
+        if let Err(e) = link.send_raw(&frame).await {
             tracing::debug!(error = %e, "send error");
         }
     }
@@ -105,20 +112,23 @@ fn log_notice(severity: MavSeverity, text: &str) {
 
 /// The shell's side of one batch of outputs.
 struct Dispatch {
-    writers: Vec<mpsc::Sender<MavMessage>>,
+    writers: Vec<mpsc::Sender<MAVLinkMessageRaw>>,
+    gate: Gate,
     recorder: Recorder,
     summary: Summary,
 }
 
 impl Dispatch {
     fn take(&mut self, out: &mut Outputs) {
+        let unix = wall_time();
         for o in out.messages.drain(..) {
             let links = match o.to {
-                Dest::Autopilot => &self.writers[..1],
-                Dest::All => &self.writers[..],
+                Dest::Autopilot => 0..1,
+                Dest::All => 0..self.writers.len(),
             };
-            for w in links {
-                match w.try_send(o.message.clone()) {
+            for link in links {
+                let frame = self.gate.encode(link, unix, &o.message);
+                match self.writers[link].try_send(frame) {
                     Ok(()) => self.summary.sent += 1,
                     Err(_) => self.summary.dropped += 1,
                 }
@@ -169,30 +179,25 @@ pub async fn run(config: DaemonConfig, policy: Arc<EncounterPolicy>) -> Result<S
             config.recorder.path.display()
         )
     })?;
-    let addresses: Vec<String> = std::iter::once(config.links.autopilot.clone())
-        .chain(config.links.extra.iter().cloned())
-        .collect();
-    let header = MavHeader {
-        system_id: config.identity.system_id.into(),
-        component_id: config.identity.component_id,
-        sequence: 0,
-    };
+    let gate = Gate::new(&config).map_err(anyhow::Error::msg)?;
     let (to_core, mut received) = mpsc::channel::<Received>(1024);
     let mut writers = vec![];
     let mut tasks = vec![];
-    for (index, address) in addresses.iter().enumerate() {
-        let link = connect(address).await?;
+    for (index, link) in config.links.all().enumerate() {
+        let address = &link.address;
+        let connection = connect(address).await?;
         let (tx, rx) = mpsc::channel(WRITE_QUEUE);
         writers.push(tx);
-        tasks.push(tokio::spawn(write(link.clone(), header, rx)));
-        tokio::spawn(receive(index, address.clone(), link, to_core.clone()));
-        tracing::info!(link = index, %address, "link open");
+        tasks.push(tokio::spawn(write(connection.clone(), rx)));
+        tokio::spawn(receive(index, address.clone(), connection, to_core.clone()));
+        tracing::info!(link = index, %address, signing = ?link.signing, "link open");
     }
     drop(to_core);
 
     let mut daemon = Daemon::new(&config, policy);
     let mut dispatch = Dispatch {
         writers,
+        gate,
         summary: Summary {
             recorder: recorder.path().display().to_string(),
             ..Summary::default()
@@ -213,12 +218,17 @@ pub async fn run(config: DaemonConfig, policy: Arc<EncounterPolicy>) -> Result<S
     loop {
         tokio::select! {
             Some(r) = received.recv() => {
-                dispatch.summary.received += 1;
-                daemon.handle(start.elapsed(), r.sender, &r.message, &mut out);
+                if let Ok((sender, message)) = dispatch.gate.admit(r.link, wall_time(), &r.frame) {
+                    dispatch.summary.received += 1;
+                    daemon.handle(start.elapsed(), sender, &message, &mut out);
+                }
             }
             _ = poll.tick() => {
                 daemon.poll(start.elapsed(), &mut out);
                 systemd.pet(Instant::now());
+                if let Some(line) = dispatch.gate.report(start.elapsed().as_secs_f64()) {
+                    tracing::warn!("frames dropped or unsigned: {line}");
+                }
             }
             _ = sigterm.recv(), if stop_by.is_none() => {
                 stop_by = Some(Instant::now() + Duration::from_secs_f64(config.offboard.shutdown_timeout_s));
@@ -247,8 +257,12 @@ pub async fn run(config: DaemonConfig, policy: Arc<EncounterPolicy>) -> Result<S
     }
     // Let the writers send what is queued (bounded: a stuck link does not hold the exit).
     let Dispatch {
-        writers, summary, ..
+        writers,
+        gate,
+        mut summary,
+        ..
     } = dispatch;
+    summary.links = gate.counters();
     drop(writers);
     for t in tasks {
         let _ = tokio::time::timeout(Duration::from_millis(500), t).await;

@@ -65,7 +65,10 @@ impl Key {
     /// then an 8-byte timestamp, ignored); or 64 hex characters (surrounding whitespace,
     /// such as a final newline, allowed).
     pub fn parse(contents: &[u8]) -> Result<Key, String> {
-        if let Some(raw) = contents.get(..32).filter(|_| matches!(contents.len(), 32 | 40)) {
+        if let Some(raw) = contents
+            .get(..32)
+            .filter(|_| matches!(contents.len(), 32 | 40))
+        {
             let mut key = [0u8; 32];
             key.copy_from_slice(raw);
             return Ok(Key(key));
@@ -84,10 +87,7 @@ impl Key {
             }
             return Ok(Key(key));
         }
-        Err(format!(
-            "{} bytes; expected {KEY_FORMATS}",
-            contents.len()
-        ))
+        Err(format!("{} bytes; expected {KEY_FORMATS}", contents.len()))
     }
 
     /// Reads a key file, refusing one that is missing, that group or others may access
@@ -283,13 +283,21 @@ mod tests {
         assert_eq!(first.signature_link_id(), 3);
         assert_eq!(first.signature_timestamp(), now);
         assert_eq!(verifier.check(now, &first), Check::Accepted);
-        assert_eq!(verifier.check(now, &first), Check::Replayed, "the same frame again");
+        assert_eq!(
+            verifier.check(now, &first),
+            Check::Replayed,
+            "the same frame again"
+        );
         let later = signed(&mut signer, T0 + Duration::from_millis(20));
         // A frame signed earlier on the same stream, arriving after a later one.
         let mut older_signer = Signer::new(Key::new(KEY), 3);
         let older = signed(&mut older_signer, T0 + Duration::from_millis(10));
         assert_eq!(verifier.check(now, &later), Check::Accepted);
-        assert_eq!(verifier.check(now, &older), Check::Replayed, "older timestamp");
+        assert_eq!(
+            verifier.check(now, &older),
+            Check::Replayed,
+            "older timestamp"
+        );
         assert_eq!(verifier.newest_10us(), later.signature_timestamp());
     }
 
@@ -313,7 +321,11 @@ mod tests {
         assert_eq!(verifier.check(now, &tampered), Check::BadSignature);
         let mut forger = Signer::new(Key::new([7; 32]), 0);
         let forged = signed(&mut forger, T0);
-        assert_eq!(verifier.check(now, &forged), Check::BadSignature, "wrong key");
+        assert_eq!(
+            verifier.check(now, &forged),
+            Check::BadSignature,
+            "wrong key"
+        );
         assert_eq!(verifier.check(now, &unsigned()), Check::Unsigned);
         // None of them created a stream: the genuine frame is still new.
         assert_eq!(
@@ -398,7 +410,10 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("key");
         let e = Key::read(&path).unwrap_err();
-        assert!(e.contains("No such file") && e.contains("head -c 32 /dev/urandom"), "{e}");
+        assert!(
+            e.contains("No such file") && e.contains("head -c 32 /dev/urandom"),
+            "{e}"
+        );
         std::fs::write(&path, KEY).unwrap();
         std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o644)).unwrap();
         let e = Key::read(&path).unwrap_err();

@@ -656,6 +656,30 @@ fn only_the_autopilot_is_believed_about_the_vehicle() {
     }
     sim.daemon.handle(sim.now(), gcs, &beat, &mut out);
     assert_eq!(sim.daemon.vehicle.mode, Some(Px4Mode::MISSION));
+    // Nor one claiming to be a PX4 autopilot from another system, or from another component
+    // of the vehicle's system: only [vehicle] 1/1 is believed, whatever the message says.
+    if let MavMessage::HEARTBEAT(h) = &mut beat {
+        h.mavtype = MavType::MAV_TYPE_QUADROTOR;
+        h.autopilot = MavAutopilot::MAV_AUTOPILOT_PX4;
+    }
+    for (system_id, component_id) in [(2, 1), (1, 2), (1, 191)] {
+        let forger = Sender {
+            system_id,
+            component_id,
+        };
+        sim.daemon.handle(sim.now(), forger, &beat, &mut out);
+        assert_eq!(
+            sim.daemon.vehicle.mode,
+            Some(Px4Mode::MISSION),
+            "{system_id}:{component_id}"
+        );
+    }
+    sim.daemon.handle(sim.now(), PX4, &beat, &mut out);
+    assert_eq!(
+        sim.daemon.vehicle.mode,
+        Some(Px4Mode::POSCTL),
+        "the autopilot's own"
+    );
 }
 
 /// The intruder enters the sensor's sector between two ticks of the decision clock: the

@@ -14,7 +14,8 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use mavlink::dialects::common::*;
-use mavlink::{MavHeader, MavlinkReader, MavlinkVersion};
+use mavlink::{MAVLinkMessageRaw, MAVLinkV2MessageRaw, MavHeader, MavlinkReader, MavlinkVersion};
+use px4_cas::daemon::signing::{timestamp_10us, Check, Key, Signer, Verifier};
 
 const LAT0_DEG: f64 = 47.3977446;
 const LON0_DEG: f64 = 8.5455937;
@@ -57,17 +58,41 @@ struct Peer {
     received: Vec<(MavHeader, MavMessage)>,
 }
 
+/// The wall time since the Unix epoch (signatures count from it).
+fn wall_time() -> Duration {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+}
+
+/// `message` from `system_id`/`component_id` as a MAVLink 2 frame, signed by `signer` at
+/// the wall time if there is one.
+fn frame(
+    system_id: u8,
+    component_id: u8,
+    message: &MavMessage,
+    signer: Option<&mut Signer>,
+) -> Vec<u8> {
+    let header = MavHeader {
+        system_id: system_id.into(),
+        component_id,
+        sequence: 0,
+    };
+    let mut frame = MAVLinkV2MessageRaw::new();
+    match signer {
+        Some(s) => {
+            frame.serialize_message_for_signing(header, message);
+            s.sign(timestamp_10us(wall_time()), &mut frame);
+        }
+        None => frame.serialize_message(header, message),
+    }
+    frame.raw_bytes().to_vec()
+}
+
 impl Peer {
     fn send(&self, message: &MavMessage) {
-        let mut buf = vec![];
-        let header = MavHeader {
-            system_id: 1,
-            component_id: 1,
-            sequence: 0,
-        };
-        mavlink::write_v2_msg(&mut buf, header, message).unwrap();
         // Refused until the daemon has bound its port: PX4 keeps sending too.
-        let _ = self.socket.send(&buf);
+        let _ = self.socket.send(&frame(1, 1, message, None));
     }
 
     fn heartbeat(&self) -> MavMessage {
@@ -192,6 +217,57 @@ impl Peer {
     }
 }
 
+/// The shipped configuration listening on `port`, recording into `dir`, with `edits`
+/// (text replacements) applied, written to `dir/px4-cas.toml`.
+fn config_file(dir: &Path, port: u16, edits: &[(&str, &str)]) -> std::path::PathBuf {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut config = std::fs::read_to_string(root.join("config/px4-cas.toml"))
+        .unwrap()
+        .replace("udpin:127.0.0.1:14540", &format!("udpin:127.0.0.1:{port}"))
+        .replace(
+            "/tmp/px4-cas-flight.jsonl",
+            dir.join("flight.jsonl").to_str().unwrap(),
+        );
+    for (from, to) in edits {
+        assert!(config.contains(from), "{from}");
+        config = config.replace(from, to);
+    }
+    let path = dir.join("px4-cas.toml");
+    std::fs::write(&path, config).unwrap();
+    path
+}
+
+/// Waits (at most 10 s) until the daemon logging to `stderr` has opened its links.
+fn wait_running(daemon: &mut Reaped, stderr: &Path) {
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        let text = std::fs::read_to_string(stderr).unwrap_or_default();
+        if text.contains("px4-cas running") {
+            return;
+        }
+        let exited = daemon.0.as_mut().unwrap().try_wait().unwrap();
+        assert!(
+            exited.is_none() && Instant::now() < deadline,
+            "the daemon did not start: {text}"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// SIGTERM, then the daemon's `run --json` summary (it must exit 0).
+fn stop(mut daemon: Reaped, stderr: &Path) -> serde_json::Value {
+    let child = daemon.0.take().unwrap();
+    let killed = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let out = child.wait_with_output().unwrap();
+    let log = std::fs::read_to_string(stderr).unwrap();
+    assert!(out.status.success(), "exit {}; stderr:\n{log}", out.status);
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 /// `px4-cas run --json --config config_path` from the repository root, stderr to `stderr`.
 fn daemon(config_path: &Path, stderr: Stdio) -> Command {
     let mut run = Command::new(env!("CARGO_BIN_EXE_px4-cas"));
@@ -204,16 +280,10 @@ fn daemon(config_path: &Path, stderr: Stdio) -> Command {
 
 #[test]
 fn the_daemon_flies_over_udp_and_hands_back_on_sigterm() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let dir = tempfile::tempdir().unwrap();
     let port = free_port();
     let recorder = dir.path().join("flight.jsonl");
-    let config = std::fs::read_to_string(root.join("config/px4-cas.toml"))
-        .unwrap()
-        .replace("udpin:127.0.0.1:14540", &format!("udpin:127.0.0.1:{port}"))
-        .replace("/tmp/px4-cas-flight.jsonl", recorder.to_str().unwrap());
-    let config_path = dir.path().join("px4-cas.toml");
-    std::fs::write(&config_path, config).unwrap();
+    let config_path = config_file(dir.path(), port, &[]);
     let stderr = std::fs::File::create(dir.path().join("stderr.log")).unwrap();
     // systemd's side of sd_notify: a datagram socket named by NOTIFY_SOCKET.
     let notify_path = dir.path().join("notify.sock");
@@ -364,23 +434,17 @@ fn the_daemon_flies_over_udp_and_hands_back_on_sigterm() {
 #[test]
 #[ignore]
 fn soak_resident_memory_with_100_tracks() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let soak_s: u64 = std::env::var("PX4_CAS_SOAK_S")
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(600);
     let dir = tempfile::tempdir().unwrap();
     let port = free_port();
-    let config = std::fs::read_to_string(root.join("config/px4-cas.toml"))
-        .unwrap()
-        .replace("mode = \"active\"", "mode = \"advisory\"")
-        .replace("udpin:127.0.0.1:14540", &format!("udpin:127.0.0.1:{port}"))
-        .replace(
-            "/tmp/px4-cas-flight.jsonl",
-            dir.path().join("flight.jsonl").to_str().unwrap(),
-        );
-    let config_path = dir.path().join("px4-cas.toml");
-    std::fs::write(&config_path, config).unwrap();
+    let config_path = config_file(
+        dir.path(),
+        port,
+        &[("mode = \"active\"", "mode = \"advisory\"")],
+    );
     let child = daemon(&config_path, Stdio::null()).spawn().unwrap();
     let pid = child.id();
     let mut daemon = Reaped(Some(child));
@@ -446,4 +510,209 @@ fn soak_resident_memory_with_100_tracks() {
         hwm_kib as f64 / 1024.0
     );
     assert!(rss_kib <= 16 * 1024, "RSS {rss_kib} KiB");
+}
+
+const KEY: [u8; 32] = *b"px4-cas test key, not for flight";
+
+/// On a `require` link a PX4 peer sends signed HEARTBEATs among unsigned ones, forged ones
+/// (another key), replays of signed ones and one signed earlier than the last accepted;
+/// only the genuine ones reach the daemon, every other is counted under its reason, and
+/// the daemon's own frames are signed with the key.
+#[test]
+fn a_require_link_drops_unsigned_forged_and_replayed_frames_and_counts_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let key_file = dir.path().join("mavlink-key");
+    std::fs::write(&key_file, KEY).unwrap();
+    std::fs::set_permissions(
+        &key_file,
+        std::os::unix::fs::PermissionsExt::from_mode(0o600),
+    )
+    .unwrap();
+    let config_path = config_file(
+        dir.path(),
+        port,
+        &[
+            ("mode = \"active\"", "mode = \"advisory\""),
+            ("signing = \"off\"", "signing = \"require\""),
+            (
+                "key_file = \"\"",
+                &format!("key_file = {:?}", key_file.to_str().unwrap()),
+            ),
+        ],
+    );
+    let stderr_path = dir.path().join("stderr.log");
+    let stderr = std::fs::File::create(&stderr_path).unwrap();
+    let mut daemon = Reaped(Some(daemon(&config_path, stderr.into()).spawn().unwrap()));
+    wait_running(&mut daemon, &stderr_path);
+    let peer = Peer::connect(port);
+    let beat = peer.heartbeat();
+    let mut px4 = Signer::new(Key::new(KEY), 0);
+    let mut forger = Signer::new(Key::new([0x5a; 32]), 0);
+    let mut genuine = vec![];
+    let pace = || std::thread::sleep(Duration::from_millis(2));
+    // Signed before the others, sent after them: older than the last accepted.
+    let early = frame(1, 1, &beat, Some(&mut px4));
+    for i in 0..10 {
+        let f = frame(1, 1, &beat, Some(&mut px4));
+        peer.socket.send(&f).unwrap();
+        genuine.push(f);
+        pace();
+        if i < 5 {
+            peer.socket.send(&frame(1, 1, &beat, None)).unwrap();
+            pace();
+        }
+        if i < 4 {
+            peer.socket
+                .send(&frame(1, 1, &beat, Some(&mut forger)))
+                .unwrap();
+            pace();
+        }
+    }
+    for f in &genuine[..3] {
+        peer.socket.send(f).unwrap();
+        pace();
+    }
+    peer.socket.send(&early).unwrap();
+
+    // The daemon's HEARTBEAT (1 Hz) comes signed with the key.
+    let mut verifier = Verifier::new(Key::new(KEY));
+    let deadline = Instant::now() + Duration::from_secs(3);
+    let mut buf = [0u8; 2048];
+    let signed_heartbeat = loop {
+        assert!(Instant::now() < deadline, "no HEARTBEAT from the daemon");
+        let Ok(n) = peer.socket.recv(&mut buf) else {
+            continue;
+        };
+        let mut reader = MavlinkReader::new(&buf[..n]);
+        let mut found = None;
+        while let Ok(MAVLinkMessageRaw::V2(f)) =
+            reader.read_raw_message::<MavMessage>(MavlinkVersion::V2)
+        {
+            if f.message_id() == 0 && f.component_id() == 191 {
+                found = Some(f);
+            }
+        }
+        if let Some(f) = found {
+            break f;
+        }
+    };
+    assert_eq!(
+        verifier.check(timestamp_10us(wall_time()), &signed_heartbeat),
+        Check::Accepted
+    );
+
+    let summary = stop(daemon, &stderr_path);
+    let link = &summary["links"][0];
+    let counts: Vec<(&str, u64)> = [
+        "received",
+        "accepted",
+        "unsigned",
+        "bad_signature",
+        "replayed",
+        "streams_full",
+        "undecodable",
+        "ignored_telemetry",
+    ]
+    .iter()
+    .map(|k| (*k, link[k].as_u64().unwrap()))
+    .collect();
+    eprintln!("require link: {counts:?}");
+    assert_eq!(
+        counts,
+        [
+            ("received", 23),
+            ("accepted", 10),
+            ("unsigned", 5),
+            ("bad_signature", 4),
+            ("replayed", 4),
+            ("streams_full", 0),
+            ("undecodable", 0),
+            ("ignored_telemetry", 0),
+        ],
+        "{summary}"
+    );
+    assert_eq!(link["signing"], "require");
+    assert_eq!(
+        summary["received"], 10,
+        "only the genuine ones reach the core"
+    );
+    let log = std::fs::read_to_string(&stderr_path).unwrap();
+    assert!(log.contains("frames dropped or unsigned: link 0"), "{log}");
+}
+
+/// Telemetry from senders not on `telemetry_from` (a HEARTBEAT claiming POSCTL from system
+/// 2 and from component 1:2) and a COMMAND_ACK from system 2 are ignored and counted; the
+/// daemon keeps believing the autopilot's AUTO.MISSION.
+#[test]
+fn telemetry_and_commands_from_untrusted_senders_are_ignored_and_counted() {
+    let dir = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let config_path = config_file(
+        dir.path(),
+        port,
+        &[("mode = \"active\"", "mode = \"advisory\"")],
+    );
+    let stderr_path = dir.path().join("stderr.log");
+    let stderr = std::fs::File::create(&stderr_path).unwrap();
+    let mut daemon = Reaped(Some(daemon(&config_path, stderr.into()).spawn().unwrap()));
+    wait_running(&mut daemon, &stderr_path);
+    let mut peer = Peer::connect(port);
+    let mut forged = peer.heartbeat();
+    if let MavMessage::HEARTBEAT(h) = &mut forged {
+        h.custom_mode = 0x0003_0000; // POSCTL
+    }
+    let ack = MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+        command: MavCmd::MAV_CMD_DO_SET_MODE,
+        result: MavResult::MAV_RESULT_DENIED,
+        progress: 0,
+        result_param2: 0,
+        target_system: 1,
+        target_component: 191,
+    });
+    let start = Instant::now();
+    let (mut next_beat, mut next_forged) = (start, start);
+    let mut sent_forged = 0u64;
+    while start.elapsed() < Duration::from_millis(3200) {
+        let now = Instant::now();
+        peer.telemetry();
+        if now >= next_beat {
+            next_beat += Duration::from_secs(1);
+            peer.beat();
+        }
+        if now >= next_forged {
+            next_forged += Duration::from_millis(100);
+            for (system_id, component_id) in [(2, 1), (1, 2)] {
+                let _ = peer
+                    .socket
+                    .send(&frame(system_id, component_id, &forged, None));
+                sent_forged += 1;
+            }
+        }
+        peer.receive();
+        std::thread::sleep(Duration::from_millis(15));
+    }
+    peer.socket.send(&frame(2, 1, &ack, None)).unwrap();
+    std::thread::sleep(Duration::from_millis(50));
+    let summary = stop(daemon, &stderr_path);
+    let link = &summary["links"][0];
+    eprintln!("forged HEARTBEATs sent: {sent_forged}; link: {link}");
+    assert_eq!(link["ignored_telemetry"], sent_forged, "{summary}");
+    assert_eq!(link["ignored_commands"], 1, "{summary}");
+    assert_eq!(
+        link["unsigned"], 0,
+        "signing off counts nothing of signatures"
+    );
+    assert_eq!(
+        link["received"].as_u64().unwrap(),
+        link["accepted"].as_u64().unwrap() + sent_forged + 1
+    );
+    let lines = std::fs::read_to_string(dir.path().join("flight.jsonl")).unwrap();
+    let modes: Vec<String> = lines
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .filter_map(|r| r["mode"].as_str().map(str::to_string))
+        .collect();
+    assert!(modes.len() >= 2, "{lines}");
+    assert!(modes.iter().all(|m| m == "AUTO.MISSION"), "{modes:?}");
 }

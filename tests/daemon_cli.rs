@@ -136,3 +136,84 @@ fn a_policy_for_another_model_is_refused_unless_overridden() {
         .unwrap()
         .contains("sensor.detection_range_m"));
 }
+
+/// The shipped configuration with the autopilot link requiring signatures keyed by `key`.
+fn signed(key: &Path) -> String {
+    shipped()
+        .replace("signing = \"off\"", "signing = \"require\"")
+        .replace(
+            "key_file = \"\"",
+            &format!("key_file = {:?}", key.to_str().unwrap()),
+        )
+}
+
+#[test]
+fn key_files_are_refused_unless_private_present_and_of_a_key_length() {
+    use std::os::unix::fs::PermissionsExt as _;
+    let dir = tempfile::tempdir().unwrap();
+    let key = dir.path().join("mavlink-key");
+    let shown = key.to_str().unwrap();
+    let line = "px4-cas.toml:17: key `links.autopilot.key_file`";
+    refused(
+        &signed(&key),
+        &[line, shown, "No such file", "head -c 32 /dev/urandom"],
+    );
+    std::fs::write(&key, [7u8; 32]).unwrap();
+    std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o644)).unwrap();
+    refused(
+        &signed(&key),
+        &[
+            line,
+            "group or others may access it (mode 0644)",
+            &format!("run `chmod 600 {shown}`"),
+        ],
+    );
+    std::fs::write(&key, [7u8; 31]).unwrap();
+    std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o600)).unwrap();
+    refused(
+        &signed(&key),
+        &[line, "31 bytes; expected 32 raw bytes", "64 hexadecimal"],
+    );
+    std::fs::write(&key, format!("{}\n", "ab".repeat(32))).unwrap();
+    let config = write(dir.path(), "px4-cas.toml", &signed(&key));
+    let o = px4_cas(&["config", "check", config.to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["links"][0]["signing"], "require");
+    for output in [&o.stdout, &o.stderr] {
+        let text = String::from_utf8_lossy(output);
+        assert!(
+            !text.contains("abababab"),
+            "the key is never printed: {text}"
+        );
+    }
+}
+
+#[test]
+fn listening_on_every_interface_needs_signatures() {
+    let wildcard = shipped().replace("udpin:127.0.0.1:14540", "udpin:0.0.0.0:14540");
+    refused(
+        &wildcard,
+        &[
+            "px4-cas.toml:12: key `links.autopilot.address`",
+            "listens on every interface",
+            "signing = \"require\"",
+        ],
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let one = write(
+        dir.path(),
+        "px4-cas.toml",
+        &shipped().replace("udpin:127.0.0.1:14540", "udpin:10.41.10.1:14540"),
+    );
+    let o = px4_cas(&["config", "check", one.to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(
+        v["warnings"][0]
+            .as_str()
+            .unwrap()
+            .contains("listens beyond this machine"),
+        "{v}"
+    );
+}

@@ -4,7 +4,9 @@
 //! the time (ARCHITECTURE.md rule 2); it uses the shared decision core [`crate::cas`]
 //! unchanged. Around it: [`frames`] (the one place PX4's frames become the paper's),
 //! [`vehicle`] and [`traffic`] (inputs validated where they enter), [`messages`] (what we
-//! send), [`reference`] (the moving setpoint of one step), [`record`] (the flight recorder's line) and [`config`]. The I/O lives in
+//! send), [`reference`] (the moving setpoint of one step), [`record`] (the flight recorder's line) and [`config`]; [`gate`] decides which received
+//! frames reach the machine (signatures by [`signing`], trusted senders) and signs what
+//! goes out. The I/O lives in
 //! [`recorder`] (the rotating JSON-lines file) and [`shell`] (tokio: links, timers, signals,
 //! systemd notification).
 

@@ -12,11 +12,16 @@ two head-on intruders as ADSB_VEHICLE, and checks:
   3. the mode command's fields (DO_SET_MODE, param1 1, param2 6, param3 0, target 1/1);
   4. release to AUTO.MISSION (DO_SET_MODE 1, 4, 4) once the first intruder is clear;
   5. fallback to AUTO.MISSION within 1.5 s when the peer stops sending position while the
-     daemon holds OFFBOARD for the second intruder.
+     daemon holds OFFBOARD for the second intruder;
+  6. MAVLink 2 signing both ways: the link runs with `signing = "require"` and a shared key,
+     pymavlink signs everything it sends and accepts only validly signed frames, every
+     HEARTBEAT of the daemon verified, and the daemon's `run --json` counters show every
+     pymavlink frame accepted (none unsigned, badly signed or replayed).
 
 Usage: px4_peer.py PX4_CAS_BINARY REPO_ROOT. Prints "N passed, M failed"; exit 1 on failure.
 """
 
+import json
 import math
 import os
 import socket
@@ -33,6 +38,8 @@ LAT0, LON0, ALT0_M = 47.3977446, 8.5455937, 489.109
 R_M = 6371000.0
 OFFBOARD, MISSION = (6, 0), (4, 4)
 DEADLINE_S = 45.0
+KEY = b"px4-cas pymavlink peer: 32 bytes"
+assert len(KEY) == 32
 
 
 def geodetic(north_m, east_m):
@@ -54,6 +61,9 @@ class Peer:
         self.link = mavutil.mavlink_connection(
             "udpout:127.0.0.1:%d" % port, source_system=1, source_component=1, dialect="common"
         )
+        # Sign what we send; without an allow_unsigned_callback, drop unsigned and badly
+        # signed frames.
+        self.link.setup_signing(KEY, sign_outgoing=True)
         self.mode = MISSION
         self.north_m, self.east_m, self.yaw = 0.0, 0.0, 0.0
         self.setpoint = None  # (t, north, east, yaw)
@@ -149,11 +159,17 @@ def adsb(peer, icao, north_m, east_m):
     )
 
 
-def config(root, port, recorder):
+def config(root, port, recorder, key_file):
     text = open(os.path.join(root, "config", "px4-cas.toml")).read()
-    return text.replace("udpin:127.0.0.1:14540", "udpin:127.0.0.1:%d" % port).replace(
-        "/tmp/px4-cas-flight.jsonl", recorder
-    )
+    for old, new in [
+        ("udpin:127.0.0.1:14540", "udpin:127.0.0.1:%d" % port),
+        ("/tmp/px4-cas-flight.jsonl", recorder),
+        ('signing = "off"', 'signing = "require"'),
+        ('key_file = ""', 'key_file = "%s"' % key_file),
+    ]:
+        assert old in text, old
+        text = text.replace(old, new)
+    return text
 
 
 def main():
@@ -167,23 +183,32 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         port = free_port()
         path = os.path.join(tmp, "px4-cas.toml")
+        key_file = os.path.join(tmp, "mavlink-key")
+        with open(os.open(key_file, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600), "wb") as f:
+            f.write(KEY)
         with open(path, "w") as f:
-            f.write(config(root, port, os.path.join(tmp, "flight.jsonl")))
+            f.write(config(root, port, os.path.join(tmp, "flight.jsonl"), key_file))
         stderr = open(os.path.join(tmp, "daemon.log"), "w")
         daemon = subprocess.Popen(
-            [binary, "run", "--config", path], cwd=root, stdout=subprocess.DEVNULL, stderr=stderr
+            [binary, "run", "--json", "--config", path],
+            cwd=root,
+            stdout=subprocess.PIPE,
+            stderr=stderr,
         )
+        summary = None
         try:
             peer = Peer(port)
             run(peer, check)
         finally:
             daemon.terminate()
             try:
-                daemon.wait(timeout=5)
+                out, _ = daemon.communicate(timeout=5)
+                summary = json.loads(out) if daemon.returncode == 0 else None
             except subprocess.TimeoutExpired:
                 daemon.kill()
                 daemon.wait()
             stderr.close()
+        check_signing(peer, summary, check)
         if not all(results):
             print(open(os.path.join(tmp, "daemon.log")).read()[-3000:])
     passed = sum(results)
@@ -282,6 +307,27 @@ def run(peer, check):
     )
     if delay is not None:
         print("     (fallback %.3f s after the last position)" % delay)
+
+
+def check_signing(peer, summary, check):
+    ours = [m for s, c, m in peer.heartbeats if (s, c) == (1, 191)]
+    check(
+        "every daemon HEARTBEAT signed and verified by pymavlink",
+        bool(ours) and all(m.get_signed() for m in ours),
+        "%d heartbeats, %d signed" % (len(ours), sum(m.get_signed() for m in ours)),
+    )
+    link = (summary or {}).get("links", [{}])[0]
+    drops = ["unsigned", "bad_signature", "replayed", "streams_full", "undecodable"]
+    check(
+        "every pymavlink frame accepted by the daemon's require link",
+        link.get("signing") == "require"
+        and link.get("received", 0) > 0
+        and link.get("accepted") == link.get("received")
+        and all(link.get(d) == 0 for d in drops),
+        str(link),
+    )
+    if link:
+        print("     (require link: %d frames received, %d accepted)" % (link["received"], link["accepted"]))
 
 
 if __name__ == "__main__":

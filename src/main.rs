@@ -32,6 +32,9 @@ enum Command {
     /// Check a daemon configuration file and the policy it names.
     #[command(subcommand)]
     Config(cmd::config::Command),
+    /// Make a MAVLink 2 signing key file for a link's key_file.
+    #[command(subcommand)]
+    Key(cmd::key::Command),
     /// The bench's stand-in PX4: modes, offboard rules, a multicopter, PX4 SITL's ports.
     Vehicle(cmd::vehicle::Args),
     /// The ground station's synthetic intruder: a simulator scenario flown as ADSB_VEHICLE.
@@ -50,6 +53,7 @@ fn main() {
         Command::Sim(command) => cmd::sim::run(command),
         Command::Run(args) => cmd::run::run(args),
         Command::Config(command) => cmd::config::run(command),
+        Command::Key(command) => cmd::key::run(command),
         Command::Vehicle(args) => cmd::vehicle::run(args),
         Command::Inject(args) => cmd::inject::run(args),
         Command::Demo(args) => cmd::demo::run(args),

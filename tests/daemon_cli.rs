@@ -174,6 +174,14 @@ fn key_files_are_refused_unless_private_present_and_of_a_key_length() {
         &signed(&key),
         &[line, "31 bytes; expected 32 raw bytes", "64 hexadecimal"],
     );
+    let generated = dir.path().join("generated-key");
+    let o = px4_cas(&["key", "generate", "--out", generated.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let config = write(dir.path(), "generated.toml", &signed(&generated));
+    let o = px4_cas(&["config", "check", config.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = px4_cas(&["key", "generate", "--out", generated.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1), "never over an existing key");
     std::fs::write(&key, format!("{}\n", "ab".repeat(32))).unwrap();
     let config = write(dir.path(), "px4-cas.toml", &signed(&key));
     let o = px4_cas(&["config", "check", config.to_str().unwrap(), "--json"]);

@@ -5,6 +5,7 @@ pub mod analyze;
 pub mod config;
 pub mod demo;
 pub mod inject;
+pub mod key;
 pub mod policy;
 pub mod run;
 pub mod sim;

@@ -11,7 +11,8 @@
 
 use std::collections::HashMap;
 use std::fmt;
-use std::os::unix::fs::PermissionsExt as _;
+use std::io::{Read as _, Write as _};
+use std::os::unix::fs::{OpenOptionsExt as _, PermissionsExt as _};
 use std::path::Path;
 use std::time::Duration;
 
@@ -95,8 +96,9 @@ impl Key {
     pub fn read(path: &Path) -> Result<Key, String> {
         let shown = path.display();
         let create = format!(
-            "create one with `head -c 32 /dev/urandom > {shown} && chmod 600 {shown}` \
-             and give the autopilot the same key (docs/safety.md)"
+            "create one with `px4-cas key generate --out {shown}` (or `head -c 32 \
+             /dev/urandom > {shown} && chmod 600 {shown}`) and give the autopilot the same key \
+             (docs/safety.md)"
         );
         let metadata =
             std::fs::metadata(path).map_err(|e| format!("key file {shown}: {e}; {create}"))?;
@@ -110,6 +112,23 @@ impl Key {
         let contents =
             std::fs::read(path).map_err(|e| format!("key file {shown}: {e}; {create}"))?;
         Key::parse(&contents).map_err(|e| format!("key file {shown}: {e}"))
+    }
+
+    /// Writes a new random key (32 bytes from /dev/urandom) to `path`, created with mode
+    /// 0600 and never over an existing file.
+    pub fn generate(path: &Path) -> Result<(), String> {
+        let shown = path.display();
+        let mut key = [0u8; 32];
+        std::fs::File::open("/dev/urandom")
+            .and_then(|mut r| r.read_exact(&mut key))
+            .map_err(|e| format!("reading /dev/urandom: {e}"))?;
+        std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .mode(0o600)
+            .open(path)
+            .and_then(|mut f| f.write_all(&key))
+            .map_err(|e| format!("writing the key file {shown}: {e}"))
     }
 
     fn signature(&self, frame: &MAVLinkV2MessageRaw) -> [u8; SIGNATURE_VALUE_SIZE] {
@@ -420,5 +439,14 @@ mod tests {
         assert!(e.contains("mode 0644") && e.contains("chmod 600"), "{e}");
         std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600)).unwrap();
         assert_eq!(Key::read(&path), Ok(Key::new(KEY)));
+
+        let fresh = dir.path().join("fresh");
+        Key::generate(&fresh).unwrap();
+        let mode = std::fs::metadata(&fresh).unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode, 0o600);
+        assert_eq!(std::fs::read(&fresh).unwrap().len(), 32);
+        assert!(Key::read(&fresh).is_ok());
+        let e = Key::generate(&fresh).unwrap_err();
+        assert!(e.contains("exists"), "never over an existing key: {e}");
     }
 }

@@ -14,8 +14,8 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use mavlink::dialects::common::*;
-use mavlink::{MAVLinkMessageRaw, MAVLinkV2MessageRaw, MavHeader, MavlinkReader, MavlinkVersion};
-use px4_cas::daemon::signing::{timestamp_10us, Check, Key, Signer, Verifier};
+use mavlink::{MAVLinkMessageRaw, MavHeader, MavlinkReader, MavlinkVersion};
+use px4_cas::daemon::signing::{self, timestamp_10us, Check, Key, Signer, Verifier};
 
 const LAT0_DEG: f64 = 47.3977446;
 const LON0_DEG: f64 = 8.5455937;
@@ -65,8 +65,8 @@ fn wall_time() -> Duration {
         .unwrap()
 }
 
-/// `message` from `system_id`/`component_id` as a MAVLink 2 frame, signed by `signer` at
-/// the wall time if there is one.
+/// `message` from `system_id`/`component_id` as a MAVLink 2 frame's bytes, signed by
+/// `signer` at the wall time if there is one.
 fn frame(
     system_id: u8,
     component_id: u8,
@@ -78,15 +78,8 @@ fn frame(
         component_id,
         sequence: 0,
     };
-    let mut frame = MAVLinkV2MessageRaw::new();
-    match signer {
-        Some(s) => {
-            frame.serialize_message_for_signing(header, message);
-            s.sign(timestamp_10us(wall_time()), &mut frame);
-        }
-        None => frame.serialize_message(header, message),
-    }
-    frame.raw_bytes().to_vec()
+    let signer = signer.map(|s| (s, timestamp_10us(wall_time())));
+    signing::frame(header, message, signer).raw_bytes().to_vec()
 }
 
 impl Peer {
@@ -162,6 +155,16 @@ impl Peer {
             yaw: self.yaw_rad,
             ..Default::default()
         }));
+    }
+
+    /// The 50 Hz telemetry now, and the 1 Hz messages when `next_beat` is due (then a
+    /// second later).
+    fn stream(&self, now: Instant, next_beat: &mut Instant) {
+        self.telemetry();
+        if now >= *next_beat {
+            *next_beat += Duration::from_secs(1);
+            self.beat();
+        }
     }
 
     /// The 1 Hz messages: HEARTBEAT and HOME_POSITION.
@@ -254,6 +257,31 @@ fn wait_running(daemon: &mut Reaped, stderr: &Path) {
     }
 }
 
+/// A daemon running the shipped configuration with `edits` on a free port, logging into
+/// its own directory.
+struct Running {
+    dir: tempfile::TempDir,
+    port: u16,
+    daemon: Reaped,
+    stderr: std::path::PathBuf,
+}
+
+fn start(edits: &[(&str, &str)]) -> Running {
+    let dir = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let config_path = config_file(dir.path(), port, edits);
+    let stderr = dir.path().join("stderr.log");
+    let log = std::fs::File::create(&stderr).unwrap();
+    let mut daemon = Reaped(Some(daemon(&config_path, log.into()).spawn().unwrap()));
+    wait_running(&mut daemon, &stderr);
+    Running {
+        dir,
+        port,
+        daemon,
+        stderr,
+    }
+}
+
 /// SIGTERM, then the daemon's `run --json` summary (it must exit 0).
 fn stop(mut daemon: Reaped, stderr: &Path) -> serde_json::Value {
     let child = daemon.0.take().unwrap();
@@ -313,11 +341,7 @@ fn the_daemon_flies_over_udp_and_hands_back_on_sigterm() {
         last = now;
         peer.fly(dt_s);
         intruder_north_m -= dt_s;
-        peer.telemetry();
-        if now >= next_beat {
-            next_beat += Duration::from_secs(1);
-            peer.beat();
-        }
+        peer.stream(now, &mut next_beat);
         if now >= next_adsb {
             next_adsb += Duration::from_millis(500);
             let (lat, lon) = geodetic(intruder_north_m, 1.0);
@@ -520,32 +544,23 @@ const KEY: [u8; 32] = *b"px4-cas test key, not for flight";
 /// the daemon's own frames are signed with the key.
 #[test]
 fn a_require_link_drops_unsigned_forged_and_replayed_frames_and_counts_them() {
-    let dir = tempfile::tempdir().unwrap();
-    let port = free_port();
-    let key_file = dir.path().join("mavlink-key");
+    let keys = tempfile::tempdir().unwrap();
+    let key_file = keys.path().join("mavlink-key");
     std::fs::write(&key_file, KEY).unwrap();
     std::fs::set_permissions(
         &key_file,
         std::os::unix::fs::PermissionsExt::from_mode(0o600),
     )
     .unwrap();
-    let config_path = config_file(
-        dir.path(),
-        port,
-        &[
-            ("mode = \"active\"", "mode = \"advisory\""),
-            ("signing = \"off\"", "signing = \"require\""),
-            (
-                "key_file = \"\"",
-                &format!("key_file = {:?}", key_file.to_str().unwrap()),
-            ),
-        ],
-    );
-    let stderr_path = dir.path().join("stderr.log");
-    let stderr = std::fs::File::create(&stderr_path).unwrap();
-    let mut daemon = Reaped(Some(daemon(&config_path, stderr.into()).spawn().unwrap()));
-    wait_running(&mut daemon, &stderr_path);
-    let peer = Peer::connect(port);
+    let running = start(&[
+        ("mode = \"active\"", "mode = \"advisory\""),
+        ("signing = \"off\"", "signing = \"require\""),
+        (
+            "key_file = \"\"",
+            &format!("key_file = {:?}", key_file.to_str().unwrap()),
+        ),
+    ]);
+    let peer = Peer::connect(running.port);
     let beat = peer.heartbeat();
     let mut px4 = Signer::new(Key::new(KEY), 0);
     let mut forger = Signer::new(Key::new([0x5a; 32]), 0);
@@ -574,10 +589,13 @@ fn a_require_link_drops_unsigned_forged_and_replayed_frames_and_counts_them() {
         pace();
     }
     peer.socket.send(&early).unwrap();
+    let sent_10us = timestamp_10us(wall_time());
 
-    // The daemon's HEARTBEAT (1 Hz) comes signed with the key.
+    // The daemon's HEARTBEAT (1 Hz) comes signed with the key. Wait for one signed 0.1 s
+    // after our last frame: by then the daemon has taken in every frame (its loop polls
+    // every 20 ms), so the SIGTERM does not race the last of them.
     let mut verifier = Verifier::new(Key::new(KEY));
-    let deadline = Instant::now() + Duration::from_secs(3);
+    let deadline = Instant::now() + Duration::from_secs(4);
     let mut buf = [0u8; 2048];
     let signed_heartbeat = loop {
         assert!(Instant::now() < deadline, "no HEARTBEAT from the daemon");
@@ -589,7 +607,10 @@ fn a_require_link_drops_unsigned_forged_and_replayed_frames_and_counts_them() {
         while let Ok(MAVLinkMessageRaw::V2(f)) =
             reader.read_raw_message::<MavMessage>(MavlinkVersion::V2)
         {
-            if f.message_id() == 0 && f.component_id() == 191 {
+            if f.message_id() == 0
+                && f.component_id() == 191
+                && f.signature_timestamp() >= sent_10us + 10_000
+            {
                 found = Some(f);
             }
         }
@@ -602,7 +623,7 @@ fn a_require_link_drops_unsigned_forged_and_replayed_frames_and_counts_them() {
         Check::Accepted
     );
 
-    let summary = stop(daemon, &stderr_path);
+    let summary = stop(running.daemon, &running.stderr);
     let link = &summary["links"][0];
     let counts: Vec<(&str, u64)> = [
         "received",
@@ -637,7 +658,7 @@ fn a_require_link_drops_unsigned_forged_and_replayed_frames_and_counts_them() {
         summary["received"], 10,
         "only the genuine ones reach the core"
     );
-    let log = std::fs::read_to_string(&stderr_path).unwrap();
+    let log = std::fs::read_to_string(&running.stderr).unwrap();
     assert!(log.contains("frames dropped or unsigned: link 0"), "{log}");
 }
 
@@ -646,18 +667,8 @@ fn a_require_link_drops_unsigned_forged_and_replayed_frames_and_counts_them() {
 /// daemon keeps believing the autopilot's AUTO.MISSION.
 #[test]
 fn telemetry_and_commands_from_untrusted_senders_are_ignored_and_counted() {
-    let dir = tempfile::tempdir().unwrap();
-    let port = free_port();
-    let config_path = config_file(
-        dir.path(),
-        port,
-        &[("mode = \"active\"", "mode = \"advisory\"")],
-    );
-    let stderr_path = dir.path().join("stderr.log");
-    let stderr = std::fs::File::create(&stderr_path).unwrap();
-    let mut daemon = Reaped(Some(daemon(&config_path, stderr.into()).spawn().unwrap()));
-    wait_running(&mut daemon, &stderr_path);
-    let mut peer = Peer::connect(port);
+    let running = start(&[("mode = \"active\"", "mode = \"advisory\"")]);
+    let mut peer = Peer::connect(running.port);
     let mut forged = peer.heartbeat();
     if let MavMessage::HEARTBEAT(h) = &mut forged {
         h.custom_mode = 0x0003_0000; // POSCTL
@@ -675,11 +686,7 @@ fn telemetry_and_commands_from_untrusted_senders_are_ignored_and_counted() {
     let mut sent_forged = 0u64;
     while start.elapsed() < Duration::from_millis(3200) {
         let now = Instant::now();
-        peer.telemetry();
-        if now >= next_beat {
-            next_beat += Duration::from_secs(1);
-            peer.beat();
-        }
+        peer.stream(now, &mut next_beat);
         if now >= next_forged {
             next_forged += Duration::from_millis(100);
             for (system_id, component_id) in [(2, 1), (1, 2)] {
@@ -693,8 +700,28 @@ fn telemetry_and_commands_from_untrusted_senders_are_ignored_and_counted() {
         std::thread::sleep(Duration::from_millis(15));
     }
     peer.socket.send(&frame(2, 1, &ack, None)).unwrap();
-    std::thread::sleep(Duration::from_millis(50));
-    let summary = stop(daemon, &stderr_path);
+    // Frames are taken in the order sent: once a HEARTBEAT of the daemon's arrives that it
+    // sent 0.1 s after the ack, the daemon has taken in everything (its loop polls every
+    // 20 ms), and the SIGTERM does not race the ack.
+    let settle = Instant::now() + Duration::from_millis(100);
+    let deadline = Instant::now() + Duration::from_secs(3);
+    loop {
+        assert!(Instant::now() < deadline, "no HEARTBEAT from the daemon");
+        let after_settle = Instant::now() >= settle;
+        if !after_settle {
+            peer.received.clear();
+        }
+        peer.receive();
+        if after_settle
+            && peer
+                .received
+                .iter()
+                .any(|(h, m)| h.component_id == 191 && matches!(m, MavMessage::HEARTBEAT(_)))
+        {
+            break;
+        }
+    }
+    let summary = stop(running.daemon, &running.stderr);
     let link = &summary["links"][0];
     eprintln!("forged HEARTBEATs sent: {sent_forged}; link: {link}");
     assert_eq!(link["ignored_telemetry"], sent_forged, "{summary}");
@@ -707,7 +734,7 @@ fn telemetry_and_commands_from_untrusted_senders_are_ignored_and_counted() {
         link["received"].as_u64().unwrap(),
         link["accepted"].as_u64().unwrap() + sent_forged + 1
     );
-    let lines = std::fs::read_to_string(dir.path().join("flight.jsonl")).unwrap();
+    let lines = std::fs::read_to_string(running.dir.path().join("flight.jsonl")).unwrap();
     let modes: Vec<String> = lines
         .lines()
         .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())

@@ -11,11 +11,11 @@
 use std::time::Duration;
 
 use mavlink::dialects::common::MavMessage;
-use mavlink::{MAVLinkMessageRaw, MAVLinkV2MessageRaw, MavHeader, Message as _};
+use mavlink::{MAVLinkMessageRaw, MavHeader, Message as _};
 
 use super::config::{Allow, DaemonConfig, Link, Links, Signing};
 use super::machine::Sender;
-use super::signing::{timestamp_10us, Check, Signer, Verifier};
+use super::signing::{frame, timestamp_10us, Check, Signer, Verifier};
 
 /// The log line about dropped frames comes at most this often.
 pub const REPORT_PERIOD_S: f64 = 10.0;
@@ -261,18 +261,12 @@ impl Gate {
             ..self.identity
         };
         endpoint.sequence = endpoint.sequence.wrapping_add(1);
-        let mut frame = MAVLinkV2MessageRaw::new();
-        match endpoint.signer.as_mut() {
-            Some(signer) => {
-                frame.serialize_message_for_signing(header, message);
-                // After every timestamp accepted on this link too: a peer whose clock is
-                // ahead of ours must not see our stream as a replay.
-                let newest = endpoint.verifier.as_ref().map_or(0, Verifier::newest_10us);
-                signer.sign(timestamp_10us(unix).max(newest), &mut frame);
-            }
-            None => frame.serialize_message(header, message),
-        }
-        MAVLinkMessageRaw::V2(frame)
+        // After every timestamp accepted on this link too: a peer whose clock is ahead of
+        // ours must not see our stream as a replay.
+        let newest = endpoint.verifier.as_ref().map_or(0, Verifier::newest_10us);
+        let now_10us = timestamp_10us(unix).max(newest);
+        let signer = endpoint.signer.as_mut().map(|s| (s, now_10us));
+        MAVLinkMessageRaw::V2(frame(header, message, signer))
     }
 
     /// Each link's counters.
@@ -337,7 +331,8 @@ mod tests {
         config
     }
 
-    fn frame(
+    /// `message` from `system_id`/`component_id`, signed by `signer` at `T0` if given.
+    fn from(
         system_id: u32,
         component_id: u8,
         message: &MavMessage,
@@ -348,15 +343,8 @@ mod tests {
             component_id,
             sequence: 0,
         };
-        let mut frame = MAVLinkV2MessageRaw::new();
-        match signer {
-            Some(s) => {
-                frame.serialize_message_for_signing(header, message);
-                s.sign(timestamp_10us(T0), &mut frame);
-            }
-            None => frame.serialize_message(header, message),
-        }
-        MAVLinkMessageRaw::V2(frame)
+        let signer = signer.map(|s| (s, timestamp_10us(T0)));
+        MAVLinkMessageRaw::V2(frame(header, message, signer))
     }
 
     fn heartbeat() -> MavMessage {
@@ -368,15 +356,15 @@ mod tests {
         let mut gate = Gate::new(&config(Signing::Require)).unwrap();
         let mut px4 = Signer::new(Key::new(KEY), 0);
         let mut forger = Signer::new(Key::new([1; 32]), 0);
-        let good = frame(1, 1, &heartbeat(), Some(&mut px4));
+        let good = from(1, 1, &heartbeat(), Some(&mut px4));
         assert!(gate.admit(0, T0, &good).is_ok());
         assert_eq!(gate.admit(0, T0, &good).unwrap_err(), Rejection::Replayed);
-        let unsigned = frame(1, 1, &heartbeat(), None);
+        let unsigned = from(1, 1, &heartbeat(), None);
         assert_eq!(
             gate.admit(0, T0, &unsigned).unwrap_err(),
             Rejection::Unsigned
         );
-        let forged = frame(1, 1, &heartbeat(), Some(&mut forger));
+        let forged = from(1, 1, &heartbeat(), Some(&mut forger));
         assert_eq!(
             gate.admit(0, T0, &forged).unwrap_err(),
             Rejection::BadSignature
@@ -398,8 +386,8 @@ mod tests {
     fn sign_accepts_unsigned_frames_and_counts_them() {
         let mut gate = Gate::new(&config(Signing::Sign)).unwrap();
         let mut forger = Signer::new(Key::new([1; 32]), 0);
-        assert!(gate.admit(0, T0, &frame(1, 1, &heartbeat(), None)).is_ok());
-        let forged = frame(1, 1, &heartbeat(), Some(&mut forger));
+        assert!(gate.admit(0, T0, &from(1, 1, &heartbeat(), None)).is_ok());
+        let forged = from(1, 1, &heartbeat(), Some(&mut forger));
         assert_eq!(
             gate.admit(0, T0, &forged).unwrap_err(),
             Rejection::BadSignature
@@ -416,7 +404,7 @@ mod tests {
         let mut gate = Gate::new(&DaemonConfig::default()).unwrap();
         let mut forger = Signer::new(Key::new([1; 32]), 0);
         assert!(gate
-            .admit(0, T0, &frame(1, 1, &heartbeat(), Some(&mut forger)))
+            .admit(0, T0, &from(1, 1, &heartbeat(), Some(&mut forger)))
             .is_ok());
         let MAVLinkMessageRaw::V2(out) = gate.encode(0, T0, &heartbeat()) else {
             panic!("v2")
@@ -435,20 +423,19 @@ mod tests {
         let adsb = MavMessage::ADSB_VEHICLE(ADSB_VEHICLE_DATA::default());
         let ack = MavMessage::COMMAND_ACK(COMMAND_ACK_DATA::default());
         assert_eq!(
-            gate.admit(0, T0, &frame(2, 1, &heartbeat(), None))
+            gate.admit(0, T0, &from(2, 1, &heartbeat(), None))
                 .unwrap_err(),
             Rejection::NotAllowed(Class::Telemetry)
         );
         assert_eq!(
-            gate.admit(0, T0, &frame(1, 2, &ack, None)).unwrap_err(),
+            gate.admit(0, T0, &from(1, 2, &ack, None)).unwrap_err(),
             Rejection::NotAllowed(Class::Commands)
         );
         assert_eq!(
-            gate.admit(0, T0, &frame(255, 190, &adsb, None))
-                .unwrap_err(),
+            gate.admit(0, T0, &from(255, 190, &adsb, None)).unwrap_err(),
             Rejection::NotAllowed(Class::Traffic)
         );
-        let (sender, _) = gate.admit(0, T0, &frame(1, 1, &ack, None)).unwrap();
+        let (sender, _) = gate.admit(0, T0, &from(1, 1, &ack, None)).unwrap();
         assert_eq!((sender.system_id, sender.component_id), (1, 1));
         let c = &gate.counters()[0];
         assert_eq!(
@@ -479,7 +466,7 @@ mod tests {
     #[test]
     fn reports_come_on_changes_at_most_every_10_s() {
         let mut gate = Gate::new(&config(Signing::Require)).unwrap();
-        let unsigned = frame(1, 1, &heartbeat(), None);
+        let unsigned = from(1, 1, &heartbeat(), None);
         assert_eq!(gate.report(0.0), None, "nothing dropped yet");
         gate.admit(0, T0, &unsigned).unwrap_err();
         let line = gate.report(1.0).unwrap();

@@ -17,7 +17,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use mavlink::consts::v2::{IFLAG_SIGNED, SIGNATURE_TIMESTAMP_SIZE, SIGNATURE_VALUE_SIZE};
-use mavlink::MAVLinkV2MessageRaw;
+use mavlink::{MAVLinkV2MessageRaw, MavHeader, Message};
 
 /// 2015-01-01 00:00 UTC, the signing epoch, in seconds since the Unix epoch.
 pub const SIGNING_EPOCH_UNIX_S: u64 = 1_420_070_400;
@@ -41,6 +41,23 @@ pub fn timestamp_10us(unix: Duration) -> u64 {
         .as_micros()
         .saturating_sub(u128::from(SIGNING_EPOCH_UNIX_S) * 1_000_000);
     u64::try_from(micros / 10).map_or(TIMESTAMP_MAX_10US, |t| t.min(TIMESTAMP_MAX_10US))
+}
+
+/// `message` as a MAVLink 2 frame with `header`, signed by `signer` at `now_10us` if given.
+pub fn frame<M: Message>(
+    header: MavHeader,
+    message: &M,
+    signer: Option<(&mut Signer, u64)>,
+) -> MAVLinkV2MessageRaw {
+    let mut frame = MAVLinkV2MessageRaw::new();
+    match signer {
+        Some((signer, now_10us)) => {
+            frame.serialize_message_for_signing(header, message);
+            signer.sign(now_10us, &mut frame);
+        }
+        None => frame.serialize_message(header, message),
+    }
+    frame
 }
 
 /// A 32-byte secret key. Its `Debug` never shows the bytes.
@@ -248,7 +265,7 @@ impl Verifier {
 mod tests {
     use super::*;
     use mavlink::dialects::common::{MavMessage, HEARTBEAT_DATA};
-    use mavlink::{MavHeader, SigningConfig, SigningData};
+    use mavlink::{SigningConfig, SigningData};
 
     const KEY: [u8; 32] = [42; 32];
     /// 2026-01-01 00:00 UTC, the simulated clock's start.
@@ -270,16 +287,11 @@ mod tests {
     }
 
     fn unsigned() -> MAVLinkV2MessageRaw {
-        let mut frame = MAVLinkV2MessageRaw::new();
-        frame.serialize_message(header(1), &heartbeat());
-        frame
+        frame(header(1), &heartbeat(), None)
     }
 
     fn signed(signer: &mut Signer, at: Duration) -> MAVLinkV2MessageRaw {
-        let mut frame = MAVLinkV2MessageRaw::new();
-        frame.serialize_message_for_signing(header(1), &heartbeat());
-        signer.sign(timestamp_10us(at), &mut frame);
-        frame
+        frame(header(1), &heartbeat(), Some((signer, timestamp_10us(at))))
     }
 
     #[test]
@@ -370,10 +382,8 @@ mod tests {
         let mut verifier = Verifier::new(Key::new(KEY));
         let now = timestamp_10us(T0);
         let frame_from = |link_id: u8, system_id: u32| {
-            let mut frame = MAVLinkV2MessageRaw::new();
-            frame.serialize_message_for_signing(header(system_id), &heartbeat());
-            Signer::new(Key::new(KEY), link_id).sign(now, &mut frame);
-            frame
+            let mut signer = Signer::new(Key::new(KEY), link_id);
+            frame(header(system_id), &heartbeat(), Some((&mut signer, now)))
         };
         for link_id in 0..=u8::MAX {
             let frame = frame_from(link_id, 1);

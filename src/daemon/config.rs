@@ -130,7 +130,11 @@ impl From<Allow> for String {
 
 /// One MAVLink link: where, how it is signed, and whom it believes for what.
 #[derive(Clone, Debug, PartialEq, Deserialize, serde::Serialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(
+    deny_unknown_fields,
+    default,
+    expecting = "a link table: [links.autopilot] or [[links.extra]] with address = \"udpin:HOST:PORT\" (docs/daemon.md)"
+)]
 pub struct Link {
     /// The mavlink crate's address syntax; required in every link table.
     pub address: String,
@@ -727,9 +731,14 @@ mod tests {
             e.message.contains("must admit the autopilot [vehicle] 1:1"),
             "{e}"
         );
-        // The old single-string form is refused where it stands.
+        // The old single-string form is refused where it stands, saying what is expected.
         let e = parse("[links]\nautopilot = \"udpin:127.0.0.1:14540\"\n").unwrap_err();
         assert_eq!(e.line, Some(2), "{e}");
+        assert!(
+            e.message
+                .contains("expected a link table: [links.autopilot]"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -4,7 +4,9 @@
 //!
 //! The peer talks first, as PX4 does on its onboard link; the daemon must answer on the
 //! same socket with its HEARTBEAT, see the intruder, stream setpoints, take OFFBOARD, and on
-//! SIGTERM hand back to AUTO.MISSION before exiting 0 with its recorder flushed.
+//! SIGTERM hand back to AUTO.MISSION before exiting 0 with its recorder flushed. Two more
+//! runs check the links' gate from outside: a `require` link counting unsigned, forged and
+//! replayed frames exactly, and senders not trusted for telemetry or commands ignored.
 
 use std::io::Read as _;
 use std::net::UdpSocket;

@@ -16,7 +16,7 @@ export RUSTC_BOOTSTRAP=1
 seed() { local dir="fuzz/corpus/$1"; shift; mkdir -p "$dir"; cp "$@" "$dir/"; }
 seed policy_file policies/*.json
 seed config_files config/*.toml
-mkdir -p fuzz/corpus/daemon_messages
+mkdir -p fuzz/corpus/daemon_messages fuzz/corpus/link_frames
 # Short runs (the test suite's) build unoptimised: compiling dominates a 5 s run.
 profile=-O
 [ "$seconds" -le 60 ] && profile=--dev

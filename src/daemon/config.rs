@@ -716,6 +716,13 @@ mod tests {
         let e = parse(&format!("{two}signing = \"sign\"\n")).unwrap_err();
         assert_eq!(e.key.as_deref(), Some("links.extra[1].key_file"), "{e}");
         assert!(e.message.contains("signing = sign needs a key file"), "{e}");
+        let e = parse(&format!("{two}adress = \"udpin:127.0.0.1:1\"\n")).unwrap_err();
+        assert_eq!(
+            (e.line, e.key.as_deref()),
+            (Some(5), Some("links.extra[1].adress")),
+            "{e}"
+        );
+        assert!(e.message.contains("unknown field `adress`"), "{e}");
         let e = parse("[[links.extra]]\ntraffic_from = [\"*:*\"]\n").unwrap_err();
         assert_eq!(e.key.as_deref(), Some("links.extra[0].address"), "{e}");
         assert!(e.message.contains("a link address is required"), "{e}");

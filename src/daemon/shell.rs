@@ -1,26 +1,30 @@
 //! The tokio shell around the state machine: links, timers, signals, the recorder file and
 //! systemd notification — and nothing else (ARCHITECTURE.md rule 2).
 //!
-//! One task per link receives (the mavlink crate's `recv()` is cancel-safe in practice) and
-//! one writer task per link sends, fed by a channel, because `send()` is not cancel-safe.
-//! The main loop is the only owner of the [`Daemon`]: it hands it each message with the
-//! monotonic time since start and polls it every [`POLL_PERIOD`]. A SIGTERM or SIGINT hands
-//! OFFBOARD back to the mission first (bounded by `offboard.shutdown_timeout_s`), then the
-//! writers drain, the recorder is already flushed line by line, and `run` returns.
+//! One task per link receives raw frames (the mavlink crate's `recv_raw()` is cancel-safe
+//! in practice) and one writer task per link sends, fed by a channel, because `send_raw()`
+//! is not cancel-safe. The main loop is the only owner of the [`Daemon`] and of the
+//! [`Gate`]: each frame passes the gate (signature, allowed sender) with the wall time, then
+//! goes to the daemon with the monotonic time since start; every outgoing message is
+//! encoded (and signed) by the gate. The daemon is polled every [`POLL_PERIOD`]. A SIGTERM
+//! or SIGINT hands OFFBOARD back to the mission first (bounded by
+//! `offboard.shutdown_timeout_s`), then the writers drain, the recorder is already flushed
+//! line by line, and `run` returns.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use anyhow::{Context, Result};
-use mavlink::dialects::common::{MavMessage, MavSeverity};
-use mavlink::{AsyncMavConnection, MavHeader, MavlinkVersion};
+use mavlink::dialects::common::{MavMessage, MavSeverity, ADSB_VEHICLE_DATA};
+use mavlink::{AsyncMavConnection, MAVLinkMessageRaw, MavlinkVersion, MessageData};
 use tokio::signal::unix::{signal, SignalKind};
 use tokio::sync::mpsc;
 use tokio::time::{Instant, MissedTickBehavior};
 
 use super::config::DaemonConfig;
-use super::machine::{Daemon, Dest, Outputs, Sender};
+use super::gate::{Gate, LinkCounters};
+use super::machine::{Daemon, Dest, Outputs};
 use super::recorder::Recorder;
 use super::traffic::Rejections;
 use crate::encounter::policy::EncounterPolicy;
@@ -43,6 +47,7 @@ const TELEMETRY_RESERVE: usize = 256;
 /// What the daemon did, for `px4-cas run --json`.
 #[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct Summary {
+    /// Messages handed to the state machine (the frames every gate let through).
     pub received: u64,
     pub sent: u64,
     pub dropped: u64,
@@ -54,11 +59,20 @@ pub struct Summary {
     pub notices: u64,
     pub settled_on_exit: bool,
     pub recorder: String,
+    /// Per link, in the order of the configuration (the autopilot first).
+    pub links: Vec<LinkCounters>,
 }
 
 struct Received {
-    sender: Sender,
-    message: MavMessage,
+    link: usize,
+    frame: MAVLinkMessageRaw,
+}
+
+/// The wall time, for signatures (their timestamps count from 2015 in UTC).
+fn wall_time() -> Duration {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap_or_default()
 }
 
 type Link = Arc<mavlink::AsyncConnection<MavMessage>>;
@@ -71,38 +85,30 @@ async fn connect(address: &str) -> Result<Link> {
     Ok(Arc::new(link))
 }
 
-/// Receives from `link` until the channel closes; errors are logged and skipped.
+/// Receives raw frames from `link` until the channel closes; errors are logged and skipped.
 ///
 /// Under a flood the main loop falls behind and the channel fills. Traffic is shed first:
 /// an ADSB_VEHICLE never waits and never takes the last [`TELEMETRY_RESERVE`] slots (it is
 /// dropped and counted in `shed`), so this task keeps draining the socket and the kernel
 /// does not drop the autopilot's telemetry for us; everything else waits for a slot.
 async fn receive(
-    index: usize,
+    link: usize,
     address: String,
-    link: Link,
+    connection: Link,
     to: mpsc::Sender<Received>,
     shed: Arc<AtomicU64>,
 ) {
     loop {
-        match link.recv().await {
-            Ok((header, message)) => {
-                let Ok(system_id) = u8::try_from(header.system_id) else {
-                    continue;
-                };
-                let sender = Sender {
-                    system_id,
-                    component_id: header.component_id,
-                };
-                let received = Received { sender, message };
-                if let Some(waits) = offer_traffic(&to, received, &shed) {
+        match connection.recv_raw().await {
+            Ok(frame) => {
+                if let Some(waits) = offer_traffic(&to, Received { link, frame }, &shed) {
                     if to.send(waits).await.is_err() {
                         return;
                     }
                 }
             }
             Err(e) => {
-                tracing::debug!(link = index, %address, error = %e, "receive error");
+                tracing::debug!(link, %address, error = %e, "receive error");
                 // A dead serial port or a closed TCP peer would otherwise spin.
                 tokio::time::sleep(POLL_PERIOD).await;
             }
@@ -110,14 +116,15 @@ async fn receive(
     }
 }
 
-/// Queues an ADSB_VEHICLE without waiting, or sheds and counts it when the channel is
-/// down to its [`TELEMETRY_RESERVE`]; gives back any other message, which is to wait.
+/// Queues an ADSB_VEHICLE frame without waiting, or sheds and counts it when the channel is
+/// down to its [`TELEMETRY_RESERVE`]; gives back any other frame, which is to wait. (Shed
+/// before the gate: a flood costs no signature checks.)
 fn offer_traffic(
     to: &mpsc::Sender<Received>,
     received: Received,
     shed: &AtomicU64,
 ) -> Option<Received> {
-    if !matches!(received.message, MavMessage::ADSB_VEHICLE(_)) {
+    if received.frame.message_id() != ADSB_VEHICLE_DATA::ID {
         return Some(received);
     }
     if to.capacity() <= TELEMETRY_RESERVE || to.try_send(received).is_err() {
@@ -126,10 +133,10 @@ fn offer_traffic(
     None
 }
 
-/// Sends what arrives on `from` until the channel closes.
-async fn write(link: Link, header: MavHeader, mut from: mpsc::Receiver<MavMessage>) {
-    while let Some(message) = from.recv().await {
-        if let Err(e) = link.send(&header, &message).await {
+/// Sends the frames that arrive on `from` until the channel closes.
+async fn write(link: Link, mut from: mpsc::Receiver<MAVLinkMessageRaw>) {
+    while let Some(frame) = from.recv().await {
+        if let Err(e) = link.send_raw(&frame).await {
             tracing::debug!(error = %e, "send error");
         }
     }
@@ -148,20 +155,23 @@ fn log_notice(severity: MavSeverity, text: &str) {
 
 /// The shell's side of one batch of outputs.
 struct Dispatch {
-    writers: Vec<mpsc::Sender<MavMessage>>,
+    writers: Vec<mpsc::Sender<MAVLinkMessageRaw>>,
+    gate: Gate,
     recorder: Recorder,
     summary: Summary,
 }
 
 impl Dispatch {
     fn take(&mut self, out: &mut Outputs) {
+        let unix = wall_time();
         for o in out.messages.drain(..) {
             let links = match o.to {
-                Dest::Autopilot => &self.writers[..1],
-                Dest::All => &self.writers[..],
+                Dest::Autopilot => 0..1,
+                Dest::All => 0..self.writers.len(),
             };
-            for w in links {
-                match w.try_send(o.message.clone()) {
+            for link in links {
+                let frame = self.gate.encode(link, unix, &o.message);
+                match self.writers[link].try_send(frame) {
                     Ok(()) => self.summary.sent += 1,
                     Err(_) => self.summary.dropped += 1,
                 }
@@ -212,37 +222,32 @@ pub async fn run(config: DaemonConfig, policy: Arc<EncounterPolicy>) -> Result<S
             config.recorder.path.display()
         )
     })?;
-    let addresses: Vec<String> = std::iter::once(config.links.autopilot.clone())
-        .chain(config.links.extra.iter().cloned())
-        .collect();
-    let header = MavHeader {
-        system_id: config.identity.system_id.into(),
-        component_id: config.identity.component_id,
-        sequence: 0,
-    };
+    let gate = Gate::new(&config).map_err(anyhow::Error::msg)?;
     let (to_core, mut received) = mpsc::channel::<Received>(RECEIVE_QUEUE);
     let shed = Arc::new(AtomicU64::new(0));
     let mut writers = vec![];
     let mut tasks = vec![];
-    for (index, address) in addresses.iter().enumerate() {
-        let link = connect(address).await?;
+    for (index, link) in config.links.all().enumerate() {
+        let address = &link.address;
+        let connection = connect(address).await?;
         let (tx, rx) = mpsc::channel(WRITE_QUEUE);
         writers.push(tx);
-        tasks.push(tokio::spawn(write(link.clone(), header, rx)));
+        tasks.push(tokio::spawn(write(connection.clone(), rx)));
         tokio::spawn(receive(
             index,
             address.clone(),
-            link,
+            connection,
             to_core.clone(),
             shed.clone(),
         ));
-        tracing::info!(link = index, %address, "link open");
+        tracing::info!(link = index, %address, signing = ?link.signing, "link open");
     }
     drop(to_core);
 
     let mut daemon = Daemon::new(&config, policy);
     let mut dispatch = Dispatch {
         writers,
+        gate,
         summary: Summary {
             recorder: recorder.path().display().to_string(),
             ..Summary::default()
@@ -263,12 +268,17 @@ pub async fn run(config: DaemonConfig, policy: Arc<EncounterPolicy>) -> Result<S
     loop {
         tokio::select! {
             Some(r) = received.recv() => {
-                dispatch.summary.received += 1;
-                daemon.handle(start.elapsed(), r.sender, &r.message, &mut out);
+                if let Ok((sender, message)) = dispatch.gate.admit(r.link, wall_time(), &r.frame) {
+                    dispatch.summary.received += 1;
+                    daemon.handle(start.elapsed(), sender, &message, &mut out);
+                }
             }
             _ = poll.tick() => {
                 daemon.poll(start.elapsed(), &mut out);
                 systemd.pet(Instant::now());
+                if let Some(line) = dispatch.gate.report(start.elapsed().as_secs_f64()) {
+                    tracing::warn!("frames dropped or unsigned: {line}");
+                }
             }
             _ = sigterm.recv(), if stop_by.is_none() => {
                 stop_by = Some(Instant::now() + Duration::from_secs_f64(config.offboard.shutdown_timeout_s));
@@ -298,11 +308,13 @@ pub async fn run(config: DaemonConfig, policy: Arc<EncounterPolicy>) -> Result<S
     // Let the writers send what is queued (bounded: a stuck link does not hold the exit).
     let Dispatch {
         writers,
+        gate,
         mut summary,
         ..
     } = dispatch;
     summary.traffic_shed = shed.load(Ordering::Relaxed);
     summary.rejected = daemon.traffic.rejected();
+    summary.links = gate.counters();
     drop(writers);
     for t in tasks {
         let _ = tokio::time::timeout(Duration::from_millis(500), t).await;
@@ -314,15 +326,19 @@ pub async fn run(config: DaemonConfig, policy: Arc<EncounterPolicy>) -> Result<S
 #[cfg(test)]
 mod tests {
     use super::*;
-    use mavlink::dialects::common::{ADSB_VEHICLE_DATA, ATTITUDE_DATA};
+    use crate::daemon::signing;
+    use mavlink::dialects::common::ATTITUDE_DATA;
+    use mavlink::MavHeader;
 
     fn from_px4(message: MavMessage) -> Received {
+        let header = MavHeader {
+            system_id: 1,
+            component_id: 1,
+            sequence: 0,
+        };
         Received {
-            sender: Sender {
-                system_id: 1,
-                component_id: 1,
-            },
-            message,
+            link: 0,
+            frame: MAVLinkMessageRaw::V2(signing::frame(header, &message, None)),
         }
     }
 

@@ -62,6 +62,8 @@ struct Sim {
     adsb_flags: AdsbFlags,
     telemetry: bool,
     heartbeats: bool,
+    /// When the simulated PX4 (last) booted: its `time_boot_ms` counts from here.
+    boot_s: f64,
     /// The daemon's loop is stalled: time passes, nothing is polled.
     stalled: bool,
     answer: Answer,
@@ -100,6 +102,7 @@ impl Sim {
                 | AdsbFlags::ADSB_FLAGS_VALID_VELOCITY,
             telemetry: true,
             heartbeats: true,
+            boot_s: 0.0,
             stalled: false,
             answer: Answer::Px4,
             last_setpoint: None,
@@ -235,7 +238,9 @@ impl Sim {
         }
         if self.telemetry {
             let (lat, lon) = Sim::geodetic(self.north_m, self.east_m);
+            let time_boot_ms = ((self.t_s - self.boot_s) * 1000.0) as u32;
             self.feed(MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
+                time_boot_ms,
                 lat,
                 lon,
                 alt: 499_000,
@@ -243,12 +248,14 @@ impl Sim {
                 ..Default::default()
             }));
             self.feed(MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+                time_boot_ms,
                 x: self.north_m as f32,
                 y: self.east_m as f32,
                 z: self.down_m as f32,
                 ..Default::default()
             }));
             self.feed(MavMessage::ATTITUDE(ATTITUDE_DATA {
+                time_boot_ms,
                 yaw: self.yaw_rad as f32,
                 ..Default::default()
             }));
@@ -471,6 +478,62 @@ fn stale_telemetry_falls_back_within_the_timeout() {
 }
 
 #[test]
+fn telemetry_back_after_a_gap_means_monitoring_again_and_engaging_if_still_threatened() {
+    let mut sim = Sim::new(Mode::Active);
+    sim.run_until_that(20.0, avoiding);
+    sim.telemetry = false;
+    let fallback_s = sim.run_until_that(2.0, |s| {
+        s.set_mode_commands().last().map(|c| c.1) == Some(Px4Mode::MISSION)
+    });
+    sim.run_until(fallback_s + 1.0);
+    assert_eq!(sim.daemon.control(), Control::Idle, "fallback confirmed");
+    let requests = sim.set_mode_commands().len();
+    sim.telemetry = true; // the intruder is still ahead
+    sim.run_until_that(3.0, avoiding);
+    let again = &sim.set_mode_commands()[requests..];
+    assert_eq!(
+        again.first().map(|c| c.1),
+        Some(Px4Mode::OFFBOARD),
+        "{again:?}"
+    );
+    assert!(sim.noticed("watchdog: telemetry stale"));
+}
+
+#[test]
+fn a_rebooted_autopilot_is_forgotten_and_not_streamed_to() {
+    let mut sim = Sim::new(Mode::Active);
+    sim.run_until_that(20.0, avoiding);
+    // PX4 reboots and is back at once (faster than the watchdog), disarmed in AUTO.LOITER.
+    sim.boot_s = sim.t_s;
+    sim.armed = false;
+    sim.mode = Px4Mode::LOITER;
+    let reboot_s = sim.t_s;
+    sim.feed(MavMessage::ATTITUDE(ATTITUDE_DATA {
+        time_boot_ms: 5,
+        ..Default::default()
+    }));
+    assert!(sim.noticed("CAS: autopilot rebooted"), "{:?}", sim.notices);
+    assert_eq!(sim.daemon.control(), Control::Idle);
+    assert!(
+        sim.daemon.traffic.is_empty(),
+        "tracks placed about the old origin are gone"
+    );
+    let sent = sim.commands_sent();
+    sim.run_until(reboot_s + 10.0);
+    assert_eq!(
+        sim.commands_sent(),
+        sent,
+        "no setpoint or command after the reboot"
+    );
+    assert!(
+        sim.daemon.vehicle.origin.is_some(),
+        "the origin is learnt again"
+    );
+    let last = sim.records.last().unwrap();
+    assert_eq!(last.passive.as_deref(), Some("disarmed"), "{last:?}");
+}
+
+#[test]
 fn offboard_denied_stays_in_mission_and_reports() {
     let mut sim = Sim::new(Mode::Active);
     sim.answer = Answer::Deny;
@@ -544,6 +607,7 @@ fn adsb_with_invalid_flags_or_bad_fields_is_ignored() {
     }
     // NaN telemetry is dropped too: it neither moves us nor refreshes the sample.
     sim.feed(MavMessage::ATTITUDE(ATTITUDE_DATA {
+        time_boot_ms: 3000,
         yaw: f32::NAN,
         ..Default::default()
     }));

@@ -44,6 +44,14 @@ impl Reaped {
             .is_none_or(|c| c.try_wait().ok().flatten().is_some())
     }
 
+    /// SIGKILL at once, as a crash or the OOM killer would, and reap it.
+    pub fn kill(&mut self) {
+        if let Some(mut child) = self.child.take() {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+
     /// SIGTERM, then up to `grace` to exit, then SIGKILL; returns its stdout.
     pub fn stop(&mut self, grace: Duration) -> String {
         let Some(mut child) = self.child.take() else {
@@ -76,10 +84,7 @@ impl Reaped {
 
 impl Drop for Reaped {
     fn drop(&mut self) {
-        if let Some(mut c) = self.child.take() {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
+        self.kill();
     }
 }
 
@@ -144,6 +149,8 @@ pub struct RigSpec {
     pub vehicle_args: Vec<String>,
     /// The vehicle gives up after this long.
     pub max_s: f64,
+    /// The daemon's recorder file (`None`: `flight.jsonl` in `out_dir`).
+    pub recorder: Option<PathBuf>,
 }
 
 /// The three processes of a flight.
@@ -153,6 +160,10 @@ pub struct Rig {
     pub injector: Reaped,
     pub log: PathBuf,
     pub started: Instant,
+    exe: PathBuf,
+    out_dir: PathBuf,
+    /// Daemons started so far (a restart logs to `daemon.N.log`).
+    daemons: u32,
 }
 
 /// Seconds since midnight UTC of an RFC 3339 timestamp as tracing prints it.
@@ -257,43 +268,53 @@ fn spawn(
     Ok(Reaped::new(name, child))
 }
 
+/// Starts `px4-cas run --json --config CONFIG` logging to `log`, and waits until it runs;
+/// returns it and the seconds of day of its "running" line.
+fn start_daemon(exe: &Path, config: &Path, log: &Path) -> Result<(Reaped, Option<f64>)> {
+    let started = Instant::now();
+    let mut daemon = spawn(
+        "daemon",
+        exe,
+        &[
+            "run".into(),
+            "--json".into(),
+            "--config".into(),
+            config.display().to_string(),
+        ],
+        log,
+        true,
+    )?;
+    loop {
+        let text = std::fs::read_to_string(log).unwrap_or_default();
+        if let Some(line) = text.lines().find(|l| l.contains("px4-cas running")) {
+            let sod = line.split_whitespace().next().and_then(seconds_of_day);
+            return Ok((daemon, sod));
+        }
+        if daemon.exited() || started.elapsed() > Duration::from_secs(10) {
+            bail!(
+                "the daemon did not start; its log ({}):\n{text}",
+                log.display()
+            );
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
 impl Rig {
     /// Starts the daemon, waits until it runs, then the vehicle and the injector.
     pub fn start(spec: &RigSpec) -> Result<Rig> {
         std::fs::create_dir_all(&spec.out_dir)
             .with_context(|| format!("creating {}", spec.out_dir.display()))?;
         let out = |f: &str| spec.out_dir.join(f);
-        let log = out("flight.jsonl");
-        let _ = std::fs::remove_file(&log);
+        let log = spec.recorder.clone().unwrap_or_else(|| out("flight.jsonl"));
+        if spec.recorder.is_none() {
+            let _ = std::fs::remove_file(&log);
+        }
         let config = out("px4-cas.toml");
         std::fs::write(&config, daemon_config(spec, &log)?)
             .with_context(|| format!("writing {}", config.display()))?;
         let started = Instant::now();
-        let mut daemon = spawn(
-            "daemon",
-            &spec.exe,
-            &[
-                "run".into(),
-                "--json".into(),
-                "--config".into(),
-                config.display().to_string(),
-            ],
-            &out("daemon.log"),
-            true,
-        )?;
-        let ready_sod = loop {
-            let text = std::fs::read_to_string(out("daemon.log")).unwrap_or_default();
-            if let Some(line) = text.lines().find(|l| l.contains("px4-cas running")) {
-                break line.split_whitespace().next().and_then(seconds_of_day);
-            }
-            if daemon.exited() || started.elapsed() > Duration::from_secs(10) {
-                bail!(
-                    "the daemon did not start; its log ({}):\n{text}",
-                    out("daemon.log").display()
-                );
-            }
-            std::thread::sleep(Duration::from_millis(5));
-        };
+        let (daemon, ready_sod) = start_daemon(&spec.exe, &config, &out("daemon.log"))?;
         // The vehicle boots half a period after a daemon tick, so that its 1 Hz HEARTBEAT
         // (which confirms every mode change) arrives mid-period, not at the decision; the
         // mission starts at a whole number of the daemon's seconds plus the phase, at least
@@ -360,7 +381,22 @@ impl Rig {
             injector,
             log,
             started,
+            exe: spec.exe.clone(),
+            out_dir: spec.out_dir.clone(),
+            daemons: 1,
         })
+    }
+
+    /// Starts the daemon again with the same configuration (its recorder appends to the
+    /// same log), as systemd restarts it after a crash; the old one must have exited (or
+    /// been killed: [`Reaped::kill`]). Logs to `daemon.N.log`; returns that path.
+    pub fn restart_daemon(&mut self) -> Result<PathBuf> {
+        anyhow::ensure!(self.daemon.exited(), "the daemon is still running");
+        self.daemons += 1;
+        let log = self.out_dir.join(format!("daemon.{}.log", self.daemons));
+        let config = self.out_dir.join("px4-cas.toml");
+        (self.daemon, _) = start_daemon(&self.exe, &config, &log)?;
+        Ok(log)
     }
 
     /// Waits until the vehicle exits (mission done or its `--max-s`), `deadline` passes or

@@ -9,8 +9,10 @@
 //! [`PointMass`] — the same code the simulator's multicopter flies — and the telemetry it
 //! sends is [`super::telemetry`]'s. Where this differs from PX4, docs/bench.md says so.
 //!
-//! Fault hooks for the end-to-end tests: refuse OFFBOARD, a pilot taking over on the RC
-//! mode switch, the onboard link's position telemetry going silent.
+//! Fault hooks for the end-to-end and fault-injection tests ([`Faults`]): refuse OFFBOARD,
+//! a pilot taking over on the RC mode switch, the onboard link's position telemetry going
+//! silent (for good or for a gap), the onboard link flapping down and up (both ways), and
+//! the autopilot rebooting in flight.
 
 use std::time::Duration;
 
@@ -42,17 +44,57 @@ impl Link {
     pub const ALL: [Link; 2] = [Link::Onboard, Link::Gcs];
 }
 
-/// What can go wrong, on purpose, for the tests.
+/// What can go wrong, on purpose, for the tests. Times are from the moment the vehicle
+/// first enters OFFBOARD (mid avoidance), except the pilot's, which is from the moment it
+/// last entered it.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Faults {
     /// Answer every OFFBOARD request with TEMPORARILY_REJECTED.
     pub refuse_offboard: bool,
     /// This long after entering OFFBOARD, the pilot flips the RC mode switch to POSCTL.
     pub pilot_takeover_after_s: Option<f64>,
-    /// This long after entering OFFBOARD, position and attitude telemetry stop on the
-    /// onboard link (HEARTBEAT goes on).
+    /// This long after first entering OFFBOARD, position and attitude telemetry stop on the
+    /// onboard link (HEARTBEAT goes on)...
     pub telemetry_loss_after_s: Option<f64>,
+    /// ...for this long, then they resume (`None`: for good).
+    pub telemetry_gap_s: Option<f64>,
+    /// The onboard link goes down both ways, repeatedly.
+    pub link_flap: Option<LinkFlap>,
+    /// This long after first entering OFFBOARD the autopilot reboots: both links silent for
+    /// [`REBOOT_DOWNTIME_S`], then it is back disarmed in AUTO.LOITER, its `time_boot_ms`
+    /// counting from 0 again.
+    pub reboot_after_s: Option<f64>,
 }
+
+/// The onboard link dropping everything in both directions for a while, again and again, as
+/// a loose connector or a radio at the edge of its range does.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LinkFlap {
+    /// The first outage starts this long after the vehicle first enters OFFBOARD, s.
+    pub after_s: f64,
+    /// Each outage lasts this long, s.
+    pub silent_s: f64,
+    /// Outages start this far apart, s (more than `silent_s`).
+    pub every_s: f64,
+    /// How many outages there are.
+    pub count: u32,
+}
+
+impl LinkFlap {
+    /// Down `since_s` after the first OFFBOARD?
+    fn down(&self, since_s: f64) -> bool {
+        let into_s = since_s - self.after_s;
+        if into_s < 0.0 {
+            return false;
+        }
+        let outage = (into_s / self.every_s).floor();
+        outage < f64::from(self.count) && into_s - outage * self.every_s < self.silent_s
+    }
+}
+
+/// How long a rebooting autopilot is silent before it talks again, s (PX4 on a flight
+/// controller takes a few seconds; the bench keeps the test short).
+pub const REBOOT_DOWNTIME_S: f64 = 2.0;
 
 /// Everything the vehicle is configured with.
 #[derive(Clone, Debug, PartialEq)]
@@ -118,7 +160,7 @@ pub const COMPONENT_ID: u8 = 1;
 pub struct ModeChange {
     pub t_s: f64,
     pub mode: String,
-    /// "boot", "command", "mission complete", "offboard loss", "pilot".
+    /// "boot", "command", "mission complete", "offboard loss", "pilot", "reboot".
     pub cause: &'static str,
 }
 
@@ -130,6 +172,9 @@ pub struct StreamStats {
     pub rejected: u64,
     /// Intervals between consecutive setpoints of one stream, s.
     pub intervals_s: Vec<f64>,
+    /// Each stream's first and last setpoint, s since boot (a stream ends when none has
+    /// come for `COM_OF_LOSS_T`).
+    pub spans_s: Vec<[f64; 2]>,
     /// For each stream that starts (an engagement): time since the last ADSB_VEHICLE re-sent
     /// to the daemon, s.
     pub adsb_to_setpoint_s: Vec<f64>,
@@ -144,6 +189,8 @@ pub struct Report {
     pub offboard_requests: u32,
     pub offboard_refused: u32,
     pub adsb_relayed: u64,
+    /// Messages that arrived while their link was down (link flap, reboot) and were lost.
+    pub dropped_by_faults: u64,
     pub stream: StreamStats,
     /// Where the vehicle is, paper frame (x East, y North) from home.
     pub final_x_m: f64,
@@ -170,7 +217,11 @@ pub struct BenchVehicle {
     mission_started: bool,
     stream: Option<Stream>,
     offboard_since_s: Option<f64>,
-    telemetry_lost: bool,
+    /// When OFFBOARD was first entered: the faults' clock.
+    first_offboard_s: Option<f64>,
+    /// When the autopilot (last) booted: `time_boot_ms` counts from here.
+    boot_s: f64,
+    rebooted: bool,
     last_adsb_s: Option<f64>,
     streams: Streams,
     report: Report,
@@ -193,7 +244,9 @@ impl BenchVehicle {
             mission_started: false,
             stream: None,
             offboard_since_s: None,
-            telemetry_lost: false,
+            first_offboard_s: None,
+            boot_s: 0.0,
+            rebooted: false,
             last_adsb_s: None,
             report: Report::default(),
         };
@@ -224,6 +277,7 @@ impl BenchVehicle {
             self.offboard_since_s = None;
         } else if self.mode != Px4Mode::OFFBOARD {
             self.offboard_since_s = Some(now_s);
+            self.first_offboard_s.get_or_insert(now_s);
         }
         if matches!(mode, Px4Mode::LOITER | Px4Mode::POSCTL) {
             self.hold = Pose::new(self.body.x_m, self.body.y_m, self.body.heading_rad);
@@ -261,6 +315,23 @@ impl BenchVehicle {
         out: &mut Vec<Out>,
     ) {
         let now_s = now.as_secs_f64();
+        if !self.link_up(now_s, link) {
+            self.report.dropped_by_faults += 1;
+            return;
+        }
+        let sent_before = out.len();
+        self.take(now_s, link, from, message, out);
+        self.silence(now_s, out, sent_before);
+    }
+
+    fn take(
+        &mut self,
+        now_s: f64,
+        link: Link,
+        from: Sender,
+        message: &MavMessage,
+        out: &mut Vec<Out>,
+    ) {
         match message {
             MavMessage::COMMAND_LONG(c) if for_us(c.target_system, c.target_component) => {
                 let result = self.command(now_s, c, out);
@@ -377,8 +448,14 @@ impl BenchVehicle {
         let fresh = self
             .stream
             .filter(|old| now_s - old.last_s <= self.params.offboard_loss_s);
-        if let Some(old) = fresh {
-            stats.intervals_s.push(now_s - old.last_s);
+        match fresh {
+            Some(old) => {
+                stats.intervals_s.push(now_s - old.last_s);
+                if let Some(span) = stats.spans_s.last_mut() {
+                    span[1] = now_s;
+                }
+            }
+            None => stats.spans_s.push([now_s, now_s]),
         }
         // A stream that starts is an engagement: how long after the last report it came.
         // (Each setpoint of a stream differs from the one before: the reference moves.)
@@ -395,13 +472,14 @@ impl BenchVehicle {
     /// Runs physics, failsafes, faults and telemetry up to `now`.
     pub fn poll(&mut self, now: Duration, out: &mut Vec<Out>) {
         let now_s = now.as_secs_f64();
+        let sent_before = out.len();
         let dt_s = 1.0 / self.params.physics_hz;
         while self.physics_s + dt_s <= now_s {
             self.physics_s += dt_s;
             self.tick(self.physics_s, dt_s, out);
         }
         let telemetry = telemetry::State {
-            time_boot_ms: (now_s * 1000.0) as u32,
+            time_boot_ms: ((now_s - self.boot_s).max(0.0) * 1000.0) as u32,
             mode: self.mode,
             armed: self.armed,
             body: self.body,
@@ -410,8 +488,66 @@ impl BenchVehicle {
             home_alt_m: self.params.home_alt_m,
             mission_item: u16::from(self.report.reached_s.is_some()),
         };
-        self.streams
-            .due(now_s, &telemetry, self.telemetry_lost, out);
+        let position_lost = self.telemetry_lost(now_s);
+        self.streams.due(now_s, &telemetry, position_lost, out);
+        self.silence(now_s, out, sent_before);
+    }
+
+    /// Seconds since OFFBOARD was first entered, if it was.
+    fn since_first_offboard_s(&self, t_s: f64) -> Option<f64> {
+        self.first_offboard_s.map(|first| t_s - first)
+    }
+
+    /// The telemetry-loss fault: position and attitude silent on the onboard link.
+    fn telemetry_lost(&self, t_s: f64) -> bool {
+        let faults = &self.params.faults;
+        match (
+            self.since_first_offboard_s(t_s),
+            faults.telemetry_loss_after_s,
+        ) {
+            (Some(since_s), Some(after_s)) => {
+                since_s >= after_s
+                    && faults
+                        .telemetry_gap_s
+                        .is_none_or(|gap| since_s < after_s + gap)
+            }
+            _ => false,
+        }
+    }
+
+    /// Whether `link` carries anything now: not while the autopilot reboots, and the
+    /// onboard link not while it flaps down.
+    fn link_up(&self, t_s: f64, link: Link) -> bool {
+        let rebooting = self.rebooted && t_s < self.boot_s;
+        let flapped = link == Link::Onboard
+            && self
+                .params
+                .faults
+                .link_flap
+                .zip(self.since_first_offboard_s(t_s))
+                .is_some_and(|(flap, since_s)| flap.down(since_s));
+        !rebooting && !flapped
+    }
+
+    /// Drops what a link that is down cannot carry from `out[from..]`.
+    fn silence(&self, t_s: f64, out: &mut Vec<Out>, from: usize) {
+        let kept: Vec<Out> = out
+            .drain(from..)
+            .filter(|(link, _)| self.link_up(t_s, *link))
+            .collect();
+        out.extend(kept);
+    }
+
+    /// The reboot fault: everything PX4 held in memory is gone; it comes back disarmed in
+    /// AUTO.LOITER (it does not restart a mission by itself) after [`REBOOT_DOWNTIME_S`].
+    fn reboot(&mut self, t_s: f64, out: &mut Vec<Out>) {
+        self.rebooted = true;
+        self.armed = false;
+        self.stream = None;
+        self.mission_started = true;
+        self.boot_s = t_s + REBOOT_DOWNTIME_S;
+        self.streams = Streams::px4();
+        self.set_mode(t_s, Px4Mode::LOITER, "reboot", out);
     }
 
     /// One physics step at `t_s`: modes first (failsafe, faults, mission progress), then
@@ -420,24 +556,28 @@ impl BenchVehicle {
         if !self.mission_started && self.params.mission_start_s.is_some_and(|s| t_s >= s) {
             self.set_mode(t_s, Px4Mode::MISSION, "command", out);
         }
+        let reboot_due = self
+            .params
+            .faults
+            .reboot_after_s
+            .zip(self.since_first_offboard_s(t_s))
+            .is_some_and(|(after_s, since_s)| since_s >= after_s);
+        if reboot_due && !self.rebooted {
+            self.reboot(t_s, out);
+        }
         if let Some(since_s) = self.offboard_since_s {
             let fresh = self
                 .stream
                 .is_some_and(|s| t_s - s.last_s <= self.params.offboard_loss_s);
-            let faults = self.params.faults.clone();
             if !fresh {
                 self.set_mode(t_s, Px4Mode::POSCTL, "offboard loss", out);
-            } else if faults
+            } else if self
+                .params
+                .faults
                 .pilot_takeover_after_s
                 .is_some_and(|d| t_s - since_s >= d)
             {
                 self.set_mode(t_s, Px4Mode::POSCTL, "pilot", out);
-            }
-            if faults
-                .telemetry_loss_after_s
-                .is_some_and(|d| t_s - since_s >= d)
-            {
-                self.telemetry_lost = true;
             }
         }
         let (dx, dy) = self.destination();
@@ -693,6 +833,130 @@ mod tests {
         assert!(late
             .iter()
             .any(|(l, m)| *l == Link::Onboard && matches!(m, MavMessage::HEARTBEAT(_))));
+    }
+
+    /// A vehicle with `faults` that entered OFFBOARD at 5 s, streamed to until 5.5 s.
+    fn in_offboard_at_5_s(faults: Faults) -> BenchVehicle {
+        let mut v = BenchVehicle::new(VehicleParams {
+            faults,
+            ..VehicleParams::default()
+        });
+        run(&mut v, 0.0, 5.0, Some((3.0, 0.0)));
+        assert_eq!(
+            set_mode(&mut v, 5.0, Px4Mode::OFFBOARD),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        v
+    }
+
+    fn onboard(out: &[Out], f: fn(&MavMessage) -> bool) -> usize {
+        out.iter()
+            .filter(|(l, m)| *l == Link::Onboard && f(m))
+            .count()
+    }
+
+    fn is_position(m: &MavMessage) -> bool {
+        matches!(m, MavMessage::GLOBAL_POSITION_INT(_))
+    }
+
+    #[test]
+    fn a_telemetry_gap_ends_and_position_resumes() {
+        let mut v = in_offboard_at_5_s(Faults {
+            telemetry_loss_after_s: Some(0.5),
+            telemetry_gap_s: Some(1.0),
+            ..Faults::default()
+        });
+        let before = run(&mut v, 5.0, 5.5, Some((3.0, 0.0)));
+        let gap = run(&mut v, 5.5, 6.5, Some((3.0, 0.0)));
+        let after = run(&mut v, 6.5, 7.0, Some((3.0, 0.0)));
+        assert!(onboard(&before, is_position) >= 20);
+        assert_eq!(onboard(&gap, is_position), 0);
+        assert!(onboard(&after, is_position) >= 20);
+        assert!(onboard(&gap, |m| matches!(m, MavMessage::HEARTBEAT(_))) >= 1);
+        assert_eq!(v.mode, Px4Mode::OFFBOARD, "the setpoints still arrive");
+    }
+
+    #[test]
+    fn a_flapping_link_is_silent_both_ways_and_offboard_fails_safe() {
+        let flap = LinkFlap {
+            after_s: 0.5,
+            silent_s: 2.0,
+            every_s: 3.0,
+            count: 2,
+        };
+        let mut v = in_offboard_at_5_s(Faults {
+            link_flap: Some(flap),
+            ..Faults::default()
+        });
+        run(&mut v, 5.0, 5.5, Some((3.0, 0.0)));
+        // Down 5.5–7.5 s: nothing out on the onboard link, setpoints lost, so COM_OF_LOSS_T
+        // after the last one that got through (5.4 s) PX4's failsafe holds in POSCTL.
+        let down = run(&mut v, 5.5, 7.5, Some((3.0, 0.0)));
+        assert_eq!(onboard(&down, |_| true), 0);
+        assert!(down.iter().any(|(l, _)| *l == Link::Gcs));
+        assert!(v.report().dropped_by_faults >= 19);
+        let last = v.report().modes.last().cloned().unwrap();
+        assert_eq!(
+            (last.mode.as_str(), last.cause),
+            ("POSCTL", "offboard loss")
+        );
+        assert!((last.t_s - 6.4).abs() < 0.02, "{last:?}");
+        let up = run(&mut v, 7.5, 8.5, None);
+        assert!(onboard(&up, is_position) >= 45);
+        let second = run(&mut v, 8.5, 10.5, None);
+        assert_eq!(
+            onboard(&second, |_| true),
+            0,
+            "the second outage, 8.5–10.5 s"
+        );
+        let third = run(&mut v, 10.5, 13.0, None);
+        assert!(onboard(&third, is_position) >= 120, "two outages only");
+        assert_eq!(
+            v.report().stream.spans_s,
+            vec![[0.0, 5.4]],
+            "one stream, cut by the first outage"
+        );
+    }
+
+    #[test]
+    fn a_reboot_goes_silent_then_comes_back_disarmed_with_its_clock_reset() {
+        let mut v = in_offboard_at_5_s(Faults {
+            reboot_after_s: Some(1.0),
+            ..Faults::default()
+        });
+        let before = run(&mut v, 5.0, 6.05, Some((3.0, 0.0)));
+        let boot_ms = |out: &[Out]| {
+            out.iter()
+                .filter_map(|(_, m)| match m {
+                    MavMessage::GLOBAL_POSITION_INT(g) => Some(g.time_boot_ms),
+                    _ => None,
+                })
+                .collect::<Vec<_>>()
+        };
+        assert!(boot_ms(&before).iter().all(|t| *t >= 5000));
+        // Rebooted at 6.0 s (a physics step of 10 ms later at most).
+        let down = run(&mut v, 6.05, 6.0 + REBOOT_DOWNTIME_S, Some((3.0, 0.0)));
+        assert!(down.is_empty(), "{down:?}");
+        let back = run(&mut v, 8.05, 9.0, Some((3.0, 0.0)));
+        let times = boot_ms(&back);
+        assert!(
+            times[0] < 100 && times.windows(2).all(|w| w[0] <= w[1]),
+            "{times:?}"
+        );
+        let beat = back.iter().find_map(|(_, m)| match m {
+            MavMessage::HEARTBEAT(h) => Some(h.clone()),
+            _ => None,
+        });
+        let beat = beat.unwrap();
+        assert!(!beat
+            .base_mode
+            .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED));
+        assert_eq!(Px4Mode::from_custom_mode(beat.custom_mode), Px4Mode::LOITER);
+        assert_eq!(v.report().modes.last().unwrap().cause, "reboot");
+        // Setpoints after the reboot do not put it back in OFFBOARD or move it.
+        let (x, y) = (v.body.x_m, v.body.y_m);
+        run(&mut v, 9.0, 11.0, Some((3.0, 5.0)));
+        assert_eq!((v.mode, v.body.x_m, v.body.y_m), (Px4Mode::LOITER, x, y));
     }
 
     #[test]

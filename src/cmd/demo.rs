@@ -73,6 +73,7 @@ pub fn run(args: Args) -> Result<()> {
         phase_s: args.phase_s,
         vehicle_args: vec![],
         max_s: args.timeout_s,
+        recorder: None,
     };
     eprintln!(
         "px4-cas demo: {} encounter (seed {}), daemon on 127.0.0.1:{}, vehicle {}/{}, \

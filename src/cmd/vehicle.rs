@@ -10,7 +10,9 @@ use std::time::Duration;
 
 use anyhow::{Context, Result};
 use px4_cas::bench::udp::{self, LinkSpec};
-use px4_cas::bench::vehicle::{BenchVehicle, Faults, VehicleParams, COMPONENT_ID, SYSTEM_ID};
+use px4_cas::bench::vehicle::{
+    BenchVehicle, Faults, LinkFlap, VehicleParams, COMPONENT_ID, SYSTEM_ID,
+};
 use px4_cas::daemon::Sender;
 
 #[derive(clap::Args)]
@@ -45,10 +47,31 @@ pub struct Args {
     /// Fault: this long after entering OFFBOARD the pilot switches to POSCTL, s.
     #[arg(long)]
     pilot_takeover_after_s: Option<f64>,
-    /// Fault: this long after entering OFFBOARD the onboard link's position and attitude
-    /// telemetry stop for good, s.
+    /// Fault: this long after first entering OFFBOARD the onboard link's position and
+    /// attitude telemetry stop (for good, unless --telemetry-gap-s), s.
     #[arg(long)]
     telemetry_loss_after_s: Option<f64>,
+    /// Fault: the telemetry loss lasts this long, then position and attitude resume, s.
+    #[arg(long, requires = "telemetry_loss_after_s")]
+    telemetry_gap_s: Option<f64>,
+    /// Fault: this long after first entering OFFBOARD the onboard link starts flapping:
+    /// down both ways for --link-flap-silent-s, every --link-flap-every-s, --link-flaps
+    /// times, s.
+    #[arg(long)]
+    link_flap_after_s: Option<f64>,
+    /// Each link outage lasts this long, s.
+    #[arg(long, default_value_t = 2.0)]
+    link_flap_silent_s: f64,
+    /// Link outages start this far apart, s (more than --link-flap-silent-s).
+    #[arg(long, default_value_t = 4.0)]
+    link_flap_every_s: f64,
+    /// How many link outages.
+    #[arg(long, default_value_t = 3)]
+    link_flaps: u32,
+    /// Fault: this long after first entering OFFBOARD the autopilot reboots: silent for
+    /// 2 s, then back disarmed in AUTO.LOITER with time_boot_ms from 0, s.
+    #[arg(long)]
+    reboot_after_s: Option<f64>,
     /// Exit once the mission is complete and the vehicle has settled over the waypoint.
     #[arg(long)]
     exit_when_done: bool,
@@ -84,11 +107,35 @@ pub fn run(args: Args) -> Result<()> {
     for (name, v) in [
         ("pilot-takeover-after-s", args.pilot_takeover_after_s),
         ("telemetry-loss-after-s", args.telemetry_loss_after_s),
+        ("telemetry-gap-s", args.telemetry_gap_s),
+        ("link-flap-after-s", args.link_flap_after_s),
+        ("reboot-after-s", args.reboot_after_s),
     ] {
         if let Some(v) = v {
             check_s(name, v)?;
         }
     }
+    let link_flap = args
+        .link_flap_after_s
+        .map(|after_s| {
+            anyhow::ensure!(
+                args.link_flap_silent_s.is_finite()
+                    && args.link_flap_silent_s > 0.0
+                    && args.link_flap_every_s.is_finite()
+                    && args.link_flap_every_s > args.link_flap_silent_s,
+                "--link-flap-silent-s {} --link-flap-every-s {}: expected 0 < silent < every \
+                 (seconds), so that the link comes back between outages",
+                args.link_flap_silent_s,
+                args.link_flap_every_s
+            );
+            Ok(LinkFlap {
+                after_s,
+                silent_s: args.link_flap_silent_s,
+                every_s: args.link_flap_every_s,
+                count: args.link_flaps,
+            })
+        })
+        .transpose()?;
     let mut point_mass = VehicleParams::default().point_mass;
     // Room to catch up with a moving setpoint, as in config/sim.toml (3 m/s at 1 m/s).
     point_mass.max_speed_mps = point_mass.max_speed_mps.max(3.0 * args.speed_mps);
@@ -101,6 +148,9 @@ pub fn run(args: Args) -> Result<()> {
             refuse_offboard: args.refuse_offboard,
             pilot_takeover_after_s: args.pilot_takeover_after_s,
             telemetry_loss_after_s: args.telemetry_loss_after_s,
+            telemetry_gap_s: args.telemetry_gap_s,
+            link_flap,
+            reboot_after_s: args.reboot_after_s,
         },
         exit_when_done: args.exit_when_done,
         ..VehicleParams::default()
@@ -130,6 +180,11 @@ pub fn run(args: Args) -> Result<()> {
         links[1].bind,
         at(args.gcs_remote)
     );
+    // The vehicle's clock starts with the shell, within a millisecond of this: the tests
+    // put the daemon's log timestamps on the vehicle's clock with it.
+    let boot_unix_s = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64());
     let ended = runtime.block_on(udp::run(
         &mut vehicle,
         &links,
@@ -151,6 +206,7 @@ pub fn run(args: Args) -> Result<()> {
     if args.json {
         let mut value = serde_json::to_value(&report)?;
         value["ended"] = serde_json::to_value(ended)?;
+        value["boot_unix_s"] = boot_unix_s.into();
         super::print_json(&value)?;
     }
     Ok(())

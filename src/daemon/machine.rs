@@ -13,7 +13,8 @@
 //! until the HEARTBEAT confirms → `Idle`. A mode change we did not command → `Holdoff`
 //! (hands off for `pilot_holdoff_s`); a stale input or a late loop → the watchdog stops the
 //! stream and commands the fallback mode. Every mode request is retried with backoff a
-//! bounded number of times, then given up loudly.
+//! bounded number of times, then given up loudly. An autopilot whose clock went back
+//! rebooted: everything believed about it is dropped and the daemon starts over, passive.
 
 use std::sync::Arc;
 use std::time::Duration;
@@ -243,6 +244,9 @@ impl Daemon {
         if from != autopilot {
             return;
         }
+        if let Some((before_ms, now_ms)) = self.vehicle.rebooted_by(message) {
+            self.on_reboot(before_ms, now_ms, out);
+        }
         let mode_before = self.vehicle.mode;
         self.vehicle.update(now_s, message);
         match message {
@@ -364,6 +368,32 @@ impl Daemon {
         self.stream = None;
         self.request = None;
         self.control = Control::Idle;
+    }
+
+    /// The autopilot rebooted: nothing believed about it holds any more (origin, mode,
+    /// positions, and the traffic placed about that origin), and a stream or mode request
+    /// meant for the flight controller that was is dropped. What comes next is judged
+    /// afresh: a rebooted PX4 is disarmed and not in a mission, so the daemon stays passive
+    /// until it flies one again.
+    fn on_reboot(&mut self, before_ms: u32, now_ms: u32, out: &mut Outputs) {
+        self.notify(
+            out,
+            MavSeverity::MAV_SEVERITY_CRITICAL,
+            format!(
+                "CAS: autopilot rebooted ({:.1} s -> {:.1} s)",
+                f64::from(before_ms) / 1000.0,
+                f64::from(now_ms) / 1000.0
+            ),
+        );
+        self.stream = None;
+        self.request = None;
+        self.executor.reset();
+        self.reported = None;
+        if !matches!(self.control, Control::Holdoff { .. }) {
+            self.control = Control::Idle;
+        }
+        self.vehicle = Vehicle::default();
+        self.traffic = TrafficTable::new(&self.config.traffic);
     }
 
     fn on_heartbeat(&mut self, now_s: f64, mode_before: Option<Px4Mode>, out: &mut Outputs) {

@@ -7,6 +7,10 @@
 //! monotonic time since start and polls it every [`POLL_PERIOD`]. A SIGTERM or SIGINT hands
 //! OFFBOARD back to the mission first (bounded by `offboard.shutdown_timeout_s`), then the
 //! writers drain, the recorder is already flushed line by line, and `run` returns.
+//!
+//! A recorder that cannot write (a full disk) does not stop the daemon: it is reported once
+//! as an error log line and a STATUSTEXT when writing stops and once when it works again,
+//! its backlog waits in memory (`daemon::recorder`), and the summary counts what was lost.
 
 use std::sync::Arc;
 use std::time::Duration;
@@ -20,7 +24,8 @@ use tokio::time::{Instant, MissedTickBehavior};
 
 use super::config::DaemonConfig;
 use super::machine::{Daemon, Dest, Outputs, Sender};
-use super::recorder::Recorder;
+use super::messages::statustext;
+use super::recorder::{Health, Recorder, RecorderStats, BACKLOG_RECORDS};
 use crate::encounter::policy::EncounterPolicy;
 
 /// How often the state machine is polled: 50 Hz, so the 10 Hz setpoint stream keeps its
@@ -41,6 +46,8 @@ pub struct Summary {
     pub notices: u64,
     pub settled_on_exit: bool,
     pub recorder: String,
+    /// Recorder lines written and lost (ticks = written + lost).
+    pub records: RecorderStats,
 }
 
 struct Received {
@@ -111,18 +118,22 @@ struct Dispatch {
 }
 
 impl Dispatch {
+    fn send(&mut self, to: Dest, message: &MavMessage) {
+        let links = match to {
+            Dest::Autopilot => &self.writers[..1],
+            Dest::All => &self.writers[..],
+        };
+        for w in links {
+            match w.try_send(message.clone()) {
+                Ok(()) => self.summary.sent += 1,
+                Err(_) => self.summary.dropped += 1,
+            }
+        }
+    }
+
     fn take(&mut self, out: &mut Outputs) {
         for o in out.messages.drain(..) {
-            let links = match o.to {
-                Dest::Autopilot => &self.writers[..1],
-                Dest::All => &self.writers[..],
-            };
-            for w in links {
-                match w.try_send(o.message.clone()) {
-                    Ok(()) => self.summary.sent += 1,
-                    Err(_) => self.summary.dropped += 1,
-                }
-            }
+            self.send(o.to, &o.message);
         }
         for n in out.notices.drain(..) {
             self.summary.notices += 1;
@@ -130,10 +141,40 @@ impl Dispatch {
         }
         for r in out.records.drain(..) {
             self.summary.ticks += 1;
-            if let Err(e) = self.recorder.write(&r) {
-                tracing::error!(path = %self.recorder.path().display(), error = %e, "flight recorder write failed");
+            if let Some(health) = self.recorder.record(&r) {
+                self.report(health);
             }
         }
+    }
+
+    /// Says once, loudly, that the recorder stopped writing, and once that it works again.
+    fn report(&mut self, health: Health) {
+        let path = self.recorder.path().display().to_string();
+        let (severity, text) = match health {
+            Health::Failing(e) => {
+                tracing::error!(
+                    %path,
+                    error = %e,
+                    "flight recorder cannot write; flying on, keeping up to {BACKLOG_RECORDS} \
+                     records in memory until it can"
+                );
+                (
+                    MavSeverity::MAV_SEVERITY_ERROR,
+                    "CAS: recorder write failed, flying on".to_string(),
+                )
+            }
+            Health::Recovered { written, lost } => {
+                tracing::warn!(
+                    %path,
+                    "flight recorder writing again: {written} waiting records written, {lost} lost"
+                );
+                (
+                    MavSeverity::MAV_SEVERITY_WARNING,
+                    format!("CAS: recorder writing again, {lost} lost"),
+                )
+            }
+        };
+        self.send(Dest::All, &statustext(severity, &text));
     }
 }
 
@@ -247,9 +288,20 @@ pub async fn run(config: DaemonConfig, policy: Arc<EncounterPolicy>) -> Result<S
     }
     // Let the writers send what is queued (bounded: a stuck link does not hold the exit).
     let Dispatch {
-        writers, summary, ..
+        writers,
+        mut summary,
+        mut recorder,
     } = dispatch;
     drop(writers);
+    summary.records = recorder.finish();
+    if summary.records.lost > 0 {
+        tracing::error!(
+            path = %recorder.path().display(),
+            "flight recorder: {} of {} records could not be written",
+            summary.records.lost,
+            summary.ticks
+        );
+    }
     for t in tasks {
         let _ = tokio::time::timeout(Duration::from_millis(500), t).await;
     }

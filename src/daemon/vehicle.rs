@@ -11,6 +11,10 @@
 //! horizontal position comes from GLOBAL_POSITION_INT projected about the reference point,
 //! the same projection the ADS-B traffic gets, so that the relative geometry (what the
 //! sensor model sees) carries no offset between PX4's local and global frames.
+//!
+//! A reboot of the autopilot shows as its `time_boot_ms` going backwards
+//! ([`Vehicle::rebooted_by`]): what was believed about the vehicle before (origin, mode,
+//! positions) belongs to a flight controller that no longer holds it.
 
 use mavlink::dialects::common::{MavLandedState, MavMessage, MavModeFlag};
 
@@ -68,6 +72,22 @@ pub struct Vehicle {
     pub origin: Option<(Geodetic, OriginSource)>,
     /// MISSION_CURRENT.seq.
     pub mission_item: Option<u16>,
+    /// The latest `time_boot_ms` the autopilot stamped a message with.
+    pub boot_ms: Option<u32>,
+}
+
+/// A `time_boot_ms` this far behind the latest one is a reboot, not two samples out of order
+/// (PX4 stamps each stream with its own sample's time, tens of milliseconds apart at most).
+pub const REBOOT_BACKWARDS_MS: u32 = 1000;
+
+/// The autopilot's clock as a message carries it (the messages that carry `time_boot_ms`).
+fn time_boot_ms(message: &MavMessage) -> Option<u32> {
+    match message {
+        MavMessage::ATTITUDE(a) => Some(a.time_boot_ms),
+        MavMessage::GLOBAL_POSITION_INT(g) => Some(g.time_boot_ms),
+        MavMessage::LOCAL_POSITION_NED(p) => Some(p.time_boot_ms),
+        _ => None,
+    }
 }
 
 fn finite(values: &[f32]) -> bool {
@@ -75,8 +95,20 @@ fn finite(values: &[f32]) -> bool {
 }
 
 impl Vehicle {
+    /// The autopilot's clock in `message` and the latest one before it, if `message` says
+    /// the autopilot rebooted since (its clock went back by more than
+    /// [`REBOOT_BACKWARDS_MS`]). A `time_boot_ms` wrapping after 49.7 days reads as one too.
+    pub fn rebooted_by(&self, message: &MavMessage) -> Option<(u32, u32)> {
+        let (before, now) = (self.boot_ms?, time_boot_ms(message)?);
+        (u64::from(now) + u64::from(REBOOT_BACKWARDS_MS) < u64::from(before))
+            .then_some((before, now))
+    }
+
     /// Takes in one message from the autopilot; returns whether it was one of ours.
     pub fn update(&mut self, now_s: f64, message: &MavMessage) -> bool {
+        if let Some(t) = time_boot_ms(message) {
+            self.boot_ms = Some(self.boot_ms.map_or(t, |b| b.max(t)));
+        }
         match message {
             MavMessage::HEARTBEAT(h) => {
                 self.heartbeat_s = Some(now_s);
@@ -209,6 +241,32 @@ mod tests {
         });
         v.update(2.0, &bad);
         assert_eq!(v.local, None);
+    }
+
+    #[test]
+    fn a_clock_going_back_more_than_a_second_is_a_reboot() {
+        let attitude = |time_boot_ms| {
+            MavMessage::ATTITUDE(ATTITUDE_DATA {
+                time_boot_ms,
+                yaw: 0.5,
+                ..Default::default()
+            })
+        };
+        let mut v = Vehicle::default();
+        assert_eq!(v.rebooted_by(&attitude(5)), None, "nothing to compare with");
+        v.update(0.0, &attitude(20_000));
+        v.update(0.0, &attitude(19_970));
+        assert_eq!(
+            v.boot_ms,
+            Some(20_000),
+            "out of order by 30 ms: the latest stays"
+        );
+        assert_eq!(v.rebooted_by(&attitude(19_001)), None);
+        assert_eq!(v.rebooted_by(&attitude(120)), Some((20_000, 120)));
+        assert_eq!(
+            v.rebooted_by(&MavMessage::HEARTBEAT(HEARTBEAT_DATA::default())),
+            None
+        );
     }
 
     #[test]

@@ -40,6 +40,8 @@ fn policy() -> Arc<EncounterPolicy> {
 enum Answer {
     Px4,
     Deny,
+    /// The link is down: commands do not arrive.
+    Nothing,
 }
 
 /// A message the daemon sent, with the time.
@@ -176,6 +178,7 @@ impl Sim {
                 ));
                 self.setpoints_seen += 1;
             }
+            MavMessage::COMMAND_LONG(_) if self.answer == Answer::Nothing => {}
             MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_DO_SET_MODE => {
                 let target = Px4Mode {
                     main: c.param2 as u8,
@@ -185,7 +188,7 @@ impl Sim {
                     .last_setpoint
                     .is_some_and(|(t, _)| self.t_s - t < 0.5 && self.setpoints_seen >= 3);
                 let result = match self.answer {
-                    Answer::Deny => MavResult::MAV_RESULT_DENIED,
+                    Answer::Deny | Answer::Nothing => MavResult::MAV_RESULT_DENIED,
                     Answer::Px4 => {
                         // As seen on SITL: OFFBOARD without a stream is ACCEPTED and ignored.
                         if target != Px4Mode::OFFBOARD || streaming {
@@ -497,6 +500,32 @@ fn telemetry_back_after_a_gap_means_monitoring_again_and_engaging_if_still_threa
         "{again:?}"
     );
     assert!(sim.noticed("watchdog: telemetry stale"));
+}
+
+#[test]
+fn a_fallback_is_not_resent_into_a_dead_link_and_px4s_failsafe_wins_when_it_returns() {
+    let mut sim = Sim::new(Mode::Active);
+    sim.run_until_that(20.0, avoiding);
+    let down_s = sim.t_s;
+    (sim.telemetry, sim.heartbeats, sim.answer) = (false, false, Answer::Nothing);
+    sim.run_until(down_s + 2.5);
+    let sent = |s: &Sim| {
+        s.set_mode_commands()
+            .into_iter()
+            .filter(|c| c.0 > down_s)
+            .count()
+    };
+    assert_eq!(sent(&sim), 1, "the fallback once, no retries into the void");
+    assert_eq!(
+        sim.mode,
+        Px4Mode { main: 3, sub: 0 },
+        "PX4's offboard loss: POSCTL"
+    );
+    (sim.telemetry, sim.heartbeats, sim.answer) = (true, true, Answer::Px4);
+    sim.run_until(down_s + 6.0);
+    assert_eq!(sent(&sim), 1, "no stale fallback lands on PX4's failsafe");
+    assert!(sim.noticed("pilot took over (POSCTL)"), "{:?}", sim.notices);
+    assert_eq!(sim.mode, Px4Mode { main: 3, sub: 0 });
 }
 
 #[test]

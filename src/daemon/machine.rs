@@ -116,8 +116,23 @@ struct ModeRequest {
     sent: u32,
     /// The attempt whose rejection was handled (PX4 sends each COMMAND_ACK twice).
     rejected: u32,
+    /// When the last attempt went out.
+    sent_s: f64,
     /// When to send the next attempt (or give up, once all are spent).
     due_s: f64,
+}
+
+impl ModeRequest {
+    /// A request for `target` whose first attempt goes out at `due_s`.
+    fn new(target: Px4Mode, due_s: f64) -> ModeRequest {
+        ModeRequest {
+            target,
+            sent: 0,
+            rejected: 0,
+            sent_s: f64::NEG_INFINITY,
+            due_s,
+        }
+    }
 }
 
 /// Why the watchdog tripped.
@@ -356,12 +371,7 @@ impl Daemon {
             self.stream = None;
         }
         self.control = Control::Releasing { target, streaming };
-        self.request = Some(ModeRequest {
-            target,
-            sent: 0,
-            rejected: 0,
-            due_s: now_s,
-        });
+        self.request = Some(ModeRequest::new(target, now_s));
     }
 
     fn stop(&mut self) {
@@ -499,6 +509,18 @@ impl Daemon {
         if now_s < request.due_s {
             return;
         }
+        // An attempt that timed out is retried (or given up) only once a HEARTBEAT since
+        // it shows the mode unchanged: while the link is dead nothing goes into the void,
+        // and when it comes back PX4's own failsafe mode is seen before a stale request can
+        // land on top of it. A rejection was heard: its retry needs no HEARTBEAT.
+        let timed_out = request.sent > request.rejected;
+        let heard_since = self
+            .vehicle
+            .heartbeat_s
+            .is_some_and(|t| t >= request.sent_s);
+        if timed_out && !heard_since {
+            return;
+        }
         if request.sent >= self.config.offboard.max_attempts {
             let why = if request.target == Px4Mode::OFFBOARD {
                 "OFFBOARD refused, staying in mission".to_string()
@@ -515,6 +537,7 @@ impl Daemon {
         );
         self.send(Dest::Autopilot, message, out);
         request.sent += 1;
+        request.sent_s = now_s;
         request.due_s = now_s + self.config.offboard.mode_timeout_s;
         self.request = Some(request);
     }
@@ -845,12 +868,10 @@ impl Daemon {
                 self.stream = Some(sp);
                 self.next_setpoint_s = now_s;
                 self.control = Control::Engaging;
-                self.request = Some(ModeRequest {
-                    target: Px4Mode::OFFBOARD,
-                    sent: 0,
-                    rejected: 0,
-                    due_s: now_s + self.config.offboard.prestream_s,
-                });
+                self.request = Some(ModeRequest::new(
+                    Px4Mode::OFFBOARD,
+                    now_s + self.config.offboard.prestream_s,
+                ));
                 if let Some((i, o)) = seen {
                     self.notify(
                         out,
@@ -882,12 +903,7 @@ impl Daemon {
                 // a second later. Ask for OFFBOARD again (the stream never stopped) and let
                 // the HEARTBEAT confirm, or the mission we asked for reads as a pilot's.
                 self.control = Control::Engaging;
-                self.request = Some(ModeRequest {
-                    target: Px4Mode::OFFBOARD,
-                    sent: 0,
-                    rejected: 0,
-                    due_s: now_s,
-                });
+                self.request = Some(ModeRequest::new(Px4Mode::OFFBOARD, now_s));
                 self.notify(
                     out,
                     MavSeverity::MAV_SEVERITY_INFO,

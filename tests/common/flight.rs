@@ -1,0 +1,125 @@
+//! What the real-time flight tests share (tests/e2e.rs, tests/faults.rs): flying one rig
+//! (`bench::rig`: daemon, vehicle, injector as processes on free 127.0.0.1 ports), and
+//! reading back what each process says happened, on the vehicle's clock.
+//!
+//! Every wait has a deadline and every child is killed and reaped by the rig's guards,
+//! whatever happens. Included with `#[path]` by the tests that fly, so the other test
+//! crates do not compile it.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use px4_cas::bench::rig::{Finished, Ports, Rig, RigSpec};
+use px4_cas::sim::scenario::Scenario;
+use serde_json::Value;
+
+pub const EXE: &str = env!("CARGO_BIN_EXE_px4-cas");
+/// A fixed phase of the daemon's decision clock, so that the flights repeat (every phase
+/// keeps beyond 3 m in the opposite encounter: tests/bench_cosim.rs).
+pub const PHASE_S: f64 = 0.3;
+/// No flight runs longer than this, whatever its processes do.
+const FLIGHT_DEADLINE: Duration = Duration::from_secs(60);
+
+pub fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+pub struct Flight {
+    pub finished: Finished,
+    /// `px4-cas analyze --json` of the recorder log (null when the log is not a file).
+    pub analysis: Value,
+    pub daemon_log: String,
+}
+
+pub fn spec(dir: &Path, scenario: Scenario, seed: u64, vehicle_args: &[&str]) -> RigSpec {
+    RigSpec {
+        exe: PathBuf::from(EXE),
+        config: root().join("config/px4-cas.toml"),
+        out_dir: dir.to_path_buf(),
+        scenario,
+        seed,
+        ports: Ports::choose(None).unwrap(),
+        phase_s: PHASE_S,
+        vehicle_args: vehicle_args.iter().map(|s| s.to_string()).collect(),
+        max_s: 50.0,
+        recorder: None,
+    }
+}
+
+/// `px4-cas analyze --json LOG`.
+pub fn analyze(log: &Path) -> Result<Value, String> {
+    let o = Command::new(EXE)
+        .args(["analyze", "--json"])
+        .arg(log)
+        .output()
+        .map_err(|e| e.to_string())?;
+    serde_json::from_slice(&o.stdout)
+        .map_err(|e| format!("analyze: {e}: {}", String::from_utf8_lossy(&o.stderr)))
+}
+
+/// Flies `spec`; `during` runs every 20 ms while the vehicle flies (fault injection).
+pub fn fly(spec: &RigSpec, mut during: impl FnMut(&mut Rig)) -> Result<Flight, String> {
+    let mut rig = Rig::start(spec).map_err(|e| format!("{e:#}"))?;
+    let deadline = Instant::now() + FLIGHT_DEADLINE;
+    while !rig.vehicle.exited() && Instant::now() < deadline {
+        during(&mut rig);
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let finished = rig.finish();
+    // Only a regular file: /dev/full reads as endless zeros.
+    let analysis = if finished.log.is_file() {
+        analyze(&finished.log)?
+    } else {
+        Value::Null
+    };
+    let daemon_log = std::fs::read_to_string(spec.out_dir.join("daemon.log")).unwrap_or_default();
+    Ok(Flight {
+        finished,
+        analysis,
+        daemon_log,
+    })
+}
+
+/// The vehicle's mode changes: (s since its boot, mode, cause).
+pub fn modes(f: &Flight) -> Vec<(f64, String, String)> {
+    f.finished.vehicle["modes"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .map(|m| {
+                    (
+                        m["t_s"].as_f64().unwrap_or(f64::NAN),
+                        m["mode"].as_str().unwrap_or("").to_string(),
+                        m["cause"].as_str().unwrap_or("").to_string(),
+                    )
+                })
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+pub fn check(ok: bool, what: impl Into<String>) -> Result<(), String> {
+    if ok {
+        Ok(())
+    } else {
+        Err(what.into())
+    }
+}
+
+pub fn reached(f: &Flight) -> Result<(), String> {
+    check(
+        f.finished.vehicle["reached_s"].is_number() && f.analysis["reached"] == true,
+        format!("destination not reached: {:?}", modes(f)),
+    )
+}
+
+/// OFFBOARD entered, and left for AUTO.MISSION afterwards.
+pub fn offboard_entered_and_left(f: &Flight) -> Result<(), String> {
+    let m = modes(f);
+    let first = m.iter().position(|(_, mode, _)| mode == "OFFBOARD");
+    check(
+        first.is_some_and(|i| m[i..].iter().any(|(_, mode, _)| mode == "AUTO.MISSION")),
+        format!("OFFBOARD not entered and left: {m:?}"),
+    )
+}

@@ -36,9 +36,18 @@ fn shipped_model() -> String {
         .unwrap()
 }
 
+/// The shipped default policy without its digest, so that the edits below reach the checks
+/// behind it (an edited file with its digest is refused for that first: tests/faults.rs and
+/// `pomdp::policy_file`'s tests).
 fn default_policy() -> String {
-    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("policies/default.json"))
-        .unwrap()
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("policies/default.json"),
+    )
+    .unwrap();
+    let (body, _) = text
+        .rsplit_once(",\n  \"digest\"")
+        .expect("the shipped policy has a digest");
+    format!("{body}\n}}\n")
 }
 
 /// `px4-cas policy check policies/default.json --model M`, M being the shipped model with

@@ -778,10 +778,12 @@ fn truncated(good: &[u8]) -> Vec<u8> {
     good[..good.len() / 2].to_vec()
 }
 
-/// One bit flipped in the model fingerprint's hex digits ('c' 0x63 ↔ 'b' 0x62, …).
+/// One bit flipped in the first successor index of the node table ('2' 0x32 ↔ '3' 0x33, …):
+/// still valid JSON and a valid graph, so only the file's digest tells.
 fn bit_flipped(good: &[u8]) -> Vec<u8> {
     let mut bad = good.to_vec();
-    let at = String::from_utf8_lossy(good).find("sha256:").unwrap() + "sha256:".len();
+    let next = String::from_utf8_lossy(good).find("\"next\": [").unwrap();
+    let at = next + good[next..].iter().position(u8::is_ascii_digit).unwrap();
     bad[at] ^= 0x01;
     bad
 }
@@ -790,7 +792,8 @@ fn corrupt_policy() -> Result<Row, String> {
     let (truncated_ms, truncated_error) = refuses(truncated, "the file is truncated")?;
     let (flipped_ms, flipped_error) = refuses(bit_flipped, "edited or corrupted")?;
     Ok(Row {
-        fault: "corrupt policy file at start-up (truncated at half; one bit flipped)",
+        fault: "corrupt policy file at start-up (truncated at half; one bit flipped in a \
+                successor index)",
         did: format!(
             "refuses to start, exit 1, nothing sent to a vehicle that talks to it, no recorder \
              file: `{truncated_error}` / `{flipped_error}`"

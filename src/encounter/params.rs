@@ -6,7 +6,6 @@
 //! fingerprint, so a policy can be checked against the model it is meant to fly.
 
 use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
 
 use crate::config::{ConfigError, Source};
 
@@ -324,9 +323,7 @@ impl ModelParams {
     /// SHA-256 of the parameters' canonical JSON: equal parameters, equal fingerprint.
     pub fn fingerprint(&self) -> String {
         let json = serde_json::to_string(self).expect("parameters serialise");
-        let digest = Sha256::digest(json.as_bytes());
-        let hex: String = digest.iter().map(|b| format!("{b:02x}")).collect();
-        format!("sha256:{hex}")
+        crate::pomdp::policy_file::sha256(json.as_bytes())
     }
 
     /// Distance flown per step (u·Δt_f).

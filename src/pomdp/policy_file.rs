@@ -4,12 +4,16 @@
 //! the solver's parameters (seed included), the bounds the solver reached, the action and
 //! observation names, the start rule and the nodes. It deliberately holds nothing that
 //! depends on the machine or the thread count (no timings), so the same seed writes the
-//! same bytes. `docs/policy-format.md` is the reference for every field.
+//! same bytes. Its last member is a digest of all the bytes before it, so that a file
+//! corrupted on the companion computer's card (one flipped bit in a successor index still
+//! makes a valid graph) is refused rather than flown. `docs/policy-format.md` is the
+//! reference for every field.
 
 use std::fmt;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
 
 use super::graph::{Node, NodeId, PolicyGraph, Start};
 use super::mcvi::{Solution, SolverParams, StopReason};
@@ -78,6 +82,24 @@ pub struct PolicyFile {
     pub observations: Vec<String>,
     pub start: StartRecord,
     pub nodes: Vec<NodeRecord>,
+    /// `sha256:` + hex of the file's bytes without this member (see [`PolicyFile::to_bytes`]);
+    /// files written before it existed have none and are checked for shape only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub digest: Option<String>,
+}
+
+/// `sha256:` and the hex SHA-256 of `bytes`.
+pub fn sha256(bytes: &[u8]) -> String {
+    let hex: String = Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect();
+    format!("sha256:{hex}")
+}
+
+/// The digest member as [`PolicyFile::to_bytes`] writes it, last in the object.
+fn digest_member(digest: &str) -> String {
+    format!(",\n  \"digest\": \"{digest}\"\n}}\n")
 }
 
 /// A policy file that cannot be used.
@@ -138,14 +160,22 @@ impl PolicyFile {
                 Start::ByObservation(e) => StartRecord::ByObservation(e.clone()),
             },
             nodes,
+            digest: None,
         }
     }
 
-    /// Serialises to the file's bytes (pretty JSON, newline-terminated).
+    /// Serialises to the file's bytes: pretty JSON, newline-terminated, the last member
+    /// `"digest"` = [`sha256`] of the bytes the file would have without it.
     pub fn to_bytes(&self) -> Vec<u8> {
-        let mut s = serde_json::to_string_pretty(self).expect("policy serialises");
-        s.push('\n');
-        s.into_bytes()
+        let bare = PolicyFile {
+            digest: None,
+            ..self.clone()
+        };
+        let mut body = serde_json::to_string_pretty(&bare).expect("policy serialises");
+        let digest = sha256(format!("{body}\n").as_bytes());
+        body.truncate(body.len() - 2); // the closing "\n}"
+        body.push_str(&digest_member(&digest));
+        body.into_bytes()
     }
 
     /// Writes atomically (temporary file, then rename), so a reader never sees half a file.
@@ -182,6 +212,23 @@ impl PolicyFile {
                 e.column()
             ))
         })?;
+        if let Some(digest) = &file.digest {
+            let member = digest_member(digest);
+            let body = bytes.strip_suffix(member.as_bytes()).ok_or_else(|| {
+                err(
+                    "`digest` is not the last member as px4-cas writes it: the file was \
+                         edited (re-solve it, or remove `digest` to skip the check)"
+                        .into(),
+                )
+            })?;
+            let actual = sha256(&[body, b"\n}\n"].concat());
+            if actual != *digest {
+                return Err(err(format!(
+                    "the contents hash to {actual}, the file says {digest}: the file was \
+                     corrupted or edited after it was written"
+                )));
+            }
+        }
         file.check_shape().map_err(err)?;
         Ok(file)
     }
@@ -262,5 +309,86 @@ impl PolicyFile {
             ));
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shipped() -> (PathBuf, Vec<u8>) {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("policies/flight.json");
+        let bytes = std::fs::read(&path).unwrap();
+        (path, bytes)
+    }
+
+    #[test]
+    fn the_digest_covers_every_byte_and_writing_reproduces_the_file() {
+        let (path, bytes) = shipped();
+        let file = PolicyFile::parse(&path, &bytes).unwrap();
+        assert!(file
+            .digest
+            .as_deref()
+            .is_some_and(|d| d.starts_with("sha256:")));
+        assert!(file.to_bytes() == bytes);
+        let without = PolicyFile {
+            digest: None,
+            ..file.clone()
+        };
+        assert!(
+            without.to_bytes() == bytes,
+            "the digest is computed, not copied"
+        );
+    }
+
+    #[test]
+    fn any_flipped_bit_is_refused() {
+        let (path, bytes) = shipped();
+        let mut accepted = vec![];
+        // Every bit of every 13th byte (≈ 13 000 files; a changed successor index was
+        // accepted as another valid graph before the digest).
+        for at in (0..bytes.len()).step_by(13) {
+            for bit in 0..8 {
+                let mut bad = bytes.clone();
+                bad[at] ^= 1 << bit;
+                if PolicyFile::parse(&path, &bad).is_ok() {
+                    accepted.push((at, bit));
+                }
+            }
+        }
+        assert!(
+            accepted.is_empty(),
+            "accepted with a flipped bit: {accepted:?}"
+        );
+        let mut bad = bytes.clone();
+        let next = String::from_utf8_lossy(&bytes).find("\"next\": [").unwrap();
+        let at = next + bytes[next..].iter().position(u8::is_ascii_digit).unwrap();
+        bad[at] ^= 1; // a successor index, 2 ↔ 3 and so on
+        let e = PolicyFile::parse(&path, &bad).unwrap_err().to_string();
+        assert!(
+            e.contains("flight.json") && e.contains("corrupted or edited"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_file_without_a_digest_is_checked_for_shape_only() {
+        let (path, bytes) = shipped();
+        let text = String::from_utf8(bytes).unwrap();
+        let digest = PolicyFile::parse(&path, text.as_bytes())
+            .unwrap()
+            .digest
+            .unwrap();
+        let bare = text.replace(&digest_member(&digest), "\n}\n");
+        let file = PolicyFile::parse(&path, bare.as_bytes()).unwrap();
+        assert_eq!(file.digest, None);
+        let reformatted = text.replace("\n  \"digest\"", "\n \"digest\"");
+        let e = PolicyFile::parse(&path, reformatted.as_bytes())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("not the last member as px4-cas writes it"),
+            "{e}"
+        );
     }
 }

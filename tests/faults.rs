@@ -46,6 +46,24 @@ struct Row {
     records: String,
 }
 
+impl Row {
+    /// The row of flight `f`, whose recorder log must be whole.
+    fn of(
+        f: &Flight,
+        fault: &'static str,
+        did: impl Into<String>,
+        reaction: String,
+    ) -> Result<Row, String> {
+        Ok(Row {
+            fault,
+            did: did.into(),
+            reaction,
+            ended: ended(f),
+            records: records_intact(f, 0)?,
+        })
+    }
+}
+
 fn now_unix_s() -> f64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
@@ -164,8 +182,19 @@ fn records_intact(f: &Flight, extra_ticks: u64) -> Result<String, String> {
     Ok(format!("{lines}/{ticks} lines, all parse"))
 }
 
-fn opposite(dir: &Path, vehicle_args: &[&str]) -> RigSpec {
-    spec(dir, Scenario::Opposite, 2026, vehicle_args)
+/// The opposite encounter, seed 2026, with the vehicle's fault flags `vehicle_args`.
+fn opposite(dir: &Path, vehicle_args: &str) -> RigSpec {
+    let args: Vec<&str> = vehicle_args.split_whitespace().collect();
+    spec(dir, Scenario::Opposite, 2026, &args)
+}
+
+/// Flies the opposite encounter with `vehicle_args`, the vehicle giving up after `max_s`;
+/// the directory lives as long as the flight is looked at.
+fn fly_opposite(vehicle_args: &str, max_s: f64) -> Result<(Flight, tempfile::TempDir), String> {
+    let dir = tempfile::tempdir().map_err(|e| e.to_string())?;
+    let mut s = opposite(dir.path(), vehicle_args);
+    s.max_s = max_s;
+    Ok((flown(&s, |_| {})?, dir))
 }
 
 /// Flies `spec` with `during`, and checks what every flight must show, whatever the
@@ -194,19 +223,39 @@ fn timeline(f: &Flight, from_s: f64) -> String {
         .join(", ")
 }
 
-fn telemetry_stops() -> Result<Row, String> {
-    let dir = tempfile::tempdir().unwrap();
-    let f = flown(
-        &opposite(dir.path(), &["--telemetry-loss-after-s", "1.0"]),
-        |_| {},
+/// PX4's offboard-loss failsafe after `after_s`, as the bench vehicle mirrors it: exactly
+/// `COM_OF_LOSS_T` after the last setpoint it received, POSCTL (`COM_OBL_RC_ACT` 0, hold);
+/// returns (failsafe, last setpoint).
+fn offboard_loss_failsafe(f: &Flight, after_s: f64) -> Result<(f64, f64), String> {
+    let failsafe_s = mode_after(f, after_s, "POSCTL", Some("offboard loss"))
+        .ok_or(format!("no offboard-loss failsafe: {:?}", modes(f)))?;
+    let last_sp = last_setpoint_before(f, failsafe_s).unwrap_or(f64::NAN);
+    check(
+        (failsafe_s - last_sp - OFFBOARD_LOSS_S).abs() <= 0.05,
+        format!(
+            "failsafe {:.3} s after the last setpoint",
+            failsafe_s - last_sp
+        ),
     )?;
-    let lost_s = first_offboard_s(&f)? + INTO_OFFBOARD_S;
-    let back_s = mode_after(&f, lost_s, "AUTO.MISSION", Some("command"))
-        .ok_or(format!("no fallback to AUTO.MISSION: {:?}", modes(&f)))?;
+    Ok((failsafe_s, last_sp))
+}
+
+/// When the daemon's fallback (AUTO.MISSION, commanded) reached PX4 after the telemetry was
+/// lost at `lost_s`: within 1.5 s (the watchdog's 0.5 s, with room for a loaded machine).
+fn fallback_after(f: &Flight, lost_s: f64) -> Result<f64, String> {
+    let back_s = mode_after(f, lost_s, "AUTO.MISSION", Some("command"))
+        .ok_or(format!("no fallback to AUTO.MISSION: {:?}", modes(f)))?;
     check(
         ms(lost_s, back_s) <= 1500.0,
         format!("fallback {:.0} ms after the loss", ms(lost_s, back_s)),
     )?;
+    Ok(back_s)
+}
+
+fn telemetry_stops() -> Result<Row, String> {
+    let (f, _dir) = fly_opposite("--telemetry-loss-after-s 1.0", 50.0)?;
+    let lost_s = first_offboard_s(&f)? + INTO_OFFBOARD_S;
+    let back_s = fallback_after(&f, lost_s)?;
     let noticed_s = logged(&f, &f.daemon_log, "watchdog: telemetry stale", lost_s - 0.1)
         .ok_or("no watchdog notice")?;
     // The daemon saw no position after the loss, so only the vehicle knows it arrived.
@@ -214,42 +263,23 @@ fn telemetry_stops() -> Result<Row, String> {
         f.finished.vehicle["reached_s"].is_number(),
         format!("destination not reached: {:?}", modes(&f)),
     )?;
-    Ok(Row {
-        fault: "telemetry stops (position + attitude, for good)",
-        did: "watchdog: telemetry stale → stream stopped, AUTO.MISSION commanded; passive after"
-            .into(),
-        reaction: format!(
+    Row::of(
+        &f,
+        "telemetry stops (position + attitude, for good)",
+        "watchdog: telemetry stale → stream stopped, AUTO.MISSION commanded; passive after",
+        format!(
             "notice {:.0}, AUTO.MISSION {:.0}",
             ms(lost_s, noticed_s),
             ms(lost_s, back_s)
         ),
-        ended: ended(&f),
-        records: records_intact(&f, 0)?,
-    })
+    )
 }
 
 fn telemetry_gap() -> Result<Row, String> {
-    let dir = tempfile::tempdir().unwrap();
-    let f = flown(
-        &opposite(
-            dir.path(),
-            &[
-                "--telemetry-loss-after-s",
-                "1.0",
-                "--telemetry-gap-s",
-                "2.0",
-            ],
-        ),
-        |_| {},
-    )?;
+    let (f, _dir) = fly_opposite("--telemetry-loss-after-s 1.0 --telemetry-gap-s 2.0", 50.0)?;
     let lost_s = first_offboard_s(&f)? + INTO_OFFBOARD_S;
     let resumed_s = lost_s + 2.0;
-    let back_s = mode_after(&f, lost_s, "AUTO.MISSION", Some("command"))
-        .ok_or(format!("no fallback to AUTO.MISSION: {:?}", modes(&f)))?;
-    check(
-        ms(lost_s, back_s) <= 1500.0,
-        format!("fallback {:.0} ms after the loss", ms(lost_s, back_s)),
-    )?;
+    let back_s = fallback_after(&f, lost_s)?;
     // The intruder is still ahead when the telemetry returns: the daemon engages again.
     let again_s = mode_after(&f, resumed_s, "OFFBOARD", Some("command"))
         .ok_or(format!("no OFFBOARD after the gap: {:?}", modes(&f)))?;
@@ -260,54 +290,31 @@ fn telemetry_gap() -> Result<Row, String> {
         f.analysis["metrics"]["nmac"] == false,
         format!("NMAC: {}", f.analysis["metrics"]),
     )?;
-    Ok(Row {
-        fault: "telemetry gap of 2 s, then back",
-        did: format!(
+    Row::of(
+        &f,
+        "telemetry gap of 2 s, then back",
+        format!(
             "watchdog → AUTO.MISSION; fresh again: monitoring, the intruder still in the sector \
              → engaged again. Vehicle: {}",
             timeline(&f, lost_s)
         ),
-        reaction: format!(
+        format!(
             "AUTO.MISSION {:.0}; after the gap: engaging {:.0}, OFFBOARD {:.0}",
             ms(lost_s, back_s),
             ms(resumed_s, engaged_s),
             ms(resumed_s, again_s)
         ),
-        ended: ended(&f),
-        records: records_intact(&f, 0)?,
-    })
+    )
 }
 
 fn link_flaps() -> Result<Row, String> {
-    let dir = tempfile::tempdir().unwrap();
-    let f = flown(
-        &opposite(
-            dir.path(),
-            &[
-                "--link-flap-after-s",
-                "1.0",
-                "--link-flap-silent-s",
-                "2.0",
-                "--link-flap-every-s",
-                "4.0",
-                "--link-flaps",
-                "3",
-            ],
-        ),
-        |_| {},
+    let (f, _dir) = fly_opposite(
+        "--link-flap-after-s 1.0 --link-flap-silent-s 2.0 --link-flap-every-s 4.0 --link-flaps 3",
+        50.0,
     )?;
     let down_s = first_offboard_s(&f)? + INTO_OFFBOARD_S;
     // PX4's side: the setpoints stop reaching it, COM_OF_LOSS_T later it holds (POSCTL).
-    let failsafe_s = mode_after(&f, down_s, "POSCTL", Some("offboard loss"))
-        .ok_or(format!("no offboard-loss failsafe: {:?}", modes(&f)))?;
-    let last_sp = last_setpoint_before(&f, failsafe_s).unwrap_or(f64::NAN);
-    check(
-        (failsafe_s - last_sp - OFFBOARD_LOSS_S).abs() <= 0.05,
-        format!(
-            "failsafe {:.3} s after the last setpoint",
-            failsafe_s - last_sp
-        ),
-    )?;
+    let (failsafe_s, _) = offboard_loss_failsafe(&f, down_s)?;
     let noticed_s = logged(&f, &f.daemon_log, "watchdog: telemetry stale", down_s - 0.1)
         .ok_or("no watchdog notice")?;
     // Back up, PX4 shows its failsafe's POSCTL, a mode the daemon did not command: it
@@ -333,31 +340,27 @@ fn link_flaps() -> Result<Row, String> {
             timeline(&f, down_s)
         ),
     )?;
-    Ok(Row {
-        fault: "onboard link flaps: down both ways 2 s every 4 s, 3 times",
-        did: format!(
+    Row::of(
+        &f,
+        "onboard link flaps: down both ways 2 s every 4 s, 3 times",
+        format!(
             "watchdog: telemetry stale → AUTO.MISSION, lost on the dead link and not re-sent \
              unheard; link back, PX4 in its failsafe POSCTL: \"pilot took over (POSCTL)\", hands \
              off; {} messages lost to the outages",
             f.finished.vehicle["dropped_by_faults"]
         ),
-        reaction: format!(
+        format!(
             "notice {:.0}; PX4 failsafe {:.0} (COM_OF_LOSS_T after the last setpoint); \
              yielded {:.0} after the link returned",
             ms(down_s, noticed_s),
             ms(down_s, failsafe_s),
             ms(up_s, yielded_s)
         ),
-        ended: ended(&f),
-        records: records_intact(&f, 0)?,
-    })
+    )
 }
 
 fn reboot() -> Result<Row, String> {
-    let dir = tempfile::tempdir().unwrap();
-    let mut s = opposite(dir.path(), &["--reboot-after-s", "1.0"]);
-    s.max_s = 25.0;
-    let f = flown(&s, |_| {})?;
+    let (f, _dir) = fly_opposite("--reboot-after-s 1.0", 25.0)?;
     let reboot_s = mode_after(&f, 0.0, "AUTO.LOITER", Some("reboot"))
         .ok_or(format!("no reboot: {:?}", modes(&f)))?;
     let back_s = reboot_s + REBOOT_DOWNTIME_S;
@@ -395,25 +398,22 @@ fn reboot() -> Result<Row, String> {
         last["passive"] == "disarmed" && last["mode"] == "AUTO.LOITER",
         format!("last recorder line: {last}"),
     )?;
-    Ok(Row {
-        fault: "autopilot reboots (silent 2 s, back disarmed in AUTO.LOITER, time_boot_ms from 0)",
-        did: "watchdog: telemetry stale → AUTO.MISSION (unheard); on the first message after \
+    Row::of(
+        &f,
+        "autopilot reboots (silent 2 s, back disarmed in AUTO.LOITER, time_boot_ms from 0)",
+        "watchdog: telemetry stale → AUTO.MISSION (unheard); on the first message after \
               boot \"autopilot rebooted\": vehicle belief, origin and tracks dropped, no stream; \
-              passive (disarmed)"
-            .into(),
-        reaction: format!(
+              passive (disarmed)",
+        format!(
             "watchdog {:.0}; reboot noticed {:.0} after the autopilot was back",
             logged(&f, &f.daemon_log, "watchdog", reboot_s).map_or(f64::NAN, |t| ms(reboot_s, t)),
             ms(back_s, noticed_s)
         ),
-        ended: ended(&f),
-        records: records_intact(&f, 0)?,
-    })
+    )
 }
 
 fn offboard_refused() -> Result<Row, String> {
-    let dir = tempfile::tempdir().unwrap();
-    let f = flown(&opposite(dir.path(), &["--refuse-offboard"]), |_| {})?;
+    let (f, _dir) = fly_opposite("--refuse-offboard", 50.0)?;
     check(
         !modes(&f).iter().any(|(_, m, _)| m == "OFFBOARD"),
         format!("OFFBOARD entered: {:?}", modes(&f)),
@@ -430,23 +430,19 @@ fn offboard_refused() -> Result<Row, String> {
     )
     .ok_or("the daemon did not give up loudly")?;
     reached(&f)?;
-    Ok(Row {
-        fault: "OFFBOARD denied (TEMPORARILY_REJECTED, every time)",
-        did: format!(
+    Row::of(
+        &f,
+        "OFFBOARD denied (TEMPORARILY_REJECTED, every time)",
+        format!(
             "{refused} requests with backoff, then \"OFFBOARD refused, staying in mission\" \
              (CRITICAL), stream stopped, hold-off 30 s"
         ),
-        reaction: format!("gave up {:.0} after engaging", ms(engaged_s, gave_up_s)),
-        ended: ended(&f),
-        records: records_intact(&f, 0)?,
-    })
+        format!("gave up {:.0} after engaging", ms(engaged_s, gave_up_s)),
+    )
 }
 
 fn pilot_takeover() -> Result<Row, String> {
-    let dir = tempfile::tempdir().unwrap();
-    let mut s = opposite(dir.path(), &["--pilot-takeover-after-s", "1.0"]);
-    s.max_s = 25.0;
-    let f = flown(&s, |_| {})?;
+    let (f, _dir) = fly_opposite("--pilot-takeover-after-s 1.0", 25.0)?;
     let m = modes(&f);
     let takeover_s =
         mode_after(&f, 0.0, "POSCTL", Some("pilot")).ok_or(format!("no pilot takeover: {m:?}"))?;
@@ -462,19 +458,17 @@ fn pilot_takeover() -> Result<Row, String> {
     )
     .ok_or("the daemon did not yield")?;
     let stream_end_s = spans(&f).last().map_or(f64::NAN, |s| s[1]);
-    Ok(Row {
-        fault: "pilot override (RC to POSCTL) 1 s into OFFBOARD",
-        did: "\"pilot took over (POSCTL), hands off 30 s\": stream stopped, executor reset, no \
-              command"
-            .into(),
-        reaction: format!(
+    Row::of(
+        &f,
+        "pilot override (RC to POSCTL) 1 s into OFFBOARD",
+        "\"pilot took over (POSCTL), hands off 30 s\": stream stopped, executor reset, no \
+              command",
+        format!(
             "notice {:.0}, last setpoint {:.0} (the HEARTBEAT shows the mode: ≤ 1 s)",
             ms(takeover_s, noticed_s),
             ms(takeover_s, stream_end_s)
         ),
-        ended: ended(&f),
-        records: records_intact(&f, 0)?,
-    })
+    )
 }
 
 /// True once the recorder log shows the daemon avoiding.
@@ -486,7 +480,7 @@ fn avoiding(log: &Path) -> bool {
 
 fn injector_dies() -> Result<Row, String> {
     let dir = tempfile::tempdir().unwrap();
-    let s = opposite(dir.path(), &[]);
+    let s = opposite(dir.path(), "");
     let mut killed_unix_s = None;
     let f = flown(&s, |rig: &mut Rig| {
         if killed_unix_s.is_none() && avoiding(&rig.log) {
@@ -504,15 +498,13 @@ fn injector_dies() -> Result<Row, String> {
         modes(&f)
     ))?;
     reached(&f)?;
-    Ok(Row {
-        fault: "injector killed (SIGKILL) mid avoidance",
-        did: "the track is propagated, then dropped after traffic.stale_s (3 s): \"clear of …, \
-              back to mission\", AUTO.MISSION"
-            .into(),
-        reaction: format!("AUTO.MISSION {:.0}", ms(killed_s, back_s)),
-        ended: ended(&f),
-        records: records_intact(&f, 0)?,
-    })
+    Row::of(
+        &f,
+        "injector killed (SIGKILL) mid avoidance",
+        "the track is propagated, then dropped after traffic.stale_s (3 s): \"clear of …, \
+              back to mission\", AUTO.MISSION",
+        format!("AUTO.MISSION {:.0}", ms(killed_s, back_s)),
+    )
 }
 
 /// What the daemon's recorder log held when it was killed.
@@ -526,7 +518,7 @@ struct AtKill {
 
 fn daemon_killed() -> Result<Row, String> {
     let dir = tempfile::tempdir().unwrap();
-    let mut s = opposite(dir.path(), &[]);
+    let mut s = opposite(dir.path(), "");
     s.max_s = 30.0;
     let mut kill: Option<AtKill> = None;
     let mut restart_error = None;
@@ -564,17 +556,7 @@ fn daemon_killed() -> Result<Row, String> {
         .unwrap_or(f64::NAN);
     let killed_s = k.unix_s - boot;
     let restarted_s = k.restarted_unix_s.ok_or("not restarted")? - boot;
-    // The vehicle: COM_OF_LOSS_T after the last setpoint, POSCTL (COM_OBL_RC_ACT 0).
-    let failsafe_s = mode_after(&f, killed_s - 0.2, "POSCTL", Some("offboard loss"))
-        .ok_or(format!("no offboard-loss failsafe: {:?}", modes(&f)))?;
-    let last_sp = last_setpoint_before(&f, failsafe_s).unwrap_or(f64::NAN);
-    check(
-        (failsafe_s - last_sp - OFFBOARD_LOSS_S).abs() <= 0.05,
-        format!(
-            "failsafe {:.3} s after the last setpoint",
-            failsafe_s - last_sp
-        ),
-    )?;
+    let (failsafe_s, last_sp) = offboard_loss_failsafe(&f, killed_s - 0.2)?;
     // The restarted daemon finds POSCTL, a mode it did not command: it stays passive.
     check(
         modes(&f).last().is_some_and(|(t, _, _)| *t == failsafe_s),
@@ -630,7 +612,7 @@ fn daemon_killed() -> Result<Row, String> {
 
 fn disk_full() -> Result<Row, String> {
     let dir = tempfile::tempdir().unwrap();
-    let mut s = opposite(dir.path(), &[]);
+    let mut s = opposite(dir.path(), "");
     s.recorder = Some("/dev/full".into());
     let f = flown(&s, |_| {})?;
     let v = &f.finished.vehicle;

@@ -794,30 +794,19 @@ mod tests {
 
     #[test]
     fn faults_refuse_offboard_and_take_over() {
-        let faults = Faults {
+        let mut v = streamed_to_5_s(Faults {
             refuse_offboard: true,
             ..Faults::default()
-        };
-        let mut v = BenchVehicle::new(VehicleParams {
-            faults,
-            ..VehicleParams::default()
         });
-        run(&mut v, 0.0, 5.0, Some((3.0, 0.0)));
         assert_eq!(
             set_mode(&mut v, 5.0, Px4Mode::OFFBOARD),
             MavResult::MAV_RESULT_TEMPORARILY_REJECTED
         );
-        let faults = Faults {
+        let mut v = in_offboard_at_5_s(Faults {
             pilot_takeover_after_s: Some(1.0),
             telemetry_loss_after_s: Some(0.5),
             ..Faults::default()
-        };
-        let mut v = BenchVehicle::new(VehicleParams {
-            faults,
-            ..VehicleParams::default()
         });
-        run(&mut v, 0.0, 5.0, Some((3.0, 0.0)));
-        set_mode(&mut v, 5.0, Px4Mode::OFFBOARD);
         let out = run(&mut v, 5.0, 6.2, Some((3.0, 0.0)));
         assert_eq!(v.mode, Px4Mode::POSCTL);
         assert_eq!(v.report().modes.last().unwrap().cause, "pilot");
@@ -835,13 +824,19 @@ mod tests {
             .any(|(l, m)| *l == Link::Onboard && matches!(m, MavMessage::HEARTBEAT(_))));
     }
 
-    /// A vehicle with `faults` that entered OFFBOARD at 5 s, streamed to until 5.5 s.
-    fn in_offboard_at_5_s(faults: Faults) -> BenchVehicle {
+    /// A vehicle with `faults`, streamed to from boot to 5 s.
+    fn streamed_to_5_s(faults: Faults) -> BenchVehicle {
         let mut v = BenchVehicle::new(VehicleParams {
             faults,
             ..VehicleParams::default()
         });
         run(&mut v, 0.0, 5.0, Some((3.0, 0.0)));
+        v
+    }
+
+    /// A vehicle with `faults` that entered OFFBOARD at 5 s.
+    fn in_offboard_at_5_s(faults: Faults) -> BenchVehicle {
+        let mut v = streamed_to_5_s(faults);
         assert_eq!(
             set_mode(&mut v, 5.0, Px4Mode::OFFBOARD),
             MavResult::MAV_RESULT_ACCEPTED

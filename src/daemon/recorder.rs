@@ -305,6 +305,13 @@ mod tests {
         full: bool,
     }
 
+    fn disk(full: bool) -> Disk {
+        Disk {
+            bytes: vec![],
+            full,
+        }
+    }
+
     impl Sink for &mut Disk {
         fn append(&mut self, line: &[u8]) -> io::Result<()> {
             if self.full {
@@ -317,10 +324,7 @@ mod tests {
 
     #[test]
     fn a_full_disk_is_reported_once_and_the_backlog_is_written_in_order_when_space_returns() {
-        let mut disk = Disk {
-            bytes: vec![],
-            full: false,
-        };
+        let mut disk = disk(false);
         let mut r = Recorder::new(&mut disk, Path::new("/var/log/px4-cas/flight.jsonl"), 5);
         assert!(r.record(&record(0.0)).is_none());
         r.sink.full = true;
@@ -368,10 +372,7 @@ mod tests {
 
     #[test]
     fn records_still_waiting_at_exit_are_counted_lost() {
-        let mut disk = Disk {
-            bytes: vec![],
-            full: true,
-        };
+        let mut disk = disk(true);
         let mut r = Recorder::new(&mut disk, Path::new("/dev/full"), 100);
         assert!(matches!(r.record(&record(0.0)), Some(Health::Failing(_))));
         r.record(&record(1.0));

@@ -772,7 +772,7 @@ fn bit_flipped(good: &[u8]) -> Vec<u8> {
 
 fn corrupt_policy() -> Result<Row, String> {
     let (truncated_ms, truncated_error) = refuses(truncated, "the file is truncated")?;
-    let (flipped_ms, flipped_error) = refuses(bit_flipped, "edited or corrupted")?;
+    let (flipped_ms, flipped_error) = refuses(bit_flipped, "corrupted or edited")?;
     Ok(Row {
         fault: "corrupt policy file at start-up (truncated at half; one bit flipped in a \
                 successor index)",

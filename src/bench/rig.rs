@@ -1,5 +1,7 @@
 //! The bench rig: the daemon, the vehicle and the injector started as processes of this
-//! binary on free 127.0.0.1 ports, for `px4-cas demo` and the end-to-end tests.
+//! binary on free 127.0.0.1 ports, for `px4-cas demo`, the end-to-end tests and the fault
+//! suite (which also kills a process outright, [`Reaped::kill`], and starts the daemon
+//! again on the same configuration, [`Rig::restart_daemon`]).
 //!
 //! Processes rather than tasks in one runtime, because that is how they meet in the field:
 //! three programs, three sockets, nothing shared but UDP — and the daemon is exactly

@@ -192,9 +192,10 @@ impl<S: Sink> Recorder<S> {
         let mut line = match serde_json::to_vec(record) {
             Ok(line) => line,
             Err(e) => {
-                // Not reachable with the record's plain fields; counted, never a panic.
+                // Not reachable with the record's plain fields (NaN becomes null); counted
+                // and reported like a failed write, never a panic.
                 self.stats.lost += 1;
-                return Some(Health::Failing(io::Error::other(e)));
+                return self.fail(io::Error::other(e), 1);
             }
         };
         line.push(b'\n');
@@ -215,12 +216,7 @@ impl<S: Sink> Recorder<S> {
     fn flush(&mut self) -> Option<Health> {
         while let Some(line) = self.backlog.front() {
             if let Err(e) = self.sink.append(line) {
-                if self.outage.is_some() {
-                    return None;
-                }
-                self.outage = Some((0, 0));
-                self.stats.outages += 1;
-                return Some(Health::Failing(e));
+                return self.fail(e, 0);
             }
             self.backlog.pop_front();
             self.stats.written += 1;
@@ -231,6 +227,18 @@ impl<S: Sink> Recorder<S> {
         self.outage
             .take()
             .map(|(written, lost)| Health::Recovered { written, lost })
+    }
+
+    /// An outage begins with `e` (reported), or goes on (not reported again); `lost` records
+    /// are counted against it.
+    fn fail(&mut self, e: io::Error, lost: u64) -> Option<Health> {
+        if let Some((_, lost_so_far)) = self.outage.as_mut() {
+            *lost_so_far += lost;
+            return None;
+        }
+        self.outage = Some((0, lost));
+        self.stats.outages += 1;
+        Some(Health::Failing(e))
     }
 
     /// At exit: one last try, then whatever still waits is lost.

@@ -103,6 +103,15 @@ fn log_lines(f: &Flight, log: &str) -> Vec<(f64, String)> {
         .collect()
 }
 
+/// How many STATUSTEXTs containing `needle` reached the vehicle.
+fn told(f: &Flight, needle: &str) -> usize {
+    f.finished.vehicle["statustexts"].as_array().map_or(0, |a| {
+        a.iter()
+            .filter(|t| t[1].as_str().is_some_and(|t| t.contains(needle)))
+            .count()
+    })
+}
+
 /// When the first log line containing `needle` at or after `after_s` was written.
 fn logged(f: &Flight, log: &str, needle: &str, after_s: f64) -> Option<f64> {
     log_lines(f, log)
@@ -398,6 +407,10 @@ fn reboot() -> Result<Row, String> {
         last["passive"] == "disarmed" && last["mode"] == "AUTO.LOITER",
         format!("last recorder line: {last}"),
     )?;
+    check(
+        told(&f, "CAS: autopilot rebooted") == 1,
+        "the pilot was not told of the reboot",
+    )?;
     Row::of(
         &f,
         "autopilot reboots (silent 2 s, back disarmed in AUTO.LOITER, time_boot_ms from 0)",
@@ -628,9 +641,10 @@ fn disk_full() -> Result<Row, String> {
         format!("{ticks} ticks, recorder {records}"),
     )?;
     let errors = f.daemon_log.matches("flight recorder cannot write").count();
+    let statustexts = told(&f, "recorder write failed");
     check(
-        errors == 1,
-        format!("{errors} recorder error lines, expected one"),
+        errors == 1 && statustexts == 1,
+        format!("{errors} recorder error lines and {statustexts} STATUSTEXTs, expected one each"),
     )?;
     let running_s =
         logged(&f, &f.daemon_log, "px4-cas running", f64::NEG_INFINITY).ok_or("no running line")?;

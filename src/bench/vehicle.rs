@@ -191,6 +191,9 @@ pub struct Report {
     pub adsb_relayed: u64,
     /// Messages that arrived while their link was down (link flap, reboot) and were lost.
     pub dropped_by_faults: u64,
+    /// The STATUSTEXTs the vehicle heard on the onboard link (the daemon's reports to the
+    /// pilot; PX4 would forward them with `MAV_x_FORWARD`): (s since boot, text).
+    pub statustexts: Vec<(f64, String)>,
     pub stream: StreamStats,
     /// Where the vehicle is, paper frame (x East, y North) from home.
     pub final_x_m: f64,
@@ -320,11 +323,12 @@ impl BenchVehicle {
             return;
         }
         let sent_before = out.len();
-        self.take(now_s, link, from, message, out);
+        self.receive(now_s, link, from, message, out);
         self.silence(now_s, out, sent_before);
     }
 
-    fn take(
+    /// One message on a link that is up.
+    fn receive(
         &mut self,
         now_s: f64,
         link: Link,
@@ -348,6 +352,11 @@ impl BenchVehicle {
                 ));
             }
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(s) => self.setpoint(now_s, s),
+            MavMessage::STATUSTEXT(t) if link == Link::Onboard => {
+                let text = String::from_utf8_lossy(t.text.as_slice());
+                let text = text.trim_end_matches('\0').to_string();
+                self.report.statustexts.push((now_s, text));
+            }
             MavMessage::ADSB_VEHICLE(a) => {
                 // PX4 re-publishes traffic on its other links, without the SIMULATED bit.
                 let mut relayed = a.clone();
@@ -952,6 +961,15 @@ mod tests {
         let (x, y) = (v.body.x_m, v.body.y_m);
         run(&mut v, 9.0, 11.0, Some((3.0, 5.0)));
         assert_eq!((v.mode, v.body.x_m, v.body.y_m), (Px4Mode::LOITER, x, y));
+    }
+
+    #[test]
+    fn what_the_daemon_tells_the_pilot_is_in_the_report() {
+        let mut v = BenchVehicle::new(VehicleParams::default());
+        let text = "CAS: recorder write failed, flying on";
+        let message = statustext(MavSeverity::MAV_SEVERITY_ERROR, text);
+        v.handle(at(1.5), Link::Onboard, DAEMON, &message, &mut vec![]);
+        assert_eq!(v.report().statustexts, vec![(1.5, text.to_string())]);
     }
 
     #[test]

@@ -103,13 +103,17 @@ fn log_lines(f: &Flight, log: &str) -> Vec<(f64, String)> {
         .collect()
 }
 
-/// How many STATUSTEXTs containing `needle` reached the vehicle.
-fn told(f: &Flight, needle: &str) -> usize {
-    f.finished.vehicle["statustexts"].as_array().map_or(0, |a| {
-        a.iter()
-            .filter(|t| t[1].as_str().is_some_and(|t| t.contains(needle)))
-            .count()
-    })
+/// When the STATUSTEXTs containing `needle` reached the vehicle.
+fn told_at(f: &Flight, needle: &str) -> Vec<f64> {
+    f.finished.vehicle["statustexts"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .filter(|t| t[1].as_str().is_some_and(|t| t.contains(needle)))
+                .filter_map(|t| t[0].as_f64())
+                .collect()
+        })
+        .unwrap_or_default()
 }
 
 /// When the first log line containing `needle` at or after `after_s` was written.
@@ -408,7 +412,7 @@ fn reboot() -> Result<Row, String> {
         format!("last recorder line: {last}"),
     )?;
     check(
-        told(&f, "CAS: autopilot rebooted") == 1,
+        told_at(&f, "CAS: autopilot rebooted").len() == 1,
         "the pilot was not told of the reboot",
     )?;
     Row::of(
@@ -641,7 +645,8 @@ fn disk_full() -> Result<Row, String> {
         format!("{ticks} ticks, recorder {records}"),
     )?;
     let errors = f.daemon_log.matches("flight recorder cannot write").count();
-    let statustexts = told(&f, "recorder write failed");
+    let told_s = told_at(&f, "recorder write failed");
+    let statustexts = told_s.len();
     check(
         errors == 1 && statustexts == 1,
         format!("{errors} recorder error lines and {statustexts} STATUSTEXTs, expected one each"),
@@ -658,8 +663,10 @@ fn disk_full() -> Result<Row, String> {
             records["waiting_peak"], records["lost"]
         ),
         reaction: format!(
-            "error {:.0} after start (the first tick)",
-            ms(running_s, error_s)
+            "error {:.0} after start (the first tick); STATUSTEXT held until PX4 talked, \
+             heard {:.0} after the vehicle booted",
+            ms(running_s, error_s),
+            told_s.first().map_or(f64::NAN, |t| t * 1000.0)
         ),
         ended: ended(&f),
         records: "none written (the disk is full); lost records counted, none torn".into(),

@@ -115,6 +115,9 @@ struct Dispatch {
     writers: Vec<mpsc::Sender<MavMessage>>,
     recorder: Recorder,
     summary: Summary,
+    /// The recorder's reports made before anyone was heard (a `udpin` link has nowhere to
+    /// send yet: at start-up a full disk is found before PX4 talks), sent once someone is.
+    held: Vec<MavMessage>,
 }
 
 impl Dispatch {
@@ -132,6 +135,11 @@ impl Dispatch {
     }
 
     fn take(&mut self, out: &mut Outputs) {
+        if self.summary.received > 0 {
+            for message in std::mem::take(&mut self.held) {
+                self.send(Dest::All, &message);
+            }
+        }
         for o in out.messages.drain(..) {
             self.send(o.to, &o.message);
         }
@@ -174,7 +182,12 @@ impl Dispatch {
                 )
             }
         };
-        self.send(Dest::All, &statustext(severity, &text));
+        let message = statustext(severity, &text);
+        if self.summary.received > 0 {
+            self.send(Dest::All, &message);
+        } else {
+            self.held.push(message);
+        }
     }
 }
 
@@ -239,6 +252,7 @@ pub async fn run(config: DaemonConfig, policy: Arc<EncounterPolicy>) -> Result<S
             ..Summary::default()
         },
         recorder,
+        held: vec![],
     };
     let mut out = Outputs::default();
     let mut sigterm = signal(SignalKind::terminate()).context("installing the SIGTERM handler")?;
@@ -291,6 +305,7 @@ pub async fn run(config: DaemonConfig, policy: Arc<EncounterPolicy>) -> Result<S
         writers,
         mut summary,
         mut recorder,
+        ..
     } = dispatch;
     drop(writers);
     summary.records = recorder.finish();

@@ -42,6 +42,8 @@ fn policy() -> Arc<EncounterPolicy> {
 enum Answer {
     Px4,
     Deny,
+    /// The link is down: commands do not arrive.
+    Nothing,
 }
 
 /// A message the daemon sent, with the time.
@@ -66,6 +68,8 @@ struct Sim {
     adsb_flags: AdsbFlags,
     telemetry: bool,
     heartbeats: bool,
+    /// When the simulated PX4 (last) booted: its `time_boot_ms` counts from here.
+    boot_s: f64,
     /// The daemon's loop is stalled: time passes, nothing is polled.
     stalled: bool,
     answer: Answer,
@@ -105,6 +109,7 @@ impl Sim {
                 | AdsbFlags::ADSB_FLAGS_VALID_VELOCITY,
             telemetry: true,
             heartbeats: true,
+            boot_s: 0.0,
             stalled: false,
             answer: Answer::Px4,
             last_setpoint: None,
@@ -178,6 +183,7 @@ impl Sim {
                 ));
                 self.setpoints_seen += 1;
             }
+            MavMessage::COMMAND_LONG(_) if self.answer == Answer::Nothing => {}
             MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_DO_SET_MODE => {
                 let target = Px4Mode {
                     main: c.param2 as u8,
@@ -187,7 +193,7 @@ impl Sim {
                     .last_setpoint
                     .is_some_and(|(t, _)| self.t_s - t < 0.5 && self.setpoints_seen >= 3);
                 let result = match self.answer {
-                    Answer::Deny => MavResult::MAV_RESULT_DENIED,
+                    Answer::Deny | Answer::Nothing => MavResult::MAV_RESULT_DENIED,
                     Answer::Px4 => {
                         // As seen on SITL: OFFBOARD without a stream is ACCEPTED and ignored.
                         if target != Px4Mode::OFFBOARD || streaming {
@@ -240,7 +246,9 @@ impl Sim {
         }
         if self.telemetry {
             let (lat, lon) = Sim::geodetic(self.north_m, self.east_m);
+            let time_boot_ms = ((self.t_s - self.boot_s) * 1000.0) as u32;
             self.feed(MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
+                time_boot_ms,
                 lat,
                 lon,
                 alt: 499_000,
@@ -248,12 +256,14 @@ impl Sim {
                 ..Default::default()
             }));
             self.feed(MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+                time_boot_ms,
                 x: self.north_m as f32,
                 y: self.east_m as f32,
                 z: self.down_m as f32,
                 ..Default::default()
             }));
             self.feed(MavMessage::ATTITUDE(ATTITUDE_DATA {
+                time_boot_ms,
                 yaw: self.yaw_rad as f32,
                 ..Default::default()
             }));
@@ -485,6 +495,88 @@ fn stale_telemetry_falls_back_within_the_timeout() {
 }
 
 #[test]
+fn telemetry_back_after_a_gap_means_monitoring_again_and_engaging_if_still_threatened() {
+    let mut sim = Sim::new(Mode::Active);
+    sim.run_until_that(20.0, avoiding);
+    sim.telemetry = false;
+    let fallback_s = sim.run_until_that(2.0, |s| {
+        s.set_mode_commands().last().map(|c| c.1) == Some(Px4Mode::MISSION)
+    });
+    sim.run_until(fallback_s + 1.0);
+    assert_eq!(sim.daemon.control(), Control::Idle, "fallback confirmed");
+    let requests = sim.set_mode_commands().len();
+    sim.telemetry = true; // the intruder is still ahead
+    sim.run_until_that(3.0, avoiding);
+    let again = &sim.set_mode_commands()[requests..];
+    assert_eq!(
+        again.first().map(|c| c.1),
+        Some(Px4Mode::OFFBOARD),
+        "{again:?}"
+    );
+    assert!(sim.noticed("watchdog: telemetry stale"));
+}
+
+#[test]
+fn a_fallback_is_not_resent_into_a_dead_link_and_px4s_failsafe_wins_when_it_returns() {
+    let mut sim = Sim::new(Mode::Active);
+    sim.run_until_that(20.0, avoiding);
+    let down_s = sim.t_s;
+    (sim.telemetry, sim.heartbeats, sim.answer) = (false, false, Answer::Nothing);
+    sim.run_until(down_s + 2.5);
+    let sent = |s: &Sim| {
+        s.set_mode_commands()
+            .into_iter()
+            .filter(|c| c.0 > down_s)
+            .count()
+    };
+    assert_eq!(sent(&sim), 1, "the fallback once, no retries into the void");
+    assert_eq!(
+        sim.mode,
+        Px4Mode { main: 3, sub: 0 },
+        "PX4's offboard loss: POSCTL"
+    );
+    (sim.telemetry, sim.heartbeats, sim.answer) = (true, true, Answer::Px4);
+    sim.run_until(down_s + 6.0);
+    assert_eq!(sent(&sim), 1, "no stale fallback lands on PX4's failsafe");
+    assert!(sim.noticed("pilot took over (POSCTL)"), "{:?}", sim.notices);
+    assert_eq!(sim.mode, Px4Mode { main: 3, sub: 0 });
+}
+
+#[test]
+fn a_rebooted_autopilot_is_forgotten_and_not_streamed_to() {
+    let mut sim = Sim::new(Mode::Active);
+    sim.run_until_that(20.0, avoiding);
+    // PX4 reboots and is back at once (faster than the watchdog), disarmed in AUTO.LOITER.
+    sim.boot_s = sim.t_s;
+    sim.armed = false;
+    sim.mode = Px4Mode::LOITER;
+    let reboot_s = sim.t_s;
+    sim.feed(MavMessage::ATTITUDE(ATTITUDE_DATA {
+        time_boot_ms: 5,
+        ..Default::default()
+    }));
+    assert!(sim.noticed("CAS: autopilot rebooted"), "{:?}", sim.notices);
+    assert_eq!(sim.daemon.control(), Control::Idle);
+    assert!(
+        sim.daemon.traffic.is_empty(),
+        "tracks placed about the old origin are gone"
+    );
+    let sent = sim.commands_sent();
+    sim.run_until(reboot_s + 10.0);
+    assert_eq!(
+        sim.commands_sent(),
+        sent,
+        "no setpoint or command after the reboot"
+    );
+    assert!(
+        sim.daemon.vehicle.origin.is_some(),
+        "the origin is learnt again"
+    );
+    let last = sim.records.last().unwrap();
+    assert_eq!(last.passive.as_deref(), Some("disarmed"), "{last:?}");
+}
+
+#[test]
 fn offboard_denied_stays_in_mission_and_reports() {
     let mut sim = Sim::new(Mode::Active);
     sim.answer = Answer::Deny;
@@ -558,6 +650,7 @@ fn adsb_with_invalid_flags_or_bad_fields_is_ignored() {
     }
     // NaN telemetry is dropped too: it neither moves us nor refreshes the sample.
     sim.feed(MavMessage::ATTITUDE(ATTITUDE_DATA {
+        time_boot_ms: 3000,
         yaw: f32::NAN,
         ..Default::default()
     }));

@@ -34,6 +34,7 @@ fn fly(dir: &Path, flood_per_s: f64) -> (Finished, Analysis) {
         vehicle_args: vec![],
         injector_args: vec!["--flood-per-s".into(), flood_per_s.to_string()],
         max_s: 50.0,
+        recorder: None,
     };
     let mut rig = Rig::start(&spec).unwrap();
     rig.wait_vehicle(Duration::from_secs(60), &|| false);

@@ -78,6 +78,7 @@ pub fn run(args: Args) -> Result<()> {
         vehicle_args: vec![],
         injector_args: vec!["--flood-per-s".into(), args.flood_per_s.to_string()],
         max_s: args.timeout_s,
+        recorder: None,
     };
     eprintln!(
         "px4-cas demo: {} encounter (seed {}), daemon on 127.0.0.1:{}, vehicle {}/{}, \

@@ -13,7 +13,8 @@
 //! until the HEARTBEAT confirms → `Idle`. A mode change we did not command → `Holdoff`
 //! (hands off for `pilot_holdoff_s`); a stale input or a late loop → the watchdog stops the
 //! stream and commands the fallback mode. Every mode request is retried with backoff a
-//! bounded number of times, then given up loudly.
+//! bounded number of times, then given up loudly. An autopilot whose clock went back
+//! rebooted: everything believed about it is dropped and the daemon starts over, passive.
 
 use std::sync::Arc;
 use std::time::Duration;
@@ -115,8 +116,23 @@ struct ModeRequest {
     sent: u32,
     /// The attempt whose rejection was handled (PX4 sends each COMMAND_ACK twice).
     rejected: u32,
+    /// When the last attempt went out.
+    sent_s: f64,
     /// When to send the next attempt (or give up, once all are spent).
     due_s: f64,
+}
+
+impl ModeRequest {
+    /// A request for `target` whose first attempt goes out at `due_s`.
+    fn new(target: Px4Mode, due_s: f64) -> ModeRequest {
+        ModeRequest {
+            target,
+            sent: 0,
+            rejected: 0,
+            sent_s: f64::NEG_INFINITY,
+            due_s,
+        }
+    }
 }
 
 /// Why the watchdog tripped.
@@ -242,6 +258,9 @@ impl Daemon {
         if from != autopilot {
             return;
         }
+        if let Some((before_ms, now_ms)) = self.vehicle.rebooted_by(message) {
+            self.on_reboot(before_ms, now_ms, out);
+        }
         let mode_before = self.vehicle.mode;
         self.vehicle.update(now_s, message);
         match message {
@@ -353,18 +372,39 @@ impl Daemon {
             self.stream = None;
         }
         self.control = Control::Releasing { target, streaming };
-        self.request = Some(ModeRequest {
-            target,
-            sent: 0,
-            rejected: 0,
-            due_s: now_s,
-        });
+        self.request = Some(ModeRequest::new(target, now_s));
     }
 
     fn stop(&mut self) {
         self.stream = None;
         self.request = None;
         self.control = Control::Idle;
+    }
+
+    /// The autopilot rebooted: nothing believed about it holds any more (origin, mode,
+    /// positions, and the traffic placed about that origin), and a stream or mode request
+    /// meant for the flight controller that was is dropped. What comes next is judged
+    /// afresh: a rebooted PX4 is disarmed and not in a mission, so the daemon stays passive
+    /// until it flies one again.
+    fn on_reboot(&mut self, before_ms: u32, now_ms: u32, out: &mut Outputs) {
+        self.notify(
+            out,
+            MavSeverity::MAV_SEVERITY_CRITICAL,
+            format!(
+                "CAS: autopilot rebooted ({:.1} s -> {:.1} s)",
+                f64::from(before_ms) / 1000.0,
+                f64::from(now_ms) / 1000.0
+            ),
+        );
+        self.stream = None;
+        self.request = None;
+        self.executor.reset();
+        self.reported = None;
+        if !matches!(self.control, Control::Holdoff { .. }) {
+            self.control = Control::Idle;
+        }
+        self.vehicle = Vehicle::default();
+        self.traffic = TrafficTable::new(&self.config.traffic);
     }
 
     fn on_heartbeat(&mut self, now_s: f64, mode_before: Option<Px4Mode>, out: &mut Outputs) {
@@ -470,6 +510,18 @@ impl Daemon {
         if now_s < request.due_s {
             return;
         }
+        // An attempt that timed out is retried (or given up) only once a HEARTBEAT since
+        // it shows the mode unchanged: while the link is dead nothing goes into the void,
+        // and when it comes back PX4's own failsafe mode is seen before a stale request can
+        // land on top of it. A rejection was heard: its retry needs no HEARTBEAT.
+        let timed_out = request.sent > request.rejected;
+        let heard_since = self
+            .vehicle
+            .heartbeat_s
+            .is_some_and(|t| t >= request.sent_s);
+        if timed_out && !heard_since {
+            return;
+        }
         if request.sent >= self.config.offboard.max_attempts {
             let why = if request.target == Px4Mode::OFFBOARD {
                 "OFFBOARD refused, staying in mission".to_string()
@@ -486,6 +538,7 @@ impl Daemon {
         );
         self.send(Dest::Autopilot, message, out);
         request.sent += 1;
+        request.sent_s = now_s;
         request.due_s = now_s + self.config.offboard.mode_timeout_s;
         self.request = Some(request);
     }
@@ -811,12 +864,10 @@ impl Daemon {
                 self.stream = Some(sp);
                 self.next_setpoint_s = now_s;
                 self.control = Control::Engaging;
-                self.request = Some(ModeRequest {
-                    target: Px4Mode::OFFBOARD,
-                    sent: 0,
-                    rejected: 0,
-                    due_s: now_s + self.config.offboard.prestream_s,
-                });
+                self.request = Some(ModeRequest::new(
+                    Px4Mode::OFFBOARD,
+                    now_s + self.config.offboard.prestream_s,
+                ));
                 if let Some((i, o)) = seen {
                     self.notify(
                         out,
@@ -848,12 +899,7 @@ impl Daemon {
                 // a second later. Ask for OFFBOARD again (the stream never stopped) and let
                 // the HEARTBEAT confirm, or the mission we asked for reads as a pilot's.
                 self.control = Control::Engaging;
-                self.request = Some(ModeRequest {
-                    target: Px4Mode::OFFBOARD,
-                    sent: 0,
-                    rejected: 0,
-                    due_s: now_s,
-                });
+                self.request = Some(ModeRequest::new(Px4Mode::OFFBOARD, now_s));
                 self.notify(
                     out,
                     MavSeverity::MAV_SEVERITY_INFO,

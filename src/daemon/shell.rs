@@ -10,6 +10,10 @@
 //! or SIGINT hands OFFBOARD back to the mission first (bounded by
 //! `offboard.shutdown_timeout_s`), then the writers drain, the recorder is already flushed
 //! line by line, and `run` returns.
+//!
+//! A recorder that cannot write (a full disk) does not stop the daemon: it is reported once
+//! as an error log line and a STATUSTEXT when writing stops and once when it works again,
+//! its backlog waits in memory (`daemon::recorder`), and the summary counts what was lost.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -25,7 +29,8 @@ use tokio::time::{Instant, MissedTickBehavior};
 use super::config::DaemonConfig;
 use super::gate::{Gate, LinkCounters};
 use super::machine::{Daemon, Dest, Outputs};
-use super::recorder::Recorder;
+use super::messages::statustext;
+use super::recorder::{Health, Recorder, RecorderStats, BACKLOG_RECORDS};
 use super::traffic::Rejections;
 use crate::encounter::policy::EncounterPolicy;
 
@@ -61,6 +66,8 @@ pub struct Summary {
     pub recorder: String,
     /// Per link, in the order of the configuration (the autopilot first).
     pub links: Vec<LinkCounters>,
+    /// Recorder lines written and lost (ticks = written + lost).
+    pub records: RecorderStats,
 }
 
 struct Received {
@@ -159,23 +166,35 @@ struct Dispatch {
     gate: Gate,
     recorder: Recorder,
     summary: Summary,
+    /// The recorder's reports made before anyone was heard (a `udpin` link has nowhere to
+    /// send yet: at start-up a full disk is found before PX4 talks), sent once someone is.
+    held: Vec<MavMessage>,
 }
 
 impl Dispatch {
-    fn take(&mut self, out: &mut Outputs) {
+    fn send(&mut self, to: Dest, message: &MavMessage) {
         let unix = wall_time();
-        for o in out.messages.drain(..) {
-            let links = match o.to {
-                Dest::Autopilot => 0..1,
-                Dest::All => 0..self.writers.len(),
-            };
-            for link in links {
-                let frame = self.gate.encode(link, unix, &o.message);
-                match self.writers[link].try_send(frame) {
-                    Ok(()) => self.summary.sent += 1,
-                    Err(_) => self.summary.dropped += 1,
-                }
+        let links = match to {
+            Dest::Autopilot => 0..1,
+            Dest::All => 0..self.writers.len(),
+        };
+        for link in links {
+            let frame = self.gate.encode(link, unix, message);
+            match self.writers[link].try_send(frame) {
+                Ok(()) => self.summary.sent += 1,
+                Err(_) => self.summary.dropped += 1,
             }
+        }
+    }
+
+    fn take(&mut self, out: &mut Outputs) {
+        if self.summary.received > 0 {
+            for message in std::mem::take(&mut self.held) {
+                self.send(Dest::All, &message);
+            }
+        }
+        for o in out.messages.drain(..) {
+            self.send(o.to, &o.message);
         }
         for n in out.notices.drain(..) {
             self.summary.notices += 1;
@@ -183,9 +202,44 @@ impl Dispatch {
         }
         for r in out.records.drain(..) {
             self.summary.ticks += 1;
-            if let Err(e) = self.recorder.write(&r) {
-                tracing::error!(path = %self.recorder.path().display(), error = %e, "flight recorder write failed");
+            if let Some(health) = self.recorder.record(&r) {
+                self.report(health);
             }
+        }
+    }
+
+    /// Says once, loudly, that the recorder stopped writing, and once that it works again.
+    fn report(&mut self, health: Health) {
+        let path = self.recorder.path().display().to_string();
+        let (severity, text) = match health {
+            Health::Failing(e) => {
+                tracing::error!(
+                    %path,
+                    error = %e,
+                    "flight recorder cannot write; flying on, keeping up to {BACKLOG_RECORDS} \
+                     records in memory until it can"
+                );
+                (
+                    MavSeverity::MAV_SEVERITY_ERROR,
+                    "CAS: recorder write failed, flying on".to_string(),
+                )
+            }
+            Health::Recovered { written, lost } => {
+                tracing::warn!(
+                    %path,
+                    "flight recorder writing again: {written} waiting records written, {lost} lost"
+                );
+                (
+                    MavSeverity::MAV_SEVERITY_WARNING,
+                    format!("CAS: recorder writing again, {lost} lost"),
+                )
+            }
+        };
+        let message = statustext(severity, &text);
+        if self.summary.received > 0 {
+            self.send(Dest::All, &message);
+        } else {
+            self.held.push(message);
         }
     }
 }
@@ -253,6 +307,7 @@ pub async fn run(config: DaemonConfig, policy: Arc<EncounterPolicy>) -> Result<S
             ..Summary::default()
         },
         recorder,
+        held: vec![],
     };
     let mut out = Outputs::default();
     let mut sigterm = signal(SignalKind::terminate()).context("installing the SIGTERM handler")?;
@@ -310,12 +365,22 @@ pub async fn run(config: DaemonConfig, policy: Arc<EncounterPolicy>) -> Result<S
         writers,
         gate,
         mut summary,
+        mut recorder,
         ..
     } = dispatch;
     summary.traffic_shed = shed.load(Ordering::Relaxed);
     summary.rejected = daemon.traffic.rejected();
     summary.links = gate.counters();
     drop(writers);
+    summary.records = recorder.finish();
+    if summary.records.lost > 0 {
+        tracing::error!(
+            path = %recorder.path().display(),
+            "flight recorder: {} of {} records could not be written",
+            summary.records.lost,
+            summary.ticks
+        );
+    }
     for t in tasks {
         let _ = tokio::time::timeout(Duration::from_millis(500), t).await;
     }

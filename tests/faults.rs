@@ -709,7 +709,7 @@ fn refuses(spoil: fn(&[u8]) -> Vec<u8>, expect: &str) -> Result<(f64, String), S
         .port();
     let text = std::fs::read_to_string(root().join("config/px4-cas.toml")).unwrap();
     let mut config: toml::Table = text.parse().unwrap();
-    config["links"]["autopilot"] = format!("udpin:127.0.0.1:{daemon_port}").into();
+    config["links"]["autopilot"]["address"] = format!("udpin:127.0.0.1:{daemon_port}").into();
     config["policy"]["file"] = policy.display().to_string().into();
     config["policy"]["model"] = root()
         .join("config/model-flight.toml")

@@ -219,6 +219,19 @@ fn message_to_setpoint(c: &mut Criterion) {
     });
 }
 
+/// The second up to the next tick as the shell lives it: fresh inputs and a poll every
+/// 0.2 s (untimed), so that the watchdog stays quiet and the poll at the new `t` is a
+/// decision tick, not a fallback.
+fn quiet_second(d: &mut Daemon, t: &mut f64, out: &mut Outputs) {
+    for k in (1..=4).rev() {
+        let between = *t + 1.0 - 0.2 * f64::from(k);
+        refresh(d, between, out);
+        d.poll(Duration::from_secs_f64(between), out);
+    }
+    *t += 1.0;
+    refresh(d, *t, out);
+}
+
 fn decision_tick(c: &mut Criterion) {
     let (mut d, mut t) = avoiding();
     let mut out = Outputs::default();
@@ -226,18 +239,17 @@ fn decision_tick(c: &mut Criterion) {
         b.iter_custom(|iterations| {
             let mut total = Duration::ZERO;
             for _ in 0..iterations {
-                t += 1.0;
-                refresh(&mut d, t, &mut out);
+                quiet_second(&mut d, &mut t, &mut out);
                 if d.control() != Control::Avoiding {
                     (d, t) = avoiding();
-                    t += 1.0;
-                    refresh(&mut d, t, &mut out);
+                    quiet_second(&mut d, &mut t, &mut out);
                 }
                 out.clear();
                 let start = Instant::now();
                 d.poll(Duration::from_secs_f64(t), &mut out);
                 total += start.elapsed();
                 debug_assert_eq!(out.records.len(), 1, "one decision per poll, 1 s apart");
+                debug_assert!(out.notices.is_empty(), "a quiet tick: {:?}", out.notices);
             }
             total
         })

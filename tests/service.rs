@@ -1,7 +1,8 @@
 //! The shipped systemd unit stays hardened: `systemd-analyze security` rates it "OK" or
 //! better (overall exposure ≤ 2.0 of 10), it runs as a dedicated unprivileged user, and the
-//! only devices it may open are serial ports. The analysis is offline (the unit file is
-//! read, nothing is installed or started), so this runs anywhere systemd-analyze exists.
+//! only device it may open is the autopilot's serial port. The analysis is offline (the
+//! unit file is read, nothing is installed or started), so this runs anywhere
+//! systemd-analyze exists.
 
 use std::path::Path;
 use std::process::Command;
@@ -57,15 +58,10 @@ fn the_service_runs_as_a_dedicated_unprivileged_user() {
 }
 
 #[test]
-fn the_only_devices_are_serial_ports_and_ip_stays_on_this_machine() {
+fn the_only_device_is_the_serial_port_and_ip_stays_on_this_machine() {
     assert_eq!(values("DevicePolicy"), ["closed"]);
-    let devices = values("DeviceAllow");
-    assert!(!devices.is_empty());
-    for d in devices {
-        let (path, access) = d.split_once(' ').unwrap();
-        assert!(path.starts_with("/dev/tty"), "{path} is not a serial port");
-        assert_eq!(access, "rw");
-    }
+    // The one serial port of the autopilot link, nothing else.
+    assert_eq!(values("DeviceAllow"), ["/dev/ttyAMA0 rw"]);
     assert_eq!(values("IPAddressDeny"), ["any"]);
     assert_eq!(values("IPAddressAllow"), ["localhost"]);
 }

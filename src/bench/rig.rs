@@ -347,27 +347,26 @@ impl Rig {
         let now = now_seconds_of_day();
         let start_after_s = (boot + 2.5 + spec.phase_s - now).max(0.0);
         let p = spec.ports;
-        let mut vehicle_args: Vec<String> = [
-            "vehicle",
-            "--json",
-            "--exit-when-done",
-            "--onboard-port",
-            &p.onboard.to_string(),
-            "--onboard-remote",
-            &p.daemon.to_string(),
-            "--gcs-port",
-            &p.vehicle_gcs.to_string(),
-            "--gcs-remote",
-            &p.gcs.to_string(),
-            "--start-after-s",
-            &format!("{start_after_s:.4}"),
-            "--max-s",
-            &format!("{}", spec.max_s),
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-        vehicle_args.extend(spec.vehicle_args.iter().cloned());
+        let vehicle_args = command_line(
+            &[
+                "vehicle",
+                "--json",
+                "--exit-when-done",
+                "--onboard-port",
+                &p.onboard.to_string(),
+                "--onboard-remote",
+                &p.daemon.to_string(),
+                "--gcs-port",
+                &p.vehicle_gcs.to_string(),
+                "--gcs-remote",
+                &p.gcs.to_string(),
+                "--start-after-s",
+                &format!("{start_after_s:.4}"),
+                "--max-s",
+                &format!("{}", spec.max_s),
+            ],
+            &spec.vehicle_args,
+        );
         let vehicle = spawn(
             "vehicle",
             &spec.exe,
@@ -375,20 +374,19 @@ impl Rig {
             &out("vehicle.log"),
             true,
         )?;
-        let mut injector_args: Vec<String> = [
-            "inject",
-            "--json",
-            "--scenario",
-            spec.scenario.name(),
-            "--seed",
-            &spec.seed.to_string(),
-            "--gcs-port",
-            &p.gcs.to_string(),
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-        injector_args.extend(spec.injector_args.iter().cloned());
+        let injector_args = command_line(
+            &[
+                "inject",
+                "--json",
+                "--scenario",
+                spec.scenario.name(),
+                "--seed",
+                &spec.seed.to_string(),
+                "--gcs-port",
+                &p.gcs.to_string(),
+            ],
+            &spec.injector_args,
+        );
         let injector = spawn(
             "injector",
             &spec.exe,
@@ -464,6 +462,14 @@ pub struct Finished {
     pub daemon_peak_rss_kib: Option<u64>,
     pub wall_s: f64,
     pub log: PathBuf,
+}
+
+/// A child's arguments: the rig's own, then the spec's extra ones (fault hooks, a flood).
+fn command_line(own: &[&str], extra: &[String]) -> Vec<String> {
+    own.iter()
+        .map(|s| s.to_string())
+        .chain(extra.iter().cloned())
+        .collect()
 }
 
 /// p-th quantile (0–1) of `v` by nearest rank; `None` when empty.

@@ -18,6 +18,7 @@ use std::time::{Duration, Instant};
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use mavlink::dialects::common::*;
 use px4_cas::bench::flood::Flood;
+use px4_cas::bench::injector::adsb_report;
 use px4_cas::daemon::frames::{LatLon, EARTH_RADIUS_M};
 use px4_cas::daemon::machine::Control;
 use px4_cas::daemon::traffic::TrafficTable;
@@ -69,20 +70,14 @@ fn heartbeat(custom_mode: u32) -> MavMessage {
 }
 
 fn adsb(icao: u32, north_m: f64, east_m: f64) -> MavMessage {
-    let (lat, lon) = geodetic(north_m, east_m);
-    MavMessage::ADSB_VEHICLE(ADSB_VEHICLE_DATA {
-        ICAO_address: icao,
-        lat,
-        lon,
-        altitude: 499_000,
-        heading: 18_000,
-        hor_velocity: 100,
-        flags: AdsbFlags::ADSB_FLAGS_VALID_COORDS
-            | AdsbFlags::ADSB_FLAGS_VALID_ALTITUDE
-            | AdsbFlags::ADSB_FLAGS_VALID_HEADING
-            | AdsbFlags::ADSB_FLAGS_VALID_VELOCITY,
-        ..Default::default()
-    })
+    // Southbound at 1 m/s.
+    MavMessage::ADSB_VEHICLE(adsb_report(
+        icao,
+        geodetic(north_m, east_m),
+        499_000,
+        18_000,
+        1.0,
+    ))
 }
 
 /// A daemon in OFFBOARD avoiding one near intruder, with 99 more tracks around; the time.

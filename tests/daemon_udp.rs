@@ -17,6 +17,7 @@ use std::time::{Duration, Instant};
 
 use mavlink::dialects::common::*;
 use mavlink::{MAVLinkMessageRaw, MavHeader, MavlinkReader, MavlinkVersion};
+use px4_cas::bench::injector::adsb_report;
 use px4_cas::daemon::signing::{self, timestamp_10us, Check, Key, Signer, Verifier};
 
 const LAT0_DEG: f64 = 47.3977446;
@@ -346,21 +347,16 @@ fn the_daemon_flies_over_udp_and_hands_back_on_sigterm() {
         peer.stream(now, &mut next_beat);
         if now >= next_adsb {
             next_adsb += Duration::from_millis(500);
-            let (lat, lon) = geodetic(intruder_north_m, 1.0);
-            peer.send(&MavMessage::ADSB_VEHICLE(ADSB_VEHICLE_DATA {
-                ICAO_address: 0x4840D6,
-                lat,
-                lon,
-                altitude: 499_000,
-                heading: 18_000,
-                hor_velocity: 100,
-                flags: AdsbFlags::ADSB_FLAGS_VALID_COORDS
-                    | AdsbFlags::ADSB_FLAGS_VALID_ALTITUDE
-                    | AdsbFlags::ADSB_FLAGS_VALID_HEADING
-                    | AdsbFlags::ADSB_FLAGS_VALID_VELOCITY,
-                callsign: "INTRUDR1".into(),
-                ..Default::default()
-            }));
+            // Southbound at 1 m/s.
+            let mut report = adsb_report(
+                0x4840D6,
+                geodetic(intruder_north_m, 1.0),
+                499_000,
+                18_000,
+                1.0,
+            );
+            report.callsign = "INTRUDR1".into();
+            peer.send(&MavMessage::ADSB_VEHICLE(report));
         }
         // ~50 Hz: receive for up to 15 ms (three 5 ms reads).
         for _ in 0..3 {

@@ -111,10 +111,8 @@ fn local_metres_project_back_to_themselves() {
                 "({east_m}, {north_m}) came back as ({e}, {n})"
             );
             // MAVLink carries 1e-7 degree integers: a centimetre at most survives that.
-            let wire = LatLon::from_e7(
-                (point.lat_deg * 1e7).round() as i32,
-                (point.lon_deg * 1e7).round() as i32,
-            );
+            let (lat_e7, lon_e7) = point.to_e7();
+            let wire = LatLon::from_e7(lat_e7, lon_e7);
             prop_assert!(wire.is_some(), "a reprojected point is a valid coordinate");
             let (e, n) = project(reference, wire.unwrap());
             prop_assert!((e - east_m).abs() < 0.02 && (n - north_m).abs() < 0.02);

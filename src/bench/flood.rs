@@ -4,9 +4,10 @@
 //! (one random stream per seed), so the in-process test (`tests/daemon_core.rs`) and
 //! `px4-cas inject --flood-per-s` send the same kind of flood.
 
-use mavlink::dialects::common::{AdsbAltitudeType, AdsbEmitterType, AdsbFlags, ADSB_VEHICLE_DATA};
+use mavlink::dialects::common::ADSB_VEHICLE_DATA;
 use rand::Rng as _;
 
+use super::injector::adsb_report;
 use crate::daemon::frames::{reproject, LatLon};
 use crate::rng::{stream, Purpose, Rng};
 
@@ -59,24 +60,17 @@ impl Flood {
             let r_m = self.radius_m * self.rng.gen::<f64>().sqrt();
             let (s, c) = self.rng.gen_range(0.0..std::f64::consts::TAU).sin_cos();
             let at = reproject(centre, r_m * c, r_m * s);
-            out.push(ADSB_VEHICLE_DATA {
-                ICAO_address: FLOOD_ICAO_BASE + (self.sent % FLOOD_ICAOS) as u32,
-                lat: (at.lat_deg * 1e7).round() as i32,
-                lon: (at.lon_deg * 1e7).round() as i32,
-                altitude: altitude_mm,
-                heading: self.rng.gen_range(0..36_000),
-                hor_velocity: (self.rng.gen::<f64>() * FLOOD_MAX_SPEED_MPS * 100.0) as u16,
-                ver_velocity: 0,
-                flags: AdsbFlags::ADSB_FLAGS_VALID_COORDS
-                    | AdsbFlags::ADSB_FLAGS_VALID_ALTITUDE
-                    | AdsbFlags::ADSB_FLAGS_VALID_HEADING
-                    | AdsbFlags::ADSB_FLAGS_VALID_VELOCITY,
-                squawk: 0,
-                altitude_type: AdsbAltitudeType::ADSB_ALTITUDE_TYPE_GEOMETRIC,
-                callsign: "FLOOD".into(),
-                emitter_type: AdsbEmitterType::ADSB_EMITTER_TYPE_UAV,
-                tslc: 0,
-            });
+            let course_cdeg = self.rng.gen_range(0..36_000);
+            let speed_mps = self.rng.gen::<f64>() * FLOOD_MAX_SPEED_MPS;
+            let mut report = adsb_report(
+                FLOOD_ICAO_BASE + (self.sent % FLOOD_ICAOS) as u32,
+                at.to_e7(),
+                altitude_mm,
+                course_cdeg,
+                speed_mps,
+            );
+            report.callsign = "FLOOD".into();
+            out.push(report);
             self.sent += 1;
         }
     }

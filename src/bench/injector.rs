@@ -39,6 +39,36 @@ use crate::sim::scenario::{Encounter, Scenario};
 /// has this + j.
 pub const ICAO_BASE: u32 = 0x4840D6;
 
+/// An ADS-B report of an aircraft at `lat_lon_e7`, `altitude_mm` AMSL, on `course_cdeg` at
+/// `speed_mps`, flying level, every one of those fields flagged valid — what the bench's
+/// intruders, its flood and the daemon's tests send. No callsign.
+pub fn adsb_report(
+    icao: u32,
+    (lat, lon): (i32, i32),
+    altitude_mm: i32,
+    course_cdeg: u16,
+    speed_mps: f64,
+) -> ADSB_VEHICLE_DATA {
+    ADSB_VEHICLE_DATA {
+        ICAO_address: icao,
+        lat,
+        lon,
+        altitude: altitude_mm,
+        heading: course_cdeg % 36_000,
+        hor_velocity: (speed_mps * 100.0).round() as u16,
+        ver_velocity: 0,
+        flags: AdsbFlags::ADSB_FLAGS_VALID_COORDS
+            | AdsbFlags::ADSB_FLAGS_VALID_ALTITUDE
+            | AdsbFlags::ADSB_FLAGS_VALID_HEADING
+            | AdsbFlags::ADSB_FLAGS_VALID_VELOCITY,
+        squawk: 0,
+        altitude_type: AdsbAltitudeType::ADSB_ALTITUDE_TYPE_GEOMETRIC,
+        callsign: "".into(),
+        emitter_type: AdsbEmitterType::ADSB_EMITTER_TYPE_UAV,
+        tslc: 0,
+    }
+}
+
 /// The fraction of the mission speed at which the vehicle counts as cruising.
 const CRUISING: f64 = 0.95;
 
@@ -248,28 +278,16 @@ impl Injector {
             let course_deg = yaw_from_heading(i.next().heading_rad)
                 .to_degrees()
                 .rem_euclid(360.0);
-            let flags = AdsbFlags::ADSB_FLAGS_VALID_COORDS
-                | AdsbFlags::ADSB_FLAGS_VALID_ALTITUDE
-                | AdsbFlags::ADSB_FLAGS_VALID_HEADING
-                | AdsbFlags::ADSB_FLAGS_VALID_VELOCITY
-                | AdsbFlags::ADSB_FLAGS_VALID_CALLSIGN
-                | AdsbFlags::ADSB_FLAGS_SIMULATED;
-            let report = ADSB_VEHICLE_DATA {
-                ICAO_address: ICAO_BASE + j as u32,
-                lat: (at.lat_deg * 1e7).round() as i32,
-                lon: (at.lon_deg * 1e7).round() as i32,
+            let mut report = adsb_report(
+                ICAO_BASE + j as u32,
+                at.to_e7(),
                 // Same altitude as own vehicle: the paper's encounters are horizontal.
-                altitude: own.alt_mm,
-                heading: ((course_deg * 100.0).round() as u16) % 36_000,
-                hor_velocity: (i.speed_mps() * 100.0).round() as u16,
-                ver_velocity: 0,
-                flags,
-                squawk: 0,
-                altitude_type: AdsbAltitudeType::ADSB_ALTITUDE_TYPE_GEOMETRIC,
-                callsign: format!("INTRUDR{}", j + 1).as_str().into(),
-                emitter_type: AdsbEmitterType::ADSB_EMITTER_TYPE_UAV,
-                tslc: 0,
-            };
+                own.alt_mm,
+                (course_deg * 100.0).round() as u16,
+                i.speed_mps(),
+            );
+            report.flags |= AdsbFlags::ADSB_FLAGS_VALID_CALLSIGN | AdsbFlags::ADSB_FLAGS_SIMULATED;
+            report.callsign = format!("INTRUDR{}", j + 1).as_str().into();
             out.push((self.params.report_link, MavMessage::ADSB_VEHICLE(report)));
             self.report.reports += 1;
         }

@@ -159,12 +159,12 @@ pub fn message(kind: Kind, state: &State) -> MavMessage {
             yawspeed: 0.0,
         }),
         Kind::GlobalPosition => {
-            let at = reproject(state.home, east_m, north_m);
+            let (lat, lon) = reproject(state.home, east_m, north_m).to_e7();
             let hdg_cdeg = (yaw(state).to_degrees().rem_euclid(360.0) * 100.0).round() as u16;
             MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
                 time_boot_ms,
-                lat: (at.lat_deg * 1e7).round() as i32,
-                lon: (at.lon_deg * 1e7).round() as i32,
+                lat,
+                lon,
                 alt: ((state.home_alt_m + state.up_m) * 1000.0).round() as i32,
                 relative_alt: (state.up_m * 1000.0).round() as i32,
                 vx: (v_north * 100.0).round() as i16,
@@ -212,8 +212,8 @@ pub fn message(kind: Kind, state: &State) -> MavMessage {
             landed_state: MavLandedState::MAV_LANDED_STATE_IN_AIR,
         }),
         Kind::HomePosition => MavMessage::HOME_POSITION(HOME_POSITION_DATA {
-            latitude: (state.home.lat_deg * 1e7).round() as i32,
-            longitude: (state.home.lon_deg * 1e7).round() as i32,
+            latitude: state.home.to_e7().0,
+            longitude: state.home.to_e7().1,
             altitude: (state.home_alt_m * 1000.0).round() as i32,
             x: 0.0,
             y: 0.0,

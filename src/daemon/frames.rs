@@ -55,6 +55,14 @@ impl LatLon {
         ((-90.0..=90.0).contains(&lat_deg) && (-180.0..=180.0).contains(&lon_deg))
             .then_some(LatLon { lat_deg, lon_deg })
     }
+
+    /// To MAVLink's 1e-7 degree integers, rounded.
+    pub fn to_e7(self) -> (i32, i32) {
+        (
+            (self.lat_deg * 1e7).round() as i32,
+            (self.lon_deg * 1e7).round() as i32,
+        )
+    }
 }
 
 /// PX4's `MapProjection::project`: `point` in metres (east, north) from `reference`.

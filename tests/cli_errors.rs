@@ -124,6 +124,12 @@ fn out_of_range_parameters_are_refused_with_the_expected_range() {
             "reward.nmac_radius_m",
             "positive",
         ),
+        (
+            "max_unseen_steps = 3",
+            "max_unseen_steps = 61",
+            "protocol.max_unseen_steps",
+            "at most mission.max_steps = 60",
+        ),
     ];
     for (from, to, key, expected) in cases {
         let m = write(dir.path(), "model.toml", &shipped_model().replace(from, to));
@@ -228,10 +234,29 @@ fn newer_format_version_is_refused() {
     let p = write(
         dir.path(),
         "p.json",
-        &default_policy().replacen("\"version\": 1", "\"version\": 2", 1),
+        &default_policy().replacen("\"version\": 2", "\"version\": 3", 1),
     );
     assert_fails_with(
         &px4_cas(&["policy", "check", p.to_str().unwrap()]),
-        &["version 2 is not supported"],
+        &["version 3 is not supported"],
+    );
+}
+
+#[test]
+fn version_1_policy_is_refused_with_the_command_that_re_solves_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = write(
+        dir.path(),
+        "p.json",
+        &default_policy().replacen("\"version\": 2", "\"version\": 1", 1),
+    );
+    assert_fails_with(
+        &px4_cas(&["policy", "check", p.to_str().unwrap()]),
+        &[
+            "version 1 is no longer read",
+            "N always hands control back",
+            "px4-cas solve --model M --seed 1 --out F",
+            "max_unseen_steps = 0",
+        ],
     );
 }

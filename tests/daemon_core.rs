@@ -430,6 +430,21 @@ fn the_daemon_follows_the_policy_graph() {
 }
 
 #[test]
+fn losing_sight_of_the_intruder_mid_manoeuvre_is_reported_and_the_stream_goes_on() {
+    let mut sim = Sim::new(Mode::Active);
+    sim.run_until_that(20.0, avoiding);
+    sim.run_until_that(30.0, |s| s.daemon.control() == Control::Idle);
+    let unseen: Vec<_> = sim
+        .records
+        .iter()
+        .filter(|r| r.observation == Some(Observation::None) && r.node.is_some())
+        .collect();
+    assert!(!unseen.is_empty(), "the walk never followed an N edge");
+    assert!(unseen.iter().all(|r| r.setpoint.is_some()));
+    assert!(sim.noticed("unseen, manoeuvre goes on"));
+}
+
+#[test]
 fn release_hands_back_to_auto_mission() {
     let mut sim = Sim::new(Mode::Active);
     sim.run_until_that(20.0, avoiding);

@@ -122,7 +122,7 @@ fn the_rule_based_controller_is_the_evaluated_one() {
 }
 
 #[test]
-fn the_executor_enters_on_detection_releases_on_n_and_re_enters() {
+fn the_executor_enters_on_detection_follows_n_to_the_release_node_and_re_enters() {
     use px4_cas::encounter::geometry::Observation::{Left, None, Right};
     let policy = Arc::new(
         EncounterPolicy::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("policies/default.json"))
@@ -139,7 +139,24 @@ fn the_executor_enters_on_detection_releases_on_n_and_re_enters() {
     assert_eq!(x.node(), Option::None);
     x.decide(Left);
     assert_eq!(x.node(), entry(Left));
-    assert_eq!(x.decide(None), px4_cas::cas::Command::Release, "N releases");
+    // N follows the node's N edge for at most max_unseen_steps; the next N releases.
+    let max_unseen = policy.model.params().protocol.max_unseen_steps as usize;
+    let mut unseen = 0;
+    while let Some(id) = x.node() {
+        let n_edge = policy.graph.node(id).unwrap().next[None.index()];
+        let command = x.decide(None);
+        unseen += 1;
+        match x.node() {
+            Some(next) => {
+                assert!(unseen <= max_unseen, "{unseen} steps without a detection");
+                assert_eq!(next, n_edge, "N follows the node's N edge");
+            }
+            Option::None => {
+                assert!(n_edge == 0 || unseen == max_unseen + 1, "released early");
+                assert_eq!(command, px4_cas::cas::Command::Release);
+            }
+        }
+    }
     x.decide(Right);
     assert_eq!(
         x.node(),

@@ -6,7 +6,9 @@
 //! injector dying, and the rest) are tests/faults.rs. Every child is killed and reaped by
 //! the rig's guards whatever happens; every wait has a deadline.
 //!
-//! Metrics are compared with the simulator's multicopter flight of the same encounter
+//! Every decision the daemon recorded is replayed through the simulator's executor (the
+//! walk must be the same, tick for tick: [`walked_as_the_simulator_walks`]), and the
+//! metrics are compared with the simulator's multicopter flight of the same encounter
 //! (`sim campaign --encounters 1`, same seed), with the tolerances explained at
 //! [`near_the_simulator`].
 
@@ -17,7 +19,13 @@ use std::process::Command;
 use std::time::Instant;
 
 use flight::{check, fly, offboard_entered_and_left, reached, root, spec, Flight, EXE};
+use std::sync::Arc;
+
 use px4_cas::bench::rig::quantile;
+use px4_cas::cas::executor::McviExecutor;
+use px4_cas::cas::{self, Avoidance};
+use px4_cas::encounter::geometry::Observation;
+use px4_cas::encounter::policy::EncounterPolicy;
 use px4_cas::sim::scenario::Scenario;
 use serde_json::Value;
 
@@ -55,19 +63,64 @@ fn simulated(scenario: Scenario, seed: u64) -> [f64; 4] {
         .map(|k| v["metrics"][k]["mean"].as_f64().unwrap())
 }
 
+/// Replays the recorded observations through the executor the simulator flies
+/// (`McviExecutor` on policies/flight.json): at every tick where the daemon decided (a
+/// classification and not passive) it must stand on the same node and command the same
+/// bank; elsewhere the daemon resets its walk, and so does the replay.
+fn walked_as_the_simulator_walks(f: &Flight) -> Result<(), String> {
+    let policy = EncounterPolicy::load(&root().join("policies/flight.json")).unwrap();
+    let mut executor = McviExecutor::new(Arc::new(policy));
+    let log = std::fs::read_to_string(&f.finished.log).map_err(|e| e.to_string())?;
+    let mut decided = 0;
+    for (i, line) in log.lines().enumerate() {
+        let r: Value = serde_json::from_str(line).map_err(|e| format!("line {}: {e}", i + 1))?;
+        let observation = r["observation"].as_str().and_then(|o| match o {
+            "N" => Some(Observation::None),
+            "L" => Some(Observation::Left),
+            "R" => Some(Observation::Right),
+            _ => None,
+        });
+        let Some(o) = observation.filter(|_| r["passive"].is_null()) else {
+            executor.reset();
+            continue;
+        };
+        let command = executor.decide(o);
+        decided += 1;
+        let action = match command {
+            cas::Command::Bank(turn) => Value::from(turn.name()),
+            cas::Command::Release => Value::from("release"),
+        };
+        let node = executor.node().map_or(Value::Null, Value::from);
+        check(
+            r["node"] == node && r["action"] == action,
+            format!(
+                "line {}: the daemon stood on node {} and commanded {}; the executor, fed the \
+                 same observations, on node {node} commanding {action}",
+                i + 1,
+                r["node"],
+                r["action"]
+            ),
+        )?;
+    }
+    check(decided > 0, "no decision recorded")
+}
+
 fn near_the_simulator(f: &Flight, scenario: Scenario, seed: u64) -> Result<(), String> {
     let sim = simulated(scenario, seed);
     let m = &f.analysis["metrics"];
     let bench = ["act_num", "min_dis_m", "max_dvt_dis_m", "inc_flt_dis_m"]
         .map(|k| m[k].as_f64().unwrap_or(f64::NAN));
     // actNum ±3: the bench decides on its own clock, so a bank more or less is one
-    // observation's timing. Distances ±1.5 m / ±2 m / ±1.2 m: each engagement on the bench
-    // first flies ≥ 0.5 s of the mission while setpoints prestream before OFFBOARD, then
-    // catches up with the chained reference (`Guidance::step_origin`), which the simulator,
-    // having no handshake, does not; measured: opposite minDis 3.71 (bench) vs 2.37 m
-    // (simulator), maxDvtDis 4.14 vs 2.57 m, incFltDis 2.94 vs 1.93 m.
-    let tolerance = [3.0, 1.5, 2.0, 1.2];
-    for i in 0..4 {
+    // observation's timing. minDis ±1.5 m: each engagement on the bench first flies
+    // ≥ 0.5 s of the mission while setpoints prestream before OFFBOARD, then catches up with
+    // the chained reference (`Guidance::step_origin`), which the simulator, having no
+    // handshake, does not (measured: opposite minDis 4.10 m on the bench vs 2.91 m). The
+    // deviation and the added distance are not compared: the walk follows N for up to
+    // `max_unseen_steps`, so one observation seen a tick earlier or later takes another
+    // branch (opposite, measured: bench L L L L N N N N, maxDvtDis 6.13 m, vs 3.91 m
+    // simulated), and which branch the daemon took is checked exactly, by the replay.
+    let tolerance = [3.0, 1.5];
+    for i in 0..2 {
         check(
             (bench[i] - sim[i]).abs() <= tolerance[i],
             format!("metric {i}: bench {bench:?} vs simulator {sim:?} (tolerance {tolerance:?})"),
@@ -89,6 +142,7 @@ fn normal(scenario: Scenario, seed: u64) -> Result<(), String> {
         f.daemon_log.contains("back to mission"),
         "the release was not reported",
     )?;
+    walked_as_the_simulator_walks(&f)?;
     near_the_simulator(&f, scenario, seed)?;
     let intervals: Vec<f64> = f.finished.vehicle["stream"]["intervals_s"]
         .as_array()

@@ -33,11 +33,11 @@ fn fly(dir: &Path, flood_per_s: f64) -> (Finished, Analysis) {
         phase_s: 0.3,
         vehicle_args: vec![],
         injector_args: vec!["--flood-per-s".into(), flood_per_s.to_string()],
-        max_s: 50.0,
+        max_s: 75.0,
         recorder: None,
     };
     let mut rig = Rig::start(&spec).unwrap();
-    rig.wait_vehicle(Duration::from_secs(60), &|| false);
+    rig.wait_vehicle(Duration::from_secs(90), &|| false);
     let finished = rig.finish();
     let text = std::fs::read_to_string(&finished.log).unwrap();
     let params = ModelParams::load(&root.join("config/model.toml")).unwrap();

@@ -187,10 +187,12 @@ fn the_executor_never_leaves_a_valid_node() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     for file in ["policies/default.json", "policies/flight.json"] {
         let policy = Arc::new(EncounterPolicy::load(&root.join(file)).unwrap());
+        let max_unseen = policy.model.params().protocol.max_unseen_steps as usize;
         let observations = proptest::collection::vec(0..3usize, 1..300);
         runner(500)
             .run(&observations, |seq| {
                 let mut x = McviExecutor::new(policy.clone());
+                let mut unseen = 0;
                 for o in seq {
                     let command = x.decide(Observation::from_index(o).unwrap());
                     match x.node() {
@@ -202,8 +204,13 @@ fn the_executor_never_leaves_a_valid_node() {
                             prop_assert_eq!(Some(command), action.map(Command::Bank));
                         }
                     }
-                    if o == Observation::None.index() {
-                        prop_assert_eq!(x.node(), None, "N releases");
+                    unseen = if o == Observation::None.index() {
+                        unseen + 1
+                    } else {
+                        0
+                    };
+                    if unseen > max_unseen {
+                        prop_assert_eq!(x.node(), None, "{} N in a row release", unseen);
                     }
                 }
                 Ok(())

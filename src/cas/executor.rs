@@ -1,9 +1,10 @@
 //! The MCVI executor: the paper's protocol (§4.1) for walking a policy graph in flight.
 //!
-//! On the first L or R it enters the graph at that side's entry node and follows the edges
-//! while the intruder stays detected; N, or a terminal node, releases control to "fly to the
-//! destination"; a new detection re-enters at the entry. These rules are not re-implemented
-//! here: the executor calls [`PolicyGraph::advance`], the function the solver's rollouts and
+//! On the first L or R it enters the graph at that side's entry node and follows its edges,
+//! N included; reaching the release node, or more than `protocol.max_unseen_steps` N in a
+//! row (0: the paper's "N releases"), hands control back to "fly to the destination"; a new
+//! detection re-enters at the entry. These rules are not re-implemented here: the executor
+//! calls [`PolicyGraph::advance`], the function the solver's rollouts and
 //! `policy eval` use, so the policy flies exactly as it was optimised and evaluated.
 
 use std::sync::Arc;
@@ -31,10 +32,7 @@ impl McviExecutor {
 
     /// The node in charge, if the graph is engaged.
     pub fn node(&self) -> Option<NodeId> {
-        match self.cursor {
-            Cursor::Node(id) => Some(id),
-            Cursor::Default => None,
-        }
+        self.cursor.node()
     }
 
     /// Forgets the walk (e.g. when the pilot takes over): the next detection enters afresh.
@@ -48,7 +46,7 @@ impl Avoidance for McviExecutor {
         let p = &self.policy;
         self.cursor = p.graph.advance(&p.model, self.cursor, observation.index());
         match self.cursor {
-            Cursor::Node(id) => p
+            Cursor::Node(id, _) => p
                 .graph
                 .node(id)
                 .and_then(|n| Turn::from_index(n.action))

@@ -38,7 +38,7 @@ pub struct Args {
     #[arg(long, default_value_t = 0.0)]
     flood_per_s: f64,
     /// Give up after this long, s.
-    #[arg(long, default_value_t = 60.0)]
+    #[arg(long, default_value_t = 90.0)]
     timeout_s: f64,
     /// Print the summary as JSON on stdout.
     #[arg(long)]

@@ -846,7 +846,20 @@ impl Daemon {
                     MavSeverity::MAV_SEVERITY_INFO,
                     format!("CAS advisory: ICAO {} {}, would hold", icao(i), side(o)),
                 ),
-                (true, None, _) => {
+                (true, None, Some((turn, _))) => {
+                    if let Some((i, _)) = previous {
+                        self.notify(
+                            out,
+                            MavSeverity::MAV_SEVERITY_INFO,
+                            format!(
+                                "CAS advisory: ICAO {} unseen, would turn {}",
+                                icao(i),
+                                turn.name()
+                            ),
+                        );
+                    }
+                }
+                (true, None, None) => {
                     if let Some((i, _)) = previous {
                         self.notify(
                             out,
@@ -878,14 +891,19 @@ impl Daemon {
             }
             (Control::Engaging | Control::Avoiding, Some((_, sp))) => {
                 self.stream = Some(sp);
-                if changed {
-                    if let Some((i, o)) = seen {
-                        self.notify(
-                            out,
-                            MavSeverity::MAV_SEVERITY_INFO,
-                            format!("CAS: intruder ICAO {} on {}, avoiding", icao(i), side(o)),
-                        );
-                    }
+                match (changed, seen, previous) {
+                    (true, Some((i, o)), _) => self.notify(
+                        out,
+                        MavSeverity::MAV_SEVERITY_INFO,
+                        format!("CAS: intruder ICAO {} on {}, avoiding", icao(i), side(o)),
+                    ),
+                    // The policy follows N: the manoeuvre goes on with the intruder unseen.
+                    (true, None, Some((i, _))) => self.notify(
+                        out,
+                        MavSeverity::MAV_SEVERITY_INFO,
+                        format!("CAS: ICAO {} unseen, manoeuvre goes on", icao(i)),
+                    ),
+                    _ => {}
                 }
             }
             (

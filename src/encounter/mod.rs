@@ -301,8 +301,9 @@ impl Pomdp for EncounterModel {
         o.is_detection().then_some(o.index())
     }
 
-    fn releases_control(&self, observation: usize) -> bool {
-        observation == Observation::None.index()
+    fn max_run(&self, observation: usize) -> Option<usize> {
+        (observation == Observation::None.index())
+            .then_some(self.params.protocol.max_unseen_steps as usize)
     }
 
     fn is_failure(&self, s: &EncounterState) -> bool {
@@ -317,6 +318,20 @@ mod tests {
 
     fn model() -> EncounterModel {
         EncounterModel::new(ModelParams::default()).unwrap()
+    }
+
+    #[test]
+    fn only_n_is_limited_and_by_max_unseen_steps() {
+        let n = Observation::None.index();
+        assert_eq!(model().max_run(n), Some(3));
+        let mut params = ModelParams::default();
+        params.protocol.max_unseen_steps = 0;
+        let paper = EncounterModel::new(params).unwrap();
+        assert_eq!(paper.max_run(n), Some(0));
+        for side in [Observation::Left, Observation::Right] {
+            assert_eq!(model().max_run(side.index()), None);
+            assert_eq!(paper.max_run(side.index()), None);
+        }
     }
 
     #[test]

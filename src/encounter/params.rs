@@ -104,6 +104,16 @@ pub struct InitialBelief {
     pub max_approach_steps: u32,
 }
 
+/// How a policy graph is walked.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Protocol {
+    /// The most steps in a row the graph may go on commanding while the intruder is not
+    /// detected (N edges followed); the next N hands control back. 0 is the paper's §4.1
+    /// executor, where N always releases.
+    pub max_unseen_steps: u32,
+}
+
 /// All parameters of the encounter model.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
@@ -114,6 +124,7 @@ pub struct ModelParams {
     pub mission: Mission,
     pub intruder: Intruder,
     pub initial_belief: InitialBelief,
+    pub protocol: Protocol,
 }
 
 impl Default for Dynamics {
@@ -168,6 +179,14 @@ impl Default for InitialBelief {
             min_range_m: 2.0,
             spawn_radius_m: 25.0,
             max_approach_steps: 40,
+        }
+    }
+}
+
+impl Default for Protocol {
+    fn default() -> Self {
+        Protocol {
+            max_unseen_steps: 3,
         }
     }
 }
@@ -317,6 +336,19 @@ impl ModelParams {
             "initial_belief",
             "max_approach_steps",
             || "max_approach_steps must be at least 1".into(),
+        )?;
+        let unseen = self.protocol.max_unseen_steps;
+        require(
+            unseen <= m.max_steps,
+            "protocol",
+            "max_unseen_steps",
+            || {
+                format!(
+                    "max_unseen_steps = {unseen} must be at most mission.max_steps = {} (the \
+                     solver never sees a walk longer than an episode)",
+                    m.max_steps
+                )
+            },
         )
     }
 

@@ -9,7 +9,7 @@
 use rand::Rng as _;
 use rayon::prelude::*;
 
-use super::graph::{NodeId, RELEASE};
+use super::graph::{NodeId, Streak, RELEASE};
 use super::{Pomdp, Step};
 use crate::rng::{stream, Purpose};
 
@@ -33,6 +33,9 @@ pub struct Belief<S> {
     pub particles: Vec<S>,
     /// Depth below the initial belief.
     pub depth: usize,
+    /// The streak of observations that led here, as a graph walk counts it: a node chosen
+    /// for this belief is in charge after exactly this streak.
+    pub streak: Streak,
     /// Upper bound on the optimal value here.
     pub upper: f64,
     /// Value of the best graph node known for this belief (an unbiased estimate).
@@ -84,6 +87,7 @@ impl<S: Clone + Send + Sync> BeliefTree<S> {
         pomdp: &P,
         particles: Vec<S>,
         depth: usize,
+        streak: Streak,
         lower: f64,
     ) -> BeliefId {
         let upper = particles.iter().map(|s| pomdp.upper_bound(s)).sum::<f64>()
@@ -91,6 +95,7 @@ impl<S: Clone + Send + Sync> BeliefTree<S> {
         self.beliefs.push(Belief {
             particles,
             depth,
+            streak,
             upper,
             lower,
             best: RELEASE,

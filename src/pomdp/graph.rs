@@ -41,22 +41,69 @@ pub struct PolicyGraph {
     start: Start,
 }
 
+/// How many edges of one observation in a row a walk has just followed: what
+/// [`Pomdp::max_run`] limits (the encounter model: steps without a detection).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Streak {
+    /// The observation repeated (`usize::MAX` before any).
+    pub observation: usize,
+    pub length: usize,
+}
+
+impl Streak {
+    /// No observation yet (a walk that starts at a node without one).
+    pub const NONE: Streak = Streak {
+        observation: usize::MAX,
+        length: 0,
+    };
+
+    /// The streak after one more edge of `observation`.
+    pub fn then(self, observation: usize) -> Streak {
+        let length = if self.observation == observation {
+            self.length + 1
+        } else {
+            1
+        };
+        Streak {
+            observation,
+            length,
+        }
+    }
+
+    /// Whether `pomdp` hands control back at this streak (it is longer than allowed).
+    pub fn releases<P: Pomdp>(self, pomdp: &P) -> bool {
+        self.length > 0
+            && pomdp
+                .max_run(self.observation)
+                .is_some_and(|most| self.length > most)
+    }
+}
+
 /// Who is in charge during a walk.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Cursor {
-    /// A non-terminal node of the graph.
-    Node(NodeId),
+    /// A non-terminal node of the graph, and the streak of observations that led to it.
+    Node(NodeId, Streak),
     /// The problem's default policy (after release).
     Default,
 }
 
 impl Cursor {
-    /// The cursor that stands on `id`: the default policy if `id` is the release node.
-    pub fn at(id: NodeId) -> Cursor {
+    /// The cursor that stands on `id` after `streak`: the default policy if `id` is the
+    /// release node.
+    pub fn at(id: NodeId, streak: Streak) -> Cursor {
         if id == RELEASE {
             Cursor::Default
         } else {
-            Cursor::Node(id)
+            Cursor::Node(id, streak)
+        }
+    }
+
+    /// The node in charge, if any.
+    pub fn node(self) -> Option<NodeId> {
+        match self {
+            Cursor::Node(id, _) => Some(id),
+            Cursor::Default => None,
         }
     }
 }
@@ -124,47 +171,47 @@ impl PolicyGraph {
     /// Where a walk begins, given the initial observation (if the problem has one).
     pub fn enter(&self, initial_observation: Option<usize>) -> Cursor {
         match (&self.start, initial_observation) {
-            (Start::Node(id), _) => Cursor::at(*id),
+            (Start::Node(id), _) => Cursor::at(*id, Streak::NONE),
             (Start::ByObservation(entries), Some(o)) => entries
                 .get(o)
                 .copied()
                 .flatten()
-                .map_or(Cursor::Default, Cursor::at),
+                .map_or(Cursor::Default, |id| Cursor::at(id, Streak::NONE.then(o))),
             (Start::ByObservation(_), None) => Cursor::Default,
         }
     }
 
     /// The action to take at `cursor` in `state`.
     pub fn action<P: Pomdp>(&self, pomdp: &P, cursor: Cursor, state: &P::State) -> usize {
-        match cursor {
-            Cursor::Node(id) => self
-                .node(id)
-                .map_or_else(|| pomdp.default_action(state), |n| n.action),
-            Cursor::Default => pomdp.default_action(state),
+        match cursor.node().and_then(|id| self.node(id)) {
+            Some(n) => n.action,
+            None => pomdp.default_action(state),
         }
     }
 
-    /// The cursor after `observation`: follow the node's edge, release on a releasing
-    /// observation, and re-enter from the default policy where an entry node exists.
+    /// The cursor after `observation`: follow the node's edge, unless the streak of this
+    /// observation has grown longer than the problem allows ([`Pomdp::max_run`]: then
+    /// release), and re-enter from the default policy where an entry node exists.
     pub fn advance<P: Pomdp>(&self, pomdp: &P, cursor: Cursor, observation: usize) -> Cursor {
         match cursor {
-            Cursor::Node(id) => {
-                if pomdp.releases_control(observation) {
-                    return Cursor::Default;
-                }
+            Cursor::Node(id, streak) => {
+                let streak = streak.then(observation);
                 match self.node(id) {
-                    Some(n) => Cursor::at(n.next[observation]),
-                    None => Cursor::Default,
+                    Some(n) if !streak.releases(pomdp) => Cursor::at(n.next[observation], streak),
+                    _ => Cursor::Default,
                 }
             }
-            Cursor::Default => match &self.start {
-                Start::ByObservation(entries) if !pomdp.releases_control(observation) => entries
-                    .get(observation)
-                    .copied()
-                    .flatten()
-                    .map_or(Cursor::Default, Cursor::at),
-                _ => Cursor::Default,
-            },
+            Cursor::Default => {
+                let streak = Streak::NONE.then(observation);
+                match &self.start {
+                    Start::ByObservation(entries) if !streak.releases(pomdp) => entries
+                        .get(observation)
+                        .copied()
+                        .flatten()
+                        .map_or(Cursor::Default, |id| Cursor::at(id, streak)),
+                    _ => Cursor::Default,
+                }
+            }
         }
     }
 
@@ -360,6 +407,91 @@ mod tests {
         assert_eq!(g.start(), &Start::Node(1));
         assert_eq!(g.node(1).unwrap().next, vec![2, RELEASE]);
         assert!(g.validate(2).is_ok());
+    }
+
+    /// A problem with two observations where observation 0 may repeat at most twice.
+    struct Limited;
+    impl Pomdp for Limited {
+        type State = ();
+        fn num_actions(&self) -> usize {
+            2
+        }
+        fn num_observations(&self) -> usize {
+            2
+        }
+        fn action_name(&self, a: usize) -> String {
+            a.to_string()
+        }
+        fn observation_name(&self, o: usize) -> String {
+            o.to_string()
+        }
+        fn discount(&self) -> f64 {
+            0.9
+        }
+        fn max_abs_reward(&self) -> f64 {
+            1.0
+        }
+        fn sample_initial_state(&self, _: &mut crate::rng::Rng) {}
+        fn step(&self, _: &(), _: usize, _: &mut crate::rng::Rng) -> crate::pomdp::Step<()> {
+            crate::pomdp::Step {
+                state: (),
+                observation: 0,
+                reward: 0.0,
+            }
+        }
+        fn is_terminal(&self, _: &()) -> bool {
+            false
+        }
+        fn upper_bound(&self, _: &()) -> f64 {
+            0.0
+        }
+        fn default_action(&self, _: &()) -> usize {
+            1
+        }
+        fn max_run(&self, observation: usize) -> Option<usize> {
+            (observation == 0).then_some(2)
+        }
+    }
+
+    #[test]
+    fn a_streak_longer_than_max_run_releases_and_another_observation_resets_it() {
+        // One node that loops on every observation.
+        let g = PolicyGraph::from_parts(
+            2,
+            vec![
+                None,
+                Some(Node {
+                    action: 0,
+                    next: vec![1, 1],
+                }),
+            ],
+            Start::Node(1),
+        );
+        let walk = |observations: &[usize]| {
+            observations
+                .iter()
+                .fold(g.enter(None), |c, &o| g.advance(&Limited, c, o))
+        };
+        assert_eq!(walk(&[0, 0]).node(), Some(1), "two in a row are allowed");
+        assert_eq!(walk(&[0, 0, 0]), Cursor::Default, "the third releases");
+        assert_eq!(
+            walk(&[0, 0, 1, 0, 0]).node(),
+            Some(1),
+            "1 resets the streak"
+        );
+        assert_eq!(walk(&[1, 1, 1, 1]).node(), Some(1), "1 is not limited");
+        assert_eq!(
+            g.action(&Limited, walk(&[0, 0, 0]), &()),
+            1,
+            "default policy"
+        );
+        assert_eq!(
+            Streak::NONE.then(0).then(0).then(1),
+            Streak {
+                observation: 1,
+                length: 1
+            }
+        );
     }
 
     #[test]

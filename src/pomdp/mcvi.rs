@@ -21,7 +21,7 @@ use serde::{Deserialize, Serialize};
 
 use super::belief::{split, BeliefId, BeliefTree, Branch, Expansion};
 use super::evaluate::run;
-use super::graph::{Cursor, Node, NodeId, PolicyGraph, Start, RELEASE};
+use super::graph::{Cursor, Node, NodeId, PolicyGraph, Start, Streak, RELEASE};
 use super::{effective_horizon, Pomdp, Step};
 use crate::rng::{stream, Purpose};
 
@@ -286,7 +286,8 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         groups.sort_by_key(|(o, _)| *o);
         for (observation, group) in groups {
             let weight = group.len() as f64 / total;
-            let belief = solver.add_belief(group, 0);
+            let streak = observation.map_or(Streak::NONE, |o| Streak::NONE.then(o));
+            let belief = solver.add_belief(group, 0, streak);
             solver.entries.push(Entry {
                 observation,
                 weight,
@@ -309,7 +310,7 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         .value
     }
 
-    fn add_belief(&mut self, particles: Vec<P::State>, depth: usize) -> BeliefId {
+    fn add_belief(&mut self, particles: Vec<P::State>, depth: usize, streak: Streak) -> BeliefId {
         let id = self.tree.len() as u64;
         let values: Vec<f64> = particles
             .par_iter()
@@ -324,7 +325,7 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             })
             .collect();
         let lower = values.iter().sum::<f64>() / values.len().max(1) as f64;
-        self.tree.add(self.pomdp, particles, depth, lower)
+        self.tree.add(self.pomdp, particles, depth, streak, lower)
     }
 
     fn root_bounds(&self) -> (f64, f64) {
@@ -357,13 +358,15 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             refill_factor: self.params.refill_factor,
         };
         let depth = self.tree.get(id).depth + 1;
+        let streak = self.tree.get(id).streak;
         let mut branches = Vec::with_capacity(self.pomdp.num_actions());
         for a in 0..self.pomdp.num_actions() {
             let (reward, probability, groups) =
                 split(self.pomdp, &self.tree.get(id).particles, id, a, &how);
             let child = groups
                 .into_iter()
-                .map(|g| (!g.is_empty()).then(|| self.add_belief(g, depth)))
+                .enumerate()
+                .map(|(o, g)| (!g.is_empty()).then(|| self.add_belief(g, depth, streak.then(o))))
                 .collect();
             branches.push(Branch {
                 reward,
@@ -420,7 +423,10 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
                 .child
                 .iter()
                 .zip(&branch.probability)
+                // A child the walk never reaches with a node in charge (the streak that
+                // leads there releases control) has nothing to back up.
                 .filter_map(|(c, p)| c.map(|c| (c, p * self.tree.get(c).gap())))
+                .filter(|&(c, _)| !self.tree.get(c).streak.releases(self.pomdp))
                 .max_by(|x, y| x.1.total_cmp(&y.1).then(y.0.cmp(&x.0)));
             // Descend while the child's own gap exceeds the depth-scaled target (HSVI's
             // ε·γ^−t), and skip children so improbable that even their whole gap, weighted
@@ -502,6 +508,7 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         self.backups += 1;
         let (na, no) = (self.pomdp.num_actions(), self.pomdp.num_observations());
         let particles = &self.tree.get(id).particles;
+        let streak = self.tree.get(id).streak;
         let k = particles.len();
         let steps: Vec<Vec<Step<P::State>>> = (0..na)
             .map(|a| {
@@ -531,8 +538,15 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
                 let mut sum = vec![0.0; no];
                 for (i, step) in steps[a].iter().enumerate() {
                     if !self.pomdp.is_terminal(&step.state) {
+                        // Where the walk stands after this observation with c as successor.
+                        let after = streak.then(step.observation);
+                        let cursor = if after.releases(self.pomdp) {
+                            Cursor::Default
+                        } else {
+                            Cursor::at(c, after)
+                        };
                         sum[step.observation] += self.rollout(
-                            Cursor::at(c),
+                            cursor,
                             &step.state,
                             Purpose::BackupSelect,
                             &[key, i as u64],
@@ -561,7 +575,7 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             let mut future = 0.0;
             let next: Vec<NodeId> = (0..no)
                 .map(|o| {
-                    let c = if self.pomdp.releases_control(o) {
+                    let c = if streak.then(o).releases(self.pomdp) {
                         0
                     } else if seen[o] {
                         argmax(row.iter().map(|s| s[o]))
@@ -604,13 +618,14 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
 
     /// Mean value of running the graph from `node` over the particles of belief `id`.
     fn mean_value(&self, id: BeliefId, node: NodeId, key: &[u64]) -> f64 {
-        let particles = &self.tree.get(id).particles;
+        let belief = self.tree.get(id);
+        let (particles, streak) = (&belief.particles, belief.streak);
         let values: Vec<f64> = particles
             .par_iter()
             .enumerate()
             .map(|(i, s)| {
                 let k: Vec<u64> = key.iter().copied().chain([i as u64]).collect();
-                self.rollout(Cursor::at(node), s, Purpose::BackupScore, &k)
+                self.rollout(Cursor::at(node, streak), s, Purpose::BackupScore, &k)
             })
             .collect();
         values.iter().sum::<f64>() / values.len().max(1) as f64

@@ -31,9 +31,9 @@ pub struct Step<S> {
 /// `0..num_observations()`.
 ///
 /// The optional methods describe how a policy graph hands control to and takes it back from
-/// the problem's *default policy* (`default_action`): a graph node marked terminal, or an
-/// observation for which [`Pomdp::releases_control`] is true, hands control to it; while it
-/// runs, an observation for which the graph has an entry node (see
+/// the problem's *default policy* (`default_action`): a graph node marked terminal, or a
+/// streak of one observation longer than [`Pomdp::max_run`] allows, hands control to it;
+/// while it runs, an observation for which the graph has an entry node (see
 /// [`Pomdp::initial_observation`]) gives control back to the graph.
 pub trait Pomdp: Sync {
     /// The hidden state. Cloned once per particle per step, so keep it small.
@@ -69,10 +69,11 @@ pub trait Pomdp: Sync {
     fn initial_observation(&self, _state: &Self::State) -> Option<usize> {
         None
     }
-    /// Whether the policy graph hands control to the default policy after `observation`
-    /// (the paper's protocol: N releases the avoidance logic).
-    fn releases_control(&self, _observation: usize) -> bool {
-        false
+    /// The most edges of `observation` in a row a policy graph may follow; one more hands
+    /// control to the default policy. `Some(0)`: `observation` always releases (the paper's
+    /// protocol for N); `None` (the default): no limit.
+    fn max_run(&self, _observation: usize) -> Option<usize> {
+        None
     }
     /// A safety-relevant failure that evaluation counts (the encounter model: NMAC).
     fn is_failure(&self, _state: &Self::State) -> bool {

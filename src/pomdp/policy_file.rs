@@ -21,8 +21,11 @@ use super::Pomdp;
 
 /// The `format` field of every policy file.
 pub const FORMAT: &str = "px4-cas-policy";
-/// The version this build writes and reads.
-pub const VERSION: u32 = 1;
+/// The version this build writes and reads. Version 2 walks the graph as the model's
+/// parameters say (the encounter model's `protocol.max_unseen_steps`); version 1 files were solved
+/// for a walk in which N always released control, so they are refused with the way to
+/// re-solve them rather than flown under rules they were not optimised for.
+pub const VERSION: u32 = 2;
 
 /// The model a policy was solved for.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -238,6 +241,16 @@ impl PolicyFile {
             return Err(format!(
                 "`format` is {:?}; expected {FORMAT:?}",
                 self.format
+            ));
+        }
+        if self.version == 1 {
+            return Err(format!(
+                "policy format version 1 is no longer read: its graphs were solved for a walk \
+                 in which N always hands control back, and this px4-cas (version {VERSION}) \
+                 walks the graph as model.params.protocol says. Re-solve it with the model \
+                 and seed it records: `px4-cas solve --model M --seed {} --out F`, with \
+                 `[protocol] max_unseen_steps = 0` in M to keep the old walk",
+                self.solver.seed
             ));
         }
         if self.version != VERSION {

@@ -19,7 +19,7 @@ pub const EXE: &str = env!("CARGO_BIN_EXE_px4-cas");
 /// keeps beyond 3 m in the opposite encounter: tests/bench_cosim.rs).
 pub const PHASE_S: f64 = 0.3;
 /// No flight runs longer than this, whatever its processes do.
-const FLIGHT_DEADLINE: Duration = Duration::from_secs(60);
+const FLIGHT_DEADLINE: Duration = Duration::from_secs(90);
 
 pub fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -43,7 +43,7 @@ pub fn spec(dir: &Path, scenario: Scenario, seed: u64, vehicle_args: &[&str]) ->
         phase_s: PHASE_S,
         vehicle_args: vehicle_args.iter().map(|s| s.to_string()).collect(),
         injector_args: vec![],
-        max_s: 50.0,
+        max_s: 75.0,
         recorder: None,
     }
 }

@@ -228,30 +228,26 @@ fn dangling_edge_is_refused() {
     );
 }
 
+/// `policy check` of the shipped default policy with its `version` set to `version`.
+fn check_default_policy_as_version(version: u32) -> Output {
+    let dir = tempfile::tempdir().unwrap();
+    let text = default_policy().replacen("\"version\": 2", &format!("\"version\": {version}"), 1);
+    let p = write(dir.path(), "p.json", &text);
+    px4_cas(&["policy", "check", p.to_str().unwrap()])
+}
+
 #[test]
 fn newer_format_version_is_refused() {
-    let dir = tempfile::tempdir().unwrap();
-    let p = write(
-        dir.path(),
-        "p.json",
-        &default_policy().replacen("\"version\": 2", "\"version\": 3", 1),
-    );
     assert_fails_with(
-        &px4_cas(&["policy", "check", p.to_str().unwrap()]),
+        &check_default_policy_as_version(3),
         &["version 3 is not supported"],
     );
 }
 
 #[test]
 fn version_1_policy_is_refused_with_the_command_that_re_solves_it() {
-    let dir = tempfile::tempdir().unwrap();
-    let p = write(
-        dir.path(),
-        "p.json",
-        &default_policy().replacen("\"version\": 2", "\"version\": 1", 1),
-    );
     assert_fails_with(
-        &px4_cas(&["policy", "check", p.to_str().unwrap()]),
+        &check_default_policy_as_version(1),
         &[
             "version 1 is no longer read",
             "N always hands control back",

@@ -77,3 +77,20 @@ fn resolving_with_the_recorded_seed_reproduces_the_default_policy() {
 fn resolving_with_the_recorded_seed_reproduces_the_flight_policy() {
     resolving_reproduces("policies/flight.json", "config/model-flight.toml");
 }
+
+#[test]
+fn policy_info_reports_the_walk_each_shipped_policy_was_solved_for() {
+    for ((policy, _), unseen) in SHIPPED.into_iter().zip([3, 4]) {
+        let o = Command::new(env!("CARGO_BIN_EXE_px4-cas"))
+            .current_dir(root())
+            .args(["policy", "info", policy, "--json"])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let info: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let p = EncounterPolicy::load(&root().join(policy)).unwrap();
+        assert_eq!(info["version"], 2, "{policy}");
+        assert_eq!(info["max_unseen_steps"], unseen, "{policy}");
+        assert_eq!(info["nodes"], p.graph.len(), "{policy}");
+    }
+}

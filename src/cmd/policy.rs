@@ -132,6 +132,7 @@ fn info(file: PathBuf, json: bool) -> Result<()> {
         "nodes": policy.graph.len(),
         "nodes_by_action": f.actions.iter().cloned().zip(actions.iter().map(|&c| json!(c))).collect::<serde_json::Map<_, _>>(),
         "start": start,
+        "max_unseen_steps": policy.model.params().protocol.max_unseen_steps,
     });
     if json {
         return super::print_json(&summary);
@@ -159,6 +160,10 @@ fn info(file: PathBuf, json: bool) -> Result<()> {
     for (name, count) in f.actions.iter().zip(&actions) {
         eprintln!("    {name:>9}: {count} nodes");
     }
+    eprintln!(
+        "  walk: N edges followed for at most {} steps in a row (protocol.max_unseen_steps)",
+        policy.model.params().protocol.max_unseen_steps
+    );
     Ok(())
 }
 

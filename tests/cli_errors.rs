@@ -125,6 +125,12 @@ fn out_of_range_parameters_are_refused_with_the_expected_range() {
             "positive",
         ),
         (
+            "late_fraction = 0.0",
+            "late_fraction = 1.5",
+            "initial_belief.late_fraction",
+            "between 0 and 1",
+        ),
+        (
             "max_unseen_steps = 3",
             "max_unseen_steps = 61",
             "protocol.max_unseen_steps",

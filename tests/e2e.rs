@@ -111,15 +111,16 @@ fn near_the_simulator(f: &Flight, scenario: Scenario, seed: u64) -> Result<(), S
     let bench = ["act_num", "min_dis_m", "max_dvt_dis_m", "inc_flt_dis_m"]
         .map(|k| m[k].as_f64().unwrap_or(f64::NAN));
     // actNum ±3: the bench decides on its own clock, so a bank more or less is one
-    // observation's timing. minDis ±1.5 m: each engagement on the bench first flies
-    // ≥ 0.5 s of the mission while setpoints prestream before OFFBOARD, then catches up with
-    // the chained reference (`Guidance::step_origin`), which the simulator, having no
-    // handshake, does not (measured: opposite minDis 4.10 m on the bench vs 2.91 m). The
-    // deviation and the added distance are not compared: the walk follows N for up to
-    // `max_unseen_steps`, so one observation seen a tick earlier or later takes another
-    // branch (opposite, measured: bench L L L L N N N N, maxDvtDis 6.13 m, vs 3.91 m
-    // simulated), and which branch the daemon took is checked exactly, by the replay.
-    let tolerance = [3.0, 1.5];
+    // observation's timing. minDis ±2 m: each engagement on the bench first flies ≥ 0.5 s
+    // of the mission while setpoints prestream before OFFBOARD, then catches up with the
+    // chained reference (`Guidance::step_origin`), which the simulator, having no
+    // handshake, does not; and the walk follows N for up to `max_unseen_steps`, so one
+    // observation seen a tick earlier or later takes another branch (measured, opposite:
+    // minDis 5.72 m on the bench vs 4.10 m simulated). The deviation and the added
+    // distance are not compared — another branch is another path (maxDvtDis 6.13 vs 3.91 m
+    // with the previous flight policy) — and which branch the daemon took is checked
+    // exactly, by the replay.
+    let tolerance = [3.0, 2.0];
     for i in 0..2 {
         check(
             (bench[i] - sim[i]).abs() <= tolerance[i],

@@ -298,12 +298,14 @@ fn telemetry_gap() -> Result<Row, String> {
         .ok_or(format!("no OFFBOARD after the gap: {:?}", modes(&f)))?;
     let engaged_s = logged(&f, &f.daemon_log, "avoiding", resumed_s)
         .ok_or("no new engagement noticed after the gap")?;
-    // No NMAC is asserted: the fallback flies the mission towards the head-on intruder for
-    // the 2 s the daemon is blind, and the walk then restarts at the entry node, made for a
-    // first detection near the sensor's edge, with the intruder ≈ 4 m ahead. The flight
-    // policy passes at ≈ 1.5 m (the paper-protocol policy before it at 2.18 m); the row and
-    // docs/safety.md report it.
+    // The fallback flies the mission towards the head-on intruder for the 2 s the daemon is
+    // blind; the walk then restarts at the entry node with the intruder ≈ 4 m ahead, which
+    // the flight model's b0 holds as a late detection (`initial_belief.late_fraction`).
     reached(&f)?;
+    check(
+        f.analysis["metrics"]["nmac"] == false,
+        format!("NMAC: {}", f.analysis["metrics"]),
+    )?;
     Row::of(
         &f,
         "telemetry gap of 2 s, then back",

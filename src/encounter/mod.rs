@@ -135,6 +135,13 @@ impl EncounterModel {
         }
     }
 
+    /// Whether an `approach` draw is a late detection instead (`late_fraction`); draws
+    /// nothing when there are none, so a b0 without them keeps its streams.
+    fn late_detection(&self, rng: &mut Rng) -> bool {
+        let p = self.params.initial_belief.late_fraction;
+        p > 0.0 && rng.gen::<f64>() < p
+    }
+
     /// The reference implementation's b0: own aircraft `destination_ahead_m` short of the
     /// destination and heading to it; the intruder uniform by area in the detection
     /// half-disc between `min_range_m` and the detection range, with a uniform heading.
@@ -254,6 +261,7 @@ impl Pomdp for EncounterModel {
     fn sample_initial_state(&self, rng: &mut Rng) -> EncounterState {
         match self.params.initial_belief.kind {
             InitialBeliefKind::Sector => self.sector(rng),
+            InitialBeliefKind::Approach if self.late_detection(rng) => self.sector(rng),
             InitialBeliefKind::Approach => (0..MAX_SPAWN_ATTEMPTS)
                 .find_map(|_| self.try_spawn(rng))
                 .unwrap_or_else(|| self.head_on_at_detection()),

@@ -102,6 +102,10 @@ pub struct InitialBelief {
     pub spawn_radius_m: f64,
     /// `approach`: steps flown before an intruder that was never detected is discarded.
     pub max_approach_steps: u32,
+    /// `approach`: the fraction of b0 drawn from the `sector` distribution instead — late
+    /// detections, an intruder first seen anywhere in the sensor's half-disc (after a gap
+    /// in the telemetry, a restart, or an intruder that appears close).
+    pub late_fraction: f64,
 }
 
 /// How a policy graph is walked.
@@ -179,6 +183,7 @@ impl Default for InitialBelief {
             min_range_m: 2.0,
             spawn_radius_m: 25.0,
             max_approach_steps: 40,
+            late_fraction: 0.0,
         }
     }
 }
@@ -336,6 +341,17 @@ impl ModelParams {
             "initial_belief",
             "max_approach_steps",
             || "max_approach_steps must be at least 1".into(),
+        )?;
+        require(
+            (0.0..=1.0).contains(&b.late_fraction),
+            "initial_belief",
+            "late_fraction",
+            || {
+                format!(
+                    "late_fraction = {} must lie between 0 and 1",
+                    b.late_fraction
+                )
+            },
         )?;
         let unseen = self.protocol.max_unseen_steps;
         require(

@@ -72,10 +72,9 @@ impl Streak {
 
     /// Whether `pomdp` hands control back at this streak (it is longer than allowed).
     pub fn releases<P: Pomdp>(self, pomdp: &P) -> bool {
-        self.length > 0
-            && pomdp
-                .max_run(self.observation)
-                .is_some_and(|most| self.length > most)
+        pomdp
+            .max_run(self.observation)
+            .is_some_and(|most| self.length > most)
     }
 }
 
@@ -96,6 +95,16 @@ impl Cursor {
             Cursor::Default
         } else {
             Cursor::Node(id, streak)
+        }
+    }
+
+    /// Where a walk stands once `streak` has led it to `id`: on `id`, or released if the
+    /// streak is longer than `pomdp` allows.
+    pub fn following<P: Pomdp>(id: NodeId, streak: Streak, pomdp: &P) -> Cursor {
+        if streak.releases(pomdp) {
+            Cursor::Default
+        } else {
+            Cursor::at(id, streak)
         }
     }
 
@@ -194,24 +203,20 @@ impl PolicyGraph {
     /// release), and re-enter from the default policy where an entry node exists.
     pub fn advance<P: Pomdp>(&self, pomdp: &P, cursor: Cursor, observation: usize) -> Cursor {
         match cursor {
-            Cursor::Node(id, streak) => {
-                let streak = streak.then(observation);
-                match self.node(id) {
-                    Some(n) if !streak.releases(pomdp) => Cursor::at(n.next[observation], streak),
-                    _ => Cursor::Default,
-                }
-            }
-            Cursor::Default => {
-                let streak = Streak::NONE.then(observation);
-                match &self.start {
-                    Start::ByObservation(entries) if !streak.releases(pomdp) => entries
-                        .get(observation)
-                        .copied()
-                        .flatten()
-                        .map_or(Cursor::Default, |id| Cursor::at(id, streak)),
-                    _ => Cursor::Default,
-                }
-            }
+            Cursor::Node(id, streak) => match self.node(id) {
+                Some(n) => Cursor::following(n.next[observation], streak.then(observation), pomdp),
+                None => Cursor::Default,
+            },
+            Cursor::Default => match &self.start {
+                Start::ByObservation(entries) => entries
+                    .get(observation)
+                    .copied()
+                    .flatten()
+                    .map_or(Cursor::Default, |id| {
+                        Cursor::following(id, Streak::NONE.then(observation), pomdp)
+                    }),
+                Start::Node(_) => Cursor::Default,
+            },
         }
     }
 

@@ -540,13 +540,8 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
                     if !self.pomdp.is_terminal(&step.state) {
                         // Where the walk stands after this observation with c as successor.
                         let after = streak.then(step.observation);
-                        let cursor = if after.releases(self.pomdp) {
-                            Cursor::Default
-                        } else {
-                            Cursor::at(c, after)
-                        };
                         sum[step.observation] += self.rollout(
-                            cursor,
+                            Cursor::following(c, after, self.pomdp),
                             &step.state,
                             Purpose::BackupSelect,
                             &[key, i as u64],

@@ -38,6 +38,10 @@ pub enum Purpose {
     Intruder = 10,
     /// The bench's ADS-B flood (`px4-cas inject --flood-per-s`).
     Flood = 11,
+    /// The solver's checks of its graph while solving (which graph it returns).
+    SolverCheck = 12,
+    /// The solver's final simulation of the graph it returns (its reported lower bound).
+    SolverReport = 13,
 }
 
 /// SplitMix64 finaliser: a bijective mixer with full avalanche.

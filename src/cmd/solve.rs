@@ -48,8 +48,24 @@ struct Sample {
     seconds: f64,
     iteration: usize,
     lower_bound: f64,
+    lower_ci95: f64,
     upper_bound: f64,
+    tree_lower_bound: f64,
     nodes: usize,
+}
+
+impl Sample {
+    fn of(seconds: f64, p: &Progress) -> Sample {
+        Sample {
+            seconds,
+            iteration: p.iteration,
+            lower_bound: p.lower_bound,
+            lower_ci95: p.lower_ci95,
+            upper_bound: p.upper_bound,
+            tree_lower_bound: p.tree_lower_bound,
+            nodes: p.nodes,
+        }
+    }
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -93,26 +109,20 @@ pub fn run(args: Args) -> Result<()> {
     let mut observer = |p: &Progress| {
         let seconds = started.elapsed().as_secs_f64();
         if seconds >= next_report_s {
-            history.push(Sample {
-                seconds,
-                iteration: p.iteration,
-                lower_bound: p.lower_bound,
-                upper_bound: p.upper_bound,
-                nodes: p.nodes,
-            });
+            history.push(Sample::of(seconds, p));
             next_report_s = seconds + 1.0;
             if bar.is_none() && !quiet {
                 eprintln!(
-                    "{seconds:>6.1} s  trial {:>5}  lower {:>9.3}  upper {:>9.3}  nodes {}",
-                    p.iteration, p.lower_bound, p.upper_bound, p.nodes
+                    "{seconds:>6.1} s  trial {:>5}  lower {:>9.3} ± {:.3}  upper {:>9.3}  nodes {}",
+                    p.iteration, p.lower_bound, p.lower_ci95, p.upper_bound, p.nodes
                 );
             }
         }
         if let Some(bar) = &bar {
             bar.set_position(p.iteration as u64);
             bar.set_message(format!(
-                "lower {:.2}  upper {:.2}  nodes {}",
-                p.lower_bound, p.upper_bound, p.nodes
+                "lower {:.2} ± {:.2}  upper {:.2}  nodes {}",
+                p.lower_bound, p.lower_ci95, p.upper_bound, p.nodes
             ));
         }
         if interrupted.load(Ordering::SeqCst) || seconds >= time_limit_s {
@@ -128,11 +138,8 @@ pub fn run(args: Args) -> Result<()> {
     }
     let p = &solution.progress;
     history.push(Sample {
-        seconds,
-        iteration: p.iteration,
-        lower_bound: p.lower_bound,
-        upper_bound: p.upper_bound,
         nodes: solution.graph.len(),
+        ..Sample::of(seconds, p)
     });
 
     let file = PolicyFile::new(&model, model_record(&params), solver.clone(), &solution);
@@ -141,7 +148,11 @@ pub fn run(args: Args) -> Result<()> {
     if args.json {
         super::print_json(&json!({
             "lower_bound": p.lower_bound,
+            "lower_ci95": p.lower_ci95,
+            "lower_runs": p.lower_runs,
             "upper_bound": p.upper_bound,
+            "gap": p.upper_bound - p.lower_bound,
+            "tree_lower_bound": p.tree_lower_bound,
             "nodes": solution.graph.len(),
             "iterations": p.iteration,
             "backups": p.backups,
@@ -153,10 +164,12 @@ pub fn run(args: Args) -> Result<()> {
         }))?;
     } else {
         eprintln!(
-            "wrote {}: {} nodes, bounds at b0 [{:.3}, {:.3}] after {} trials in {:.1} s (stopped: {:?}); run `px4-cas policy eval {}` for an independent value",
+            "wrote {}: {} nodes, value at b0 {:.3} ± {:.3} ({} independent episodes), upper bound {:.3}, after {} trials in {:.1} s (stopped: {:?}); `px4-cas policy eval {}` simulates it again",
             args.out.display(),
             solution.graph.len(),
             p.lower_bound,
+            p.lower_ci95,
+            p.lower_runs,
             p.upper_bound,
             p.iteration,
             seconds,

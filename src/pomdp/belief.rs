@@ -5,6 +5,14 @@
 //! observation they emit; observations here are sampled with the transition, so no
 //! reweighting is needed. A child whose group is small is refilled by stepping more
 //! parent particles, so deep beliefs keep enough particles to be backed up.
+//!
+//! Upper bounds start at the problem's per-state bound and are tightened by Bellman updates
+//! over the children. For a problem with finitely many states ([`Pomdp::num_states`]) every
+//! belief is also a distribution over them, and an unexpanded belief's bound is interpolated
+//! from the others (HSVI's sawtooth: Smith & Simmons 2004): the corner beliefs (all particles
+//! in one state) anchor it, and any belief point improves it where it dominates. Without
+//! it, a problem that never terminates keeps its leaves at the per-state bound and the root's
+//! upper bound shrinks only by γ per level of the tree.
 
 use rand::Rng as _;
 use rayon::prelude::*;
@@ -42,26 +50,26 @@ pub struct Belief<S> {
     pub lower: f64,
     /// That node.
     pub best: NodeId,
+    /// The particles' distribution over states (finite-state problems only).
+    pub histogram: Option<Vec<f64>>,
     /// One branch per action, once expanded.
     pub branches: Option<Vec<Branch>>,
-}
-
-impl<S> Belief<S> {
-    pub fn gap(&self) -> f64 {
-        self.upper - self.lower
-    }
 }
 
 /// The tree of beliefs reachable from b0, stored flat.
 #[derive(Debug)]
 pub struct BeliefTree<S> {
     beliefs: Vec<Belief<S>>,
+    /// Finite-state problems: the corner belief of each state (`None`: no particle of b0 was
+    /// in it, so beliefs that give it weight have no interpolated bound).
+    corners: Vec<Option<BeliefId>>,
 }
 
 impl<S: Clone + Send + Sync> BeliefTree<S> {
     pub fn new() -> Self {
         BeliefTree {
             beliefs: Vec::new(),
+            corners: Vec::new(),
         }
     }
     pub fn len(&self) -> usize {
@@ -81,7 +89,8 @@ impl<S: Clone + Send + Sync> BeliefTree<S> {
     }
 
     /// Adds a belief whose lower bound is `lower` (the release node's value) and whose
-    /// upper bound is the mean of the problem's heuristic.
+    /// upper bound is the mean of the problem's per-state bound, tightened by interpolation
+    /// for a finite-state problem.
     pub fn add<P: Pomdp<State = S>>(
         &mut self,
         pomdp: &P,
@@ -92,16 +101,95 @@ impl<S: Clone + Send + Sync> BeliefTree<S> {
     ) -> BeliefId {
         let upper = particles.iter().map(|s| pomdp.upper_bound(s)).sum::<f64>()
             / particles.len().max(1) as f64;
+        let histogram = pomdp.num_states().map(|n| {
+            let mut h = vec![0.0; n];
+            for s in &particles {
+                h[pomdp.state_index(s)] += 1.0;
+            }
+            let total = particles.len().max(1) as f64;
+            h.iter_mut().for_each(|x| *x /= total);
+            h
+        });
+        let interpolated = histogram
+            .as_deref()
+            .map_or(f64::INFINITY, |h| self.sawtooth(h));
         self.beliefs.push(Belief {
             particles,
             depth,
             streak,
-            upper,
+            upper: upper.min(interpolated),
             lower,
             best: RELEASE,
+            histogram,
             branches: None,
         });
         self.beliefs.len() - 1
+    }
+
+    /// Makes `id` the corner belief of state `state` (all its particles are in that state).
+    pub fn set_corner(&mut self, state: usize, id: BeliefId) {
+        if self.corners.len() <= state {
+            self.corners.resize(state + 1, None);
+        }
+        self.corners[state] = Some(id);
+    }
+
+    /// The corner beliefs, for the solver to keep their bounds backed up.
+    pub fn corners(&self) -> impl Iterator<Item = BeliefId> + '_ {
+        self.corners.iter().flatten().copied()
+    }
+
+    /// The sawtooth upper bound at distribution `h`: the corners' bounds mixed by `h`, lowered
+    /// by the belief point that dominates it most. `∞` when `h` weighs a state with no corner.
+    fn sawtooth(&self, h: &[f64]) -> f64 {
+        let corner = |s: usize| {
+            self.corners
+                .get(s)
+                .copied()
+                .flatten()
+                .map_or(f64::INFINITY, |c| self.beliefs[c].upper)
+        };
+        let base = |b: &[f64]| -> f64 {
+            b.iter()
+                .enumerate()
+                .filter(|(_, &p)| p > 0.0)
+                .map(|(s, &p)| p * corner(s))
+                .sum()
+        };
+        let at = base(h);
+        if !at.is_finite() {
+            return at;
+        }
+        let mut drop = 0.0f64;
+        for b in &self.beliefs {
+            let Some(point) = b.histogram.as_deref() else {
+                continue;
+            };
+            let ratio = point
+                .iter()
+                .zip(h)
+                .filter(|(&p, _)| p > 0.0)
+                .map(|(&p, &x)| x / p)
+                .fold(f64::INFINITY, f64::min);
+            if ratio > 0.0 && ratio.is_finite() {
+                drop = drop.min(ratio * (b.upper - base(point)));
+            }
+        }
+        at + drop
+    }
+
+    /// The upper bound at `id`: its own, or the interpolated one where that is tighter.
+    pub fn upper(&self, id: BeliefId) -> f64 {
+        let b = &self.beliefs[id];
+        match (&b.histogram, b.branches.is_some()) {
+            (Some(h), false) => b.upper.min(self.sawtooth(h)).max(b.lower),
+            _ => b.upper,
+        }
+    }
+
+    /// Upper minus lower bound at `id`.
+    pub fn gap(&self, id: BeliefId) -> f64 {
+        self.upper(id) - self.beliefs[id].lower
     }
 
     /// Q-value of `action` at `id` from the children's upper bounds.
@@ -111,7 +199,7 @@ impl<S: Clone + Send + Sync> BeliefTree<S> {
             .probability
             .iter()
             .zip(&branch.child)
-            .map(|(p, c)| c.map_or(0.0, |c| p * self.beliefs[c].upper))
+            .map(|(p, c)| c.map_or(0.0, |c| p * self.upper(c)))
             .sum();
         branch.reward + discount * future
     }

@@ -128,17 +128,35 @@ pub fn outcomes<P: Pomdp, C: Controller<P>>(
     seed: u64,
     max_steps: usize,
 ) -> Vec<Outcome> {
+    outcomes_on(
+        pomdp,
+        controller,
+        runs,
+        (seed, Purpose::Evaluation),
+        max_steps,
+    )
+}
+
+/// [`outcomes`] on the streams of `purpose`: the solver checks its graph on streams of its
+/// own, so that a `policy eval` with the solver's seed is still independent of the check.
+pub fn outcomes_on<P: Pomdp, C: Controller<P>>(
+    pomdp: &P,
+    controller: &C,
+    runs: usize,
+    (seed, purpose): (u64, Purpose),
+    max_steps: usize,
+) -> Vec<Outcome> {
     (0..runs as u64)
         .into_par_iter()
         .map(|i| {
-            let s0 = pomdp.sample_initial_state(&mut stream(seed, Purpose::Evaluation, &[i, 0]));
+            let s0 = pomdp.sample_initial_state(&mut stream(seed, purpose, &[i, 0]));
             let memory = controller.begin(pomdp, &s0);
             run(
                 pomdp,
                 controller,
                 &s0,
                 memory,
-                &mut stream(seed, Purpose::Evaluation, &[i, 1]),
+                &mut stream(seed, purpose, &[i, 1]),
                 max_steps,
             )
         })

@@ -20,7 +20,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::belief::{split, BeliefId, BeliefTree, Branch, Expansion};
-use super::evaluate::run;
+use super::evaluate::{outcomes_on, run, Estimate, Summary};
 use super::graph::{Cursor, Node, NodeId, PolicyGraph, Start, Streak, RELEASE};
 use super::{effective_horizon, Pomdp, Step};
 use crate::rng::{stream, Purpose};
@@ -40,7 +40,8 @@ pub struct SolverParams {
     pub max_iterations: usize,
     /// Stop after this many seconds (enforced by the caller's clock).
     pub time_limit_s: f64,
-    /// Stop when the gap between the bounds at b0 is at most this.
+    /// Stop when the gap between the bounds at b0 is at most this fraction of the larger
+    /// bound's magnitude (0.01: the policy is within 1% of optimal).
     pub target_gap: f64,
     /// Deepest belief a trial descends to.
     pub max_belief_depth: usize,
@@ -53,6 +54,15 @@ pub struct SolverParams {
     /// Recently created nodes offered to every backup as successors, besides the
     /// children's and the entries' best nodes.
     pub candidate_pool: usize,
+    /// Episodes of the independent simulation that gives the reported lower bound of the
+    /// graph returned. While solving, every new graph is simulated on an eighth as many
+    /// episodes of other streams, and the best of them is the one returned.
+    #[serde(default = "default_check_runs")]
+    pub check_runs: usize,
+}
+
+fn default_check_runs() -> usize {
+    SolverParams::default().check_runs
 }
 
 impl Default for SolverParams {
@@ -69,6 +79,7 @@ impl Default for SolverParams {
             max_rollout_steps: 400,
             refill_factor: 4,
             candidate_pool: 32,
+            check_runs: 200_000,
         }
     }
 }
@@ -139,6 +150,12 @@ impl SolverParams {
             "refill_factor",
             "at least 1",
             self.refill_factor.to_string(),
+        )?;
+        check(
+            self.check_runs >= 16,
+            "check_runs",
+            "at least 16 episodes (an eighth of them checks each graph while solving)",
+            self.check_runs.to_string(),
         )
     }
 }
@@ -147,12 +164,31 @@ impl SolverParams {
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Progress {
     pub iteration: usize,
+    /// The value at b0 of the graph as it stands, by simulation on streams no choice of the
+    /// solver used (an unbiased estimate; the graph's value is a lower bound on the optimum).
     pub lower_bound: f64,
+    /// Half-width of its 95% confidence interval.
+    pub lower_ci95: f64,
+    /// Episodes behind it (an eighth of `check_runs` while solving, all of them at the end).
+    pub lower_runs: usize,
+    /// Upper bound on the optimal value at b0: the problem's per-state bound tightened by
+    /// Bellman updates over the belief tree (and by interpolation for finite-state problems).
     pub upper_bound: f64,
+    /// The belief tree's own estimate of the graph's value at b0, measured on the particles
+    /// the backups optimised against: biased upwards, shown only to expose that bias.
+    pub tree_lower_bound: f64,
     /// Nodes in the graph (before pruning).
     pub nodes: usize,
     pub beliefs: usize,
     pub backups: u64,
+}
+
+impl Progress {
+    /// Whether the gap between the bounds is at most `target` of the larger one's magnitude.
+    pub fn reached(&self, target: f64) -> bool {
+        let scale = self.upper_bound.abs().max(self.lower_bound.abs());
+        self.upper_bound - self.lower_bound <= target * scale
+    }
 }
 
 /// What the observer wants after a trial.
@@ -212,6 +248,11 @@ pub struct Mcvi<'a, P: Pomdp> {
     entries: Vec<Entry>,
     backups: u64,
     trials: u64,
+    /// The best graph found so far, as its start (nodes never change once made), with its
+    /// value on the check streams and the episodes behind it.
+    best: (Start, Estimate, usize),
+    /// The start most recently checked.
+    checked: Start,
 }
 
 /// Solves `pomdp` with `params`, reporting to `observer` after every trial.
@@ -219,7 +260,7 @@ pub fn solve<P: Pomdp>(pomdp: &P, params: &SolverParams, observer: &mut dyn Obse
     let mut solver = Mcvi::new(pomdp, params);
     let stop = loop {
         let progress = solver.progress();
-        if progress.upper_bound - progress.lower_bound <= params.target_gap {
+        if progress.reached(params.target_gap) {
             break StopReason::TargetGap;
         }
         if progress.iteration >= params.max_iterations {
@@ -230,6 +271,7 @@ pub fn solve<P: Pomdp>(pomdp: &P, params: &SolverParams, observer: &mut dyn Obse
         }
         solver.trial();
     };
+    solver.report();
     let progress = solver.progress();
     observer.trial(&progress);
     Solution {
@@ -272,6 +314,8 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             entries: Vec::new(),
             backups: 0,
             trials: 0,
+            best: (Start::Node(RELEASE), Estimate::of(&[]), 0),
+            checked: Start::Node(RELEASE),
         };
 
         let total = particles.len() as f64;
@@ -294,7 +338,86 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
                 belief,
             });
         }
+        solver.add_corners();
+        solver.best.0 = solver.graph.start().clone();
+        solver.best.1 = solver.simulate(solver.params.check_runs / 8, Purpose::SolverCheck);
+        solver.best.2 = solver.params.check_runs / 8;
+        solver.checked = solver.best.0.clone();
         solver
+    }
+
+    /// A finite-state problem's corner beliefs: all particles in one state, one per state
+    /// that b0 holds. Their upper bounds anchor the interpolated bound (see `belief`).
+    fn add_corners(&mut self) {
+        let Some(n) = self.pomdp.num_states() else {
+            return;
+        };
+        for s in 0..n {
+            let entry_particles = self
+                .entries
+                .iter()
+                .flat_map(|e| &self.tree.get(e.belief).particles);
+            let Some(state) = entry_particles
+                .into_iter()
+                .find(|p| self.pomdp.state_index(p) == s)
+                .cloned()
+            else {
+                continue;
+            };
+            let id = self.add_belief(vec![state; self.params.particles], 0, Streak::NONE);
+            self.tree.set_corner(s, id);
+        }
+    }
+
+    /// Bellman updates of the corners' upper bounds (a few sweeps: each corner's children
+    /// are interpolated from the others).
+    fn update_corners(&mut self) {
+        let corners: Vec<BeliefId> = self.tree.corners().collect();
+        for &c in &corners {
+            self.expand(c);
+        }
+        for _ in 0..3 {
+            for &c in &corners {
+                self.tree
+                    .update_upper(c, self.pomdp.discount(), self.pomdp.num_actions());
+            }
+        }
+    }
+
+    /// The value at b0 of the graph from its current start, on `runs` episodes of `purpose`.
+    fn simulate(&self, runs: usize, purpose: Purpose) -> Estimate {
+        Summary::of(&outcomes_on(
+            self.pomdp,
+            &self.graph,
+            runs,
+            (self.params.seed, purpose),
+            self.horizon,
+        ))
+        .value
+    }
+
+    /// Checks the graph if its start changed since the last check (its value changes only
+    /// then) and keeps it as the best if it is. All checks run on the same episodes, so they
+    /// compare graphs on common random numbers.
+    fn check(&mut self) {
+        if self.checked == *self.graph.start() {
+            return;
+        }
+        let value = self.simulate(self.params.check_runs / 8, Purpose::SolverCheck);
+        self.checked = self.graph.start().clone();
+        if value.mean > self.best.1.mean {
+            self.best = (self.checked.clone(), value, self.params.check_runs / 8);
+        }
+    }
+
+    /// Simulates the best graph on `check_runs` episodes of streams that took no part in
+    /// choosing it: an unbiased estimate of the returned graph's value.
+    fn report(&mut self) {
+        let current = self.graph.start().clone();
+        self.graph.set_start(self.best.0.clone());
+        self.best.1 = self.simulate(self.params.check_runs, Purpose::SolverReport);
+        self.best.2 = self.params.check_runs;
+        self.graph.set_start(current);
     }
 
     /// The value of continuing at `cursor` from each state, summed, on stream `purpose`.
@@ -328,20 +451,26 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         self.tree.add(self.pomdp, particles, depth, streak, lower)
     }
 
+    /// The tree's (lower, upper) at b0: the entries' bounds weighted by their probability.
     fn root_bounds(&self) -> (f64, f64) {
         self.entries.iter().fold((0.0, 0.0), |(l, u), e| {
-            let b = self.tree.get(e.belief);
-            (l + e.weight * b.lower, u + e.weight * b.upper)
+            let lower = self.tree.get(e.belief).lower;
+            (l + e.weight * lower, u + e.weight * self.tree.upper(e.belief))
         })
     }
 
     /// Bounds and sizes after the trials run so far.
     pub fn progress(&self) -> Progress {
-        let (lower_bound, upper_bound) = self.root_bounds();
+        let (tree_lower_bound, upper_bound) = self.root_bounds();
+        let (_, check, runs) = &self.best;
+        let (check, runs) = (*check, *runs);
         Progress {
             iteration: self.trials as usize,
-            lower_bound,
+            lower_bound: check.mean,
+            lower_ci95: check.ci95,
+            lower_runs: runs,
             upper_bound,
+            tree_lower_bound,
             nodes: self.graph.len(),
             beliefs: self.tree.len(),
             backups: self.backups,
@@ -387,8 +516,8 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             .iter()
             .enumerate()
             .max_by(|(_, a), (_, b)| {
-                let ga = a.weight * self.tree.get(a.belief).gap();
-                let gb = b.weight * self.tree.get(b.belief).gap();
+                let ga = a.weight * self.tree.gap(a.belief);
+                let gb = b.weight * self.tree.gap(b.belief);
                 ga.total_cmp(&gb)
             })
             .map(|(i, _)| i)
@@ -396,7 +525,8 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             return;
         };
         let mut path = vec![self.entries[entry].belief];
-        let mut threshold = self.params.target_gap;
+        let (tree_lower, tree_upper) = self.root_bounds();
+        let mut threshold = self.params.target_gap * tree_upper.abs().max(tree_lower.abs());
         loop {
             let b = *path.last().expect("path starts at an entry");
             if self.tree.get(b).depth >= self.params.max_belief_depth {
@@ -425,7 +555,7 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
                 .zip(&branch.probability)
                 // A child the walk never reaches with a node in charge (the streak that
                 // leads there releases control) has nothing to back up.
-                .filter_map(|(c, p)| c.map(|c| (c, p * self.tree.get(c).gap())))
+                .filter_map(|(c, p)| c.map(|c| (c, p * self.tree.gap(c))))
                 .filter(|&(c, _)| !self.tree.get(c).streak.releases(self.pomdp))
                 .max_by(|x, y| x.1.total_cmp(&y.1).then(y.0.cmp(&x.0)));
             // Descend while the child's own gap exceeds the depth-scaled target (HSVI's
@@ -433,7 +563,7 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             // by their probability, is a thousandth of it.
             match next {
                 Some((c, weighted_gap))
-                    if weighted_gap > threshold * 1e-3 && self.tree.get(c).gap() > threshold =>
+                    if weighted_gap > threshold * 1e-3 && self.tree.gap(c) > threshold =>
                 {
                     path.push(c)
                 }
@@ -444,7 +574,9 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             self.backup(b);
             self.tree.update_upper(b, gamma, self.pomdp.num_actions());
         }
+        self.update_corners();
         self.update_start();
+        self.check();
         self.trials += 1;
     }
 
@@ -496,9 +628,12 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         self.backup(b);
     }
 
-    /// The graph as it stands, pruned to nodes reachable from the start.
+    /// The best graph found so far (by the checks), pruned to nodes reachable from its
+    /// start.
     pub fn graph(&self) -> PolicyGraph {
-        self.graph.pruned()
+        let mut g = self.graph.clone();
+        g.set_start(self.best.0.clone());
+        g.pruned()
     }
 
     /// The Monte Carlo backup at belief `id`: a new node (action + successor per
@@ -506,7 +641,7 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
     fn backup(&mut self, id: BeliefId) {
         let key = self.backups;
         self.backups += 1;
-        let (na, no) = (self.pomdp.num_actions(), self.pomdp.num_observations());
+        let na = self.pomdp.num_actions();
         let particles = &self.tree.get(id).particles;
         let streak = self.tree.get(id).streak;
         let k = particles.len();
@@ -526,67 +661,52 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             })
             .collect();
         let candidates = self.candidates(id);
-        // sums[a * |C| + c][o]: summed value of continuing at candidate c after action a, over
-        // the particles that saw o. Every candidate uses particle i's stream (common random
-        // numbers), so differences between candidates are not sampling noise.
+        // values[a * |C| + c][i]: value of continuing at candidate c after action a from
+        // particle i. Every candidate uses particle i's stream (common random numbers), so
+        // differences between candidates are not sampling noise. Particles are used in
+        // batches that double until the best action beats every other one by more than its
+        // paired 95% interval (or all are used): a clear choice is made on few particles,
+        // an ambiguous one on all of them.
         let tasks: Vec<(usize, NodeId)> = (0..na)
             .flat_map(|a| candidates.iter().map(move |&c| (a, c)))
             .collect();
-        let sums: Vec<Vec<f64>> = tasks
-            .par_iter()
-            .map(|&(a, c)| {
-                let mut sum = vec![0.0; no];
-                for (i, step) in steps[a].iter().enumerate() {
-                    if !self.pomdp.is_terminal(&step.state) {
-                        // Where the walk stands after this observation with c as successor.
-                        let after = streak.then(step.observation);
-                        sum[step.observation] += self.rollout(
-                            Cursor::following(c, after, self.pomdp),
-                            &step.state,
-                            Purpose::BackupSelect,
-                            &[key, i as u64],
-                        );
-                    }
-                }
-                sum
-            })
-            .collect();
-
-        let gamma = self.pomdp.discount();
-        let mut best: Option<(f64, Node)> = None;
-        for a in 0..na {
-            let reward = steps[a].iter().map(|s| s.reward).sum::<f64>() / k as f64;
-            let row = &sums[a * candidates.len()..(a + 1) * candidates.len()];
-            let seen: Vec<bool> = (0..no)
-                .map(|o| {
-                    steps[a]
-                        .iter()
-                        .any(|s| s.observation == o && !self.pomdp.is_terminal(&s.state))
+        let mut values: Vec<Vec<f64>> = vec![Vec::new(); tasks.len()];
+        let mut used = 0;
+        let mut batch = (k / 16).max(32).min(k);
+        let node = loop {
+            let upto = (used + batch).min(k);
+            let more: Vec<Vec<f64>> = tasks
+                .par_iter()
+                .map(|&(a, c)| {
+                    (used..upto)
+                        .map(|i| {
+                            let step = &steps[a][i];
+                            if self.pomdp.is_terminal(&step.state) {
+                                return 0.0;
+                            }
+                            // Where the walk stands after this observation with c next.
+                            let after = streak.then(step.observation);
+                            self.rollout(
+                                Cursor::following(c, after, self.pomdp),
+                                &step.state,
+                                Purpose::BackupSelect,
+                                &[key, i as u64],
+                            )
+                        })
+                        .collect()
                 })
                 .collect();
-            // An observation no particle produced still gets the candidate that is best
-            // over all of this action's particles.
-            let blind = argmax(row.iter().map(|s| s.iter().sum::<f64>()));
-            let mut future = 0.0;
-            let next: Vec<NodeId> = (0..no)
-                .map(|o| {
-                    let c = if streak.then(o).releases(self.pomdp) {
-                        0
-                    } else if seen[o] {
-                        argmax(row.iter().map(|s| s[o]))
-                    } else {
-                        blind
-                    };
-                    future += row[c][o];
-                    candidates[c]
-                })
-                .collect();
-            let q = reward + gamma * future / k as f64;
-            if best.as_ref().is_none_or(|(bq, _)| q > *bq) {
-                best = Some((q, Node { action: a, next }));
+            for (v, m) in values.iter_mut().zip(more) {
+                v.extend(m);
             }
-        }
-        let (_, node) = best.expect("at least one action");
+            used = upto;
+            batch *= 2;
+            let choice = self.choose(&steps, &candidates, &values, streak);
+            if used == k || choice.clear {
+                break choice.node;
+            }
+        };
+
         let before = self.graph.len();
         let node_id = self.graph.insert(node);
         let created = self.graph.len() > before;
@@ -611,6 +731,93 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         belief.upper = belief.upper.max(lower);
     }
 
+    /// The best node a backup can make from the first `values[_].len()` particles: per
+    /// action, the best candidate for each observation, and the action with the largest
+    /// Q-value; `clear` when that action beats every other by more than the 95% interval
+    /// of their paired per-particle difference.
+    fn choose(
+        &self,
+        steps: &[Vec<Step<P::State>>],
+        candidates: &[NodeId],
+        values: &[Vec<f64>],
+        streak: Streak,
+    ) -> Choice {
+        let (na, no) = (self.pomdp.num_actions(), self.pomdp.num_observations());
+        let n = values[0].len();
+        let gamma = self.pomdp.discount();
+        let live = |s: &Step<P::State>| !self.pomdp.is_terminal(&s.state);
+        let mut per_particle: Vec<Vec<f64>> = Vec::with_capacity(na);
+        let mut nodes: Vec<Node> = Vec::with_capacity(na);
+        for (a, steps) in steps.iter().enumerate() {
+            let rows = &values[a * candidates.len()..(a + 1) * candidates.len()];
+            // sums[c][o]: summed value of continuing at candidate c over the particles that
+            // saw o.
+            let sums: Vec<Vec<f64>> = rows
+                .iter()
+                .map(|row| {
+                    let mut sum = vec![0.0; no];
+                    for (step, v) in steps.iter().zip(row).filter(|(s, _)| live(s)) {
+                        sum[step.observation] += v;
+                    }
+                    sum
+                })
+                .collect();
+            let seen: Vec<bool> = (0..no)
+                .map(|o| steps[..n].iter().any(|s| s.observation == o && live(s)))
+                .collect();
+            // An observation no particle produced still gets the candidate that is best
+            // over all of this action's particles.
+            let blind = argmax(sums.iter().map(|s| s.iter().sum::<f64>()));
+            let chosen: Vec<usize> = (0..no)
+                .map(|o| {
+                    if streak.then(o).releases(self.pomdp) {
+                        0
+                    } else if seen[o] {
+                        argmax(sums.iter().map(|s| s[o]))
+                    } else {
+                        blind
+                    }
+                })
+                .collect();
+            per_particle.push(
+                steps[..n]
+                    .iter()
+                    .enumerate()
+                    .map(|(i, s)| {
+                        let future = if live(s) {
+                            rows[chosen[s.observation]][i]
+                        } else {
+                            0.0
+                        };
+                        s.reward + gamma * future
+                    })
+                    .collect(),
+            );
+            nodes.push(Node {
+                action: a,
+                next: chosen.iter().map(|&c| candidates[c]).collect(),
+            });
+        }
+        let q: Vec<f64> = per_particle
+            .iter()
+            .map(|v| v.iter().sum::<f64>() / n as f64)
+            .collect();
+        let best = argmax(q.iter().copied());
+        let clear = (0..na).filter(|&a| a != best).all(|a| {
+            let d: Vec<f64> = per_particle[best]
+                .iter()
+                .zip(&per_particle[a])
+                .map(|(x, y)| x - y)
+                .collect();
+            let e = Estimate::of(&d);
+            e.mean > e.ci95
+        });
+        Choice {
+            node: nodes.swap_remove(best),
+            clear,
+        }
+    }
+
     /// Mean value of running the graph from `node` over the particles of belief `id`.
     fn mean_value(&self, id: BeliefId, node: NodeId, key: &[u64]) -> f64 {
         let belief = self.tree.get(id);
@@ -625,6 +832,13 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             .collect();
         values.iter().sum::<f64>() / values.len().max(1) as f64
     }
+}
+
+/// What [`Mcvi::choose`] found.
+struct Choice {
+    node: Node,
+    /// Whether the node's action is better than every other by more than chance.
+    clear: bool,
 }
 
 /// Index of the largest value (the first one on ties, so results are deterministic).

@@ -56,7 +56,9 @@ pub trait Pomdp: Sync {
     fn step(&self, state: &Self::State, action: usize, rng: &mut Rng) -> Step<Self::State>;
     /// A terminal state ends the episode: no further reward.
     fn is_terminal(&self, state: &Self::State) -> bool;
-    /// An upper bound on the optimal value from `state` (e.g. the fully observable value).
+    /// An upper bound on the return of *every* run from `state`, whatever the actions and the
+    /// random draws (e.g. the arrival reward discounted by the fewest steps to it): it bounds
+    /// the optimal value at any belief, so the solver's upper bound is valid.
     fn upper_bound(&self, state: &Self::State) -> f64;
     /// The default policy: what to do when no policy graph node is in charge. It must only
     /// use the part of the state the agent knows (e.g. its own pose), never hidden parts.
@@ -78,6 +80,18 @@ pub trait Pomdp: Sync {
     /// A safety-relevant failure that evaluation counts (the encounter model: NMAC).
     fn is_failure(&self, _state: &Self::State) -> bool {
         false
+    }
+    /// For a problem with finitely many states: how many. The solver then reads each
+    /// particle belief as a distribution over them and tightens its upper bounds by
+    /// interpolating between belief points (HSVI's sawtooth bound), which is what makes the
+    /// bound converge on problems that never terminate (Tiger). `None` (the default):
+    /// states are not enumerable (the encounter model).
+    fn num_states(&self) -> Option<usize> {
+        None
+    }
+    /// The index of `state` below [`Pomdp::num_states`]; only called when that is `Some`.
+    fn state_index(&self, _state: &Self::State) -> usize {
+        0
     }
 }
 

@@ -40,9 +40,14 @@ pub struct ModelRecord {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BoundsRecord {
-    /// The solver's estimate of the graph's value at b0 (use `policy eval` for an
-    /// independent one).
+    /// The graph's value at b0 by the solver's independent check (`solver.check_runs`
+    /// episodes on streams no choice of the solver used); `policy eval` gives another.
     pub lower_bound: f64,
+    /// Half-width of its 95% interval (absent in files written before the check existed,
+    /// whose `lower_bound` was the solver's selection-biased estimate).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lower_ci95: Option<f64>,
+    /// The solver's upper bound on the optimal value at b0.
     pub upper_bound: f64,
     pub iterations: usize,
     pub backups: u64,
@@ -147,6 +152,7 @@ impl PolicyFile {
             solver,
             bounds: BoundsRecord {
                 lower_bound: solution.progress.lower_bound,
+                lower_ci95: Some(solution.progress.lower_ci95),
                 upper_bound: solution.progress.upper_bound,
                 iterations: solution.progress.iteration,
                 backups: solution.progress.backups,

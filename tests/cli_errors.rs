@@ -25,6 +25,16 @@ fn assert_fails_with(o: &Output, needles: &[&str]) {
     }
 }
 
+/// Fails as [`assert_fails_with`] does, with the whole message on one `error: ` line.
+fn assert_fails_on_one_line(o: &Output, needles: &[&str]) {
+    assert_fails_with(o, needles);
+    let err = stderr(o);
+    assert!(
+        err.starts_with("error: ") && err.trim_end().lines().count() == 1,
+        "expected one `error: ` line: {err}"
+    );
+}
+
 fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
     let p = dir.join(name);
     std::fs::write(&p, text).unwrap();
@@ -144,21 +154,51 @@ fn out_of_range_parameters_are_refused_with_the_expected_range() {
             m.display(),
             out.display()
         )));
-        assert_fails_with(&o, &[key, expected]);
+        assert_fails_on_one_line(&o, &["model.toml:", key, expected]);
     }
     let s = write(
         dir.path(),
         "solver.toml",
         &std::fs::read_to_string("config/solver.toml")
             .unwrap()
-            .replace("particles = ", "particles = 0 #"),
+            .replace("\nparticles = ", "\nparticles = 0 #"),
     );
     let o = px4_cas(&words(&format!(
         "solve --solver {} --out {}",
         s.display(),
         out.display()
     )));
-    assert_fails_with(&o, &["solver.toml:", "particles", "at least 1"]);
+    assert_fails_on_one_line(&o, &["solver.toml:", "key `particles`", "at least 1"]);
+    assert!(!out.exists(), "nothing written on bad input");
+}
+
+#[test]
+fn unknown_solver_key_names_file_line_and_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("p.json");
+    let text = std::fs::read_to_string("config/solver.toml")
+        .unwrap()
+        .replace("\nparticles = ", "\nparticle_count = 64\nparticles = ");
+    let line = text
+        .lines()
+        .position(|l| l.starts_with("particle_count"))
+        .unwrap()
+        + 1;
+    let s = write(dir.path(), "solver.toml", &text);
+    let o = px4_cas(&words(&format!(
+        "solve --solver {} --out {}",
+        s.display(),
+        out.display()
+    )));
+    assert_fails_on_one_line(
+        &o,
+        &[
+            &format!("solver.toml:{line}"),
+            "key `particle_count`",
+            "unknown field",
+            "expected one of",
+        ],
+    );
     assert!(!out.exists(), "nothing written on bad input");
 }
 
@@ -260,5 +300,46 @@ fn version_1_policy_is_refused_with_the_command_that_re_solves_it() {
             "px4-cas solve --model M --seed 1 --out F",
             "max_unseen_steps = 0",
         ],
+    );
+}
+
+#[test]
+fn compare_refuses_a_policy_for_another_model_naming_it_on_one_line() {
+    // policies/flight.json was solved for config/model-flight.toml.
+    let o = px4_cas(&words(
+        "policy compare policies/default.json policies/flight.json --model config/model.toml --runs 100",
+    ));
+    assert_fails_on_one_line(
+        &o,
+        &[
+            "error: policies/flight.json: ",
+            "solved for another model than config/model.toml",
+            "(policy) and sha256:",
+            "(model) differ in",
+        ],
+    );
+    assert!(o.stdout.is_empty(), "nothing flown on bad input");
+    // Without --model the encounters come from the embedded config/model.toml.
+    assert_fails_on_one_line(
+        &px4_cas(&words("policy compare policies/flight.json --runs 100")),
+        &[
+            "policies/flight.json: ",
+            "another model than <embedded config/model.toml>",
+            "Re-solve with `px4-cas solve` or",
+        ],
+    );
+}
+
+#[test]
+fn compare_refuses_a_missing_policy_and_too_few_runs() {
+    assert_fails_on_one_line(
+        &px4_cas(&words(
+            "policy compare policies/default.json policies/missing.json --runs 100",
+        )),
+        &["policies/missing.json", "cannot read the file"],
+    );
+    assert_fails_on_one_line(
+        &px4_cas(&words("policy compare policies/default.json --runs 1")),
+        &["--runs must be at least 2", "got 1"],
     );
 }

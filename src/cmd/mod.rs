@@ -33,6 +33,9 @@ const DEFAULT_SIM: &str = include_str!("../../config/sim.toml");
 /// The shipped `policies/default.json`, used when no `--policy` is given.
 const DEFAULT_POLICY: &[u8] = include_bytes!("../../policies/default.json");
 
+/// How the embedded `config/model.toml` is named in messages.
+const EMBEDDED_MODEL_LABEL: &str = "<embedded config/model.toml>";
+
 fn embedded(name: &str, text: &str) -> Source {
     Source {
         path: PathBuf::from(format!("<embedded {name}>")),
@@ -79,27 +82,27 @@ pub fn sim_params(path: Option<&Path>, decision_period_s: f64) -> Result<SimPara
 }
 
 /// The policy at `path`, or the embedded `policies/default.json`, checked against the model
-/// `params` (read from `model_path`, or the embedded model when `None`).
+/// `params` (read from `model_path`, or the embedded model when `None`). A mismatch is an
+/// error naming the policy file and the model.
 pub fn load_policy(
     path: Option<&Path>,
     params: &ModelParams,
     model_path: Option<&Path>,
 ) -> Result<EncounterPolicy> {
+    let embedded = Path::new("<embedded policies/default.json>");
     let policy = match path {
         Some(p) => EncounterPolicy::load(p)?,
-        None => EncounterPolicy::parse(
-            Path::new("<embedded policies/default.json>"),
-            DEFAULT_POLICY,
-        )?,
+        None => EncounterPolicy::parse(embedded, DEFAULT_POLICY)?,
     };
-    let model_label = model_path.map_or_else(
-        || PathBuf::from("<embedded config/model.toml>"),
-        Path::to_path_buf,
-    );
     policy
-        .check_model(params, &model_label)
-        .map_err(anyhow::Error::msg)?;
+        .check_model(params, &model_label(model_path))
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.unwrap_or(embedded).display()))?;
     Ok(policy)
+}
+
+/// How a model is named in messages: its file, or the embedded `config/model.toml`.
+pub fn model_label(model_path: Option<&Path>) -> PathBuf {
+    model_path.map_or_else(|| PathBuf::from(EMBEDDED_MODEL_LABEL), Path::to_path_buf)
 }
 
 /// A progress bar on stderr counting `len` `unit`s; hidden when stderr is not a terminal.

@@ -1,17 +1,22 @@
-//! `px4-cas policy {check|info|dot|eval}`: what a policy file is and what it is worth.
+//! `px4-cas policy {check|info|dot|eval|compare}`: what a policy file is and what it is worth.
 //!
 //! `eval` never reports the solver's own bound: it simulates the policy from fresh draws
 //! of b0 on streams the solver never used, next to the paper's rule-based controller and
-//! the unequipped aircraft on the very same encounters (paired runs).
+//! the unequipped aircraft on the very same encounters (paired runs). `compare` does the
+//! same for several policies at once and tests every pair of rows for a difference.
 
 use std::path::PathBuf;
 
 use anyhow::{anyhow, Result};
 use px4_cas::cas::{RuleBased, Unequipped};
 use px4_cas::encounter::policy::EncounterPolicy;
-use px4_cas::pomdp::evaluate::{outcomes, paired_difference, Estimate, Summary};
+use px4_cas::encounter::EncounterModel;
+use px4_cas::pomdp::evaluate::{
+    outcomes, paired_difference, Controller, Estimate, Outcome, Summary,
+};
 use px4_cas::pomdp::graph::Start;
 use px4_cas::pomdp::Pomdp;
+use px4_cas::sim::stats::Proportion;
 use serde_json::json;
 
 #[derive(clap::Subcommand)]
@@ -58,6 +63,29 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Fly several policies, the rule-based and the unequipped controller on the same
+    /// encounters from b0 and test every pair of them for a difference in value and NMAC rate.
+    Compare {
+        /// Policy files, each solved for the model.
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+        /// Model file the encounters are drawn from; every policy must match it
+        /// (default: the shipped config/model.toml, embedded).
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Simulated encounters per controller (the same ones for all).
+        #[arg(long, default_value_t = 10_000)]
+        runs: usize,
+        /// Seed of the evaluation streams (independent of the solver's streams).
+        #[arg(long, default_value_t = 2026)]
+        seed: u64,
+        /// Worker threads (default: one per core). Does not change the result.
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Print rows, pairs and the best row as JSON on stdout (the table goes to stderr).
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 pub fn run(command: Command) -> Result<()> {
@@ -73,6 +101,14 @@ pub fn run(command: Command) -> Result<()> {
             threads,
             json,
         } => eval(file, model, runs, seed, threads, json),
+        Command::Compare {
+            files,
+            model,
+            runs,
+            seed,
+            threads,
+            json,
+        } => compare(&files, model, runs, seed, threads, json),
     }
 }
 
@@ -196,35 +232,24 @@ fn eval(
     threads: Option<usize>,
     json: bool,
 ) -> Result<()> {
-    anyhow::ensure!(
-        runs >= 2,
-        "--runs must be at least 2 to give a confidence interval (got {runs})"
-    );
+    check_runs(runs)?;
     super::set_threads(threads)?;
     let policy = load(&file, model.as_deref())?;
     let m = &policy.model;
-    let max_steps = m.params().mission.max_steps as usize + 1;
-    let mcvi = outcomes(m, &policy.graph, runs, seed, max_steps);
+    let mcvi = fly(m, &policy.graph, runs, seed);
     let s = Summary::of(&mcvi);
-    let baselines: Vec<(&str, Summary, Estimate)> = [
-        ("rule_based", outcomes(m, &RuleBased, runs, seed, max_steps)),
-        (
-            "unequipped",
-            outcomes(m, &Unequipped, runs, seed, max_steps),
-        ),
-    ]
-    .into_iter()
-    .map(|(name, o)| (name, Summary::of(&o), paired_difference(&mcvi, &o)))
-    .collect();
+    let baselines: Vec<(&str, Summary, Estimate)> = baselines(m, runs, seed)
+        .into_iter()
+        .map(|(name, o)| (name, Summary::of(&o), paired_difference(&mcvi, &o)))
+        .collect();
     if json {
-        let row = |b: &Summary| json!({ "value": b.value.mean, "ci95": b.value.ci95, "nmac_rate": b.failure_rate, "nmacs": b.failures, "nmac_steps_per_run": b.failure_steps });
-        let mut out = row(&s);
+        let mut out = summary_json(&s);
         out["runs"] = json!(s.runs);
         out["seed"] = json!(seed);
         out["baselines"] = baselines
             .iter()
             .map(|(name, b, d)| {
-                let mut r = row(b);
+                let mut r = summary_json(b);
                 r["policy_minus_this"] = json!({ "mean": d.mean, "ci95": d.ci95 });
                 (name.to_string(), r)
             })
@@ -236,20 +261,307 @@ fn eval(
         "{} over {runs} encounters from b0 (seed {seed}):",
         file.display()
     );
-    let line = |name: &str, b: &Summary| {
-        format!(
-            "  {name:<12} value {:>8.3} ± {:.3}   NMAC rate {:.4}   NMAC steps/run {:.3}",
-            b.value.mean, b.value.ci95, b.failure_rate, b.failure_steps
-        )
-    };
-    eprintln!("{}", line("policy", &s));
+    const WIDTH: usize = 10;
+    eprintln!("{}", table_header(WIDTH));
+    eprintln!("{}", table_row("policy", WIDTH, &s));
     for (name, b, d) in &baselines {
         eprintln!(
             "{}   policy − {name}: {:+.3} ± {:.3}",
-            line(name, b),
+            table_row(name, WIDTH, b),
             d.mean,
             d.ci95
         );
     }
+    Ok(())
+}
+
+/// Refuses fewer than 2 runs, which give no confidence interval.
+fn check_runs(runs: usize) -> Result<()> {
+    anyhow::ensure!(
+        runs >= 2,
+        "--runs must be at least 2 to give a confidence interval (got {runs})"
+    );
+    Ok(())
+}
+
+/// `controller`'s outcomes on encounters `0..runs` of `seed` drawn from the model's b0, each
+/// cut after the mission's `max_steps` (+1 so that the last step's failure counts).
+fn fly<C: Controller<EncounterModel>>(
+    model: &EncounterModel,
+    controller: &C,
+    runs: usize,
+    seed: u64,
+) -> Vec<Outcome> {
+    let max_steps = model.params().mission.max_steps as usize + 1;
+    outcomes(model, controller, runs, seed, max_steps)
+}
+
+/// The reference controllers flown on the same encounters: the paper's rule-based
+/// controller and the unequipped aircraft, with the names `--json` gives them.
+fn baselines(model: &EncounterModel, runs: usize, seed: u64) -> [(&'static str, Vec<Outcome>); 2] {
+    [
+        ("rule_based", fly(model, &RuleBased, runs, seed)),
+        ("unequipped", fly(model, &Unequipped, runs, seed)),
+    ]
+}
+
+/// The exact (Clopper–Pearson) 95% interval of the NMAC rate in `s`.
+fn nmac_interval(s: &Summary) -> Proportion {
+    Proportion::clopper_pearson(s.failures as u64, s.runs as u64)
+}
+
+/// One controller's figures as `eval --json` and `compare --json` print them.
+fn summary_json(s: &Summary) -> serde_json::Value {
+    json!({
+        "value": s.value.mean,
+        "ci95": s.value.ci95,
+        "nmac_rate": s.failure_rate,
+        "nmac_ci95": nmac_interval(s).ci95,
+        "nmacs": s.failures,
+        "nmac_steps_per_run": s.failure_steps,
+    })
+}
+
+/// The header of the table whose rows [`table_row`] formats, names `width` wide.
+fn table_header(width: usize) -> String {
+    format!(
+        "  {:<width$}  {:>18}  {:>7}  {:<24}  NMAC steps/run",
+        "controller", "value ± 95% CI", "NMACs", "NMAC rate [95% CI]"
+    )
+}
+
+/// One controller's row of `eval`'s and `compare`'s tables: value with its 95% interval,
+/// NMAC count, NMAC rate with its exact 95% interval, NMAC steps per run.
+fn table_row(name: &str, width: usize, s: &Summary) -> String {
+    let [lo, hi] = nmac_interval(s).ci95;
+    let value = format!("{:.3} ± {:.3}", s.value.mean, s.value.ci95);
+    let rate = format!("{:.4} [{lo:.4}, {hi:.4}]", s.failure_rate);
+    format!(
+        "  {name:<width$}  {value:>18}  {:>7}  {rate:<24}  {:>14.3}",
+        s.failures, s.failure_steps
+    )
+}
+
+/// The paired comparison of rows `i` < `j` of `policy compare`: row i − row j.
+struct Pair {
+    i: usize,
+    j: usize,
+    value: Estimate,
+    nmac_rate: Estimate,
+}
+
+/// The paired difference `a − b` of two controllers' NMAC rates on the same encounters: the
+/// mean of the per-encounter differences of the NMAC indicators (each +1, 0 or −1), with its
+/// normal-approximation 95% half-width.
+fn paired_nmac_difference(a: &[Outcome], b: &[Outcome]) -> Estimate {
+    let nmac = |o: &Outcome| f64::from(u8::from(o.failure));
+    let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| nmac(x) - nmac(y)).collect();
+    Estimate::of(&d)
+}
+
+/// Whether the 95% interval `mean ± ci95` excludes 0.
+fn significant(e: &Estimate) -> bool {
+    e.mean.abs() > e.ci95
+}
+
+impl Pair {
+    /// `(better, worse)` when one row's value is significantly higher than the other's.
+    fn value_order(&self) -> Option<(usize, usize)> {
+        match (significant(&self.value), self.value.mean > 0.0) {
+            (false, _) => None,
+            (true, true) => Some((self.i, self.j)),
+            (true, false) => Some((self.j, self.i)),
+        }
+    }
+
+    /// The pair as `compare --json` prints it, rows named by `names`.
+    fn json(&self, names: &[String]) -> serde_json::Value {
+        let difference =
+            |e: &Estimate| json!({ "mean": e.mean, "ci95": e.ci95, "significant": significant(e) });
+        json!({
+            "i": self.i,
+            "j": self.j,
+            "a": names[self.i],
+            "b": names[self.j],
+            "value_difference": difference(&self.value),
+            "nmac_rate_difference": difference(&self.nmac_rate),
+        })
+    }
+}
+
+/// What `policy compare` found: per row its summary and the rows significantly better on
+/// value, every pair's differences, and the row with the highest mean value.
+struct Comparison {
+    names: Vec<String>,
+    summaries: Vec<Summary>,
+    beaten_by: Vec<Vec<usize>>,
+    pairs: Vec<Pair>,
+    best: usize,
+}
+
+impl Comparison {
+    /// Compares `rows` (name, outcomes on the same encounters) pairwise.
+    fn of(rows: &[(String, Vec<Outcome>)]) -> Comparison {
+        let summaries: Vec<Summary> = rows.iter().map(|(_, o)| Summary::of(o)).collect();
+        let n = rows.len();
+        let pairs: Vec<Pair> = (0..n)
+            .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+            .map(|(i, j)| Pair {
+                i,
+                j,
+                value: paired_difference(&rows[i].1, &rows[j].1),
+                nmac_rate: paired_nmac_difference(&rows[i].1, &rows[j].1),
+            })
+            .collect();
+        let mut beaten_by = vec![Vec::new(); n];
+        for (better, worse) in pairs.iter().filter_map(Pair::value_order) {
+            beaten_by[worse].push(better);
+        }
+        let best = (1..n).fold(0, |best, k| {
+            if summaries[k].value.mean > summaries[best].value.mean {
+                k
+            } else {
+                best
+            }
+        });
+        Comparison {
+            names: rows.iter().map(|(name, _)| name.clone()).collect(),
+            summaries,
+            beaten_by,
+            pairs,
+            best,
+        }
+    }
+
+    /// The names of the rows significantly better on value than row `k`.
+    fn beaten_by_names(&self, k: usize) -> Vec<&str> {
+        self.beaten_by[k]
+            .iter()
+            .map(|&b| self.names[b].as_str())
+            .collect()
+    }
+
+    /// `{"rows", "pairs", "best"}` of `compare --json`.
+    fn json(&self) -> serde_json::Value {
+        let rows: Vec<serde_json::Value> = (0..self.names.len())
+            .map(|k| {
+                let mut r = summary_json(&self.summaries[k]);
+                r["name"] = json!(self.names[k]);
+                r["beaten_by"] = json!(self.beaten_by_names(k));
+                r
+            })
+            .collect();
+        json!({
+            "rows": rows,
+            "pairs": self.pairs.iter().map(|p| p.json(&self.names)).collect::<Vec<_>>(),
+            "best": {
+                "index": self.best,
+                "name": self.names[self.best],
+                "value": self.summaries[self.best].value.mean,
+            },
+        })
+    }
+
+    /// The human tables on stderr: the rows, the pairs, the best row and, for each of the
+    /// first `policies` rows, whether another row beats it.
+    fn print(&self, policies: usize) {
+        let width = self
+            .names
+            .iter()
+            .map(|n| n.chars().count())
+            .max()
+            .unwrap_or(0);
+        eprintln!("{}", table_header(width));
+        for (name, s) in self.names.iter().zip(&self.summaries) {
+            eprintln!("{}", table_row(name, width, s));
+        }
+        eprintln!("paired differences on the same encounters, first − second (* = the 95% interval excludes 0):");
+        let label = |p: &Pair| format!("{} − {}", self.names[p.i], self.names[p.j]);
+        let width = self
+            .pairs
+            .iter()
+            .map(|p| label(p).chars().count())
+            .max()
+            .unwrap_or(0);
+        let star = |e: &Estimate| if significant(e) { " *" } else { "  " };
+        for p in &self.pairs {
+            let line = format!(
+                "  {:<width$}  value {:>16}{}  NMAC rate {:>17}{}",
+                label(p),
+                format!("{:+.3} ± {:.3}", p.value.mean, p.value.ci95),
+                star(&p.value),
+                format!("{:+.4} ± {:.4}", p.nmac_rate.mean, p.nmac_rate.ci95),
+                star(&p.nmac_rate),
+            );
+            eprintln!("{}", line.trim_end());
+        }
+        eprintln!(
+            "best by value: {} ({:.3})",
+            self.names[self.best], self.summaries[self.best].value.mean
+        );
+        for k in 0..policies {
+            let by = self.beaten_by_names(k);
+            if by.is_empty() {
+                eprintln!(
+                    "  {}: no other row is significantly better on value",
+                    self.names[k]
+                );
+            } else {
+                eprintln!(
+                    "  {}: significantly worse on value than {}",
+                    self.names[k],
+                    by.join(", ")
+                );
+            }
+        }
+    }
+}
+
+/// `policy compare`: every policy in `files`, then the rule-based and unequipped
+/// controllers, flown on the same `runs` encounters from b0 of `model` (common random
+/// numbers), and compared pairwise. All policies are checked against the model before
+/// anything is flown.
+fn compare(
+    files: &[PathBuf],
+    model: Option<PathBuf>,
+    runs: usize,
+    seed: u64,
+    threads: Option<usize>,
+    json: bool,
+) -> Result<()> {
+    check_runs(runs)?;
+    super::set_threads(threads)?;
+    let params = super::model_params(model.as_deref())?;
+    let policies = files
+        .iter()
+        .map(|f| super::load_policy(Some(f), &params, model.as_deref()))
+        .collect::<Result<Vec<_>>>()?;
+    let label = super::model_label(model.as_deref());
+    let fingerprint = params.fingerprint();
+    let m = EncounterModel::new(params).map_err(|e| anyhow!("{}: {e}", label.display()))?;
+    let mut rows: Vec<(String, Vec<Outcome>)> = files
+        .iter()
+        .zip(&policies)
+        .map(|(f, p)| (f.display().to_string(), fly(&m, &p.graph, runs, seed)))
+        .collect();
+    rows.extend(baselines(&m, runs, seed).map(|(name, o)| (name.to_string(), o)));
+    let comparison = Comparison::of(&rows);
+    if json {
+        let mut out = comparison.json();
+        out["model"] = json!(label);
+        out["fingerprint"] = json!(fingerprint);
+        out["runs"] = json!(runs);
+        out["seed"] = json!(seed);
+        return super::print_json(&out);
+    }
+    let count = match files.len() {
+        1 => "1 policy".to_string(),
+        n => format!("{n} policies"),
+    };
+    eprintln!(
+        "{count}, the rule-based and the unequipped controller on the same {runs} encounters from b0 of {} (seed {seed}):",
+        label.display()
+    );
+    comparison.print(files.len());
     Ok(())
 }

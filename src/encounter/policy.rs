@@ -82,13 +82,18 @@ impl EncounterPolicy {
             &serde_json::to_value(params).expect("parameters serialise"),
             "",
         );
+        // An embedded model (`<embedded config/model.toml>`) is what `solve` uses without --model.
+        let solve = if model_path.to_string_lossy().starts_with('<') {
+            "`px4-cas solve`".to_string()
+        } else {
+            format!("`px4-cas solve --model {}`", model_path.display())
+        };
         Err(format!(
-            "the policy was solved for another model than {}: fingerprints {} (policy) and {} (model) differ in {}. Re-solve with `px4-cas solve --model {}` or pass the model the policy was made for",
+            "the policy was solved for another model than {}: fingerprints {} (policy) and {} (model) differ in {}. Re-solve with {solve} or pass the model the policy was made for",
             model_path.display(),
             self.file.model.fingerprint,
             params.fingerprint(),
             differences.join(", "),
-            model_path.display()
         ))
     }
 }

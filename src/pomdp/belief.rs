@@ -17,7 +17,7 @@
 use rand::Rng as _;
 use rayon::prelude::*;
 
-use super::graph::{NodeId, Streak, RELEASE};
+use super::graph::{NodeId, Streak};
 use super::{Pomdp, Step};
 use crate::rng::{stream, Purpose};
 
@@ -88,7 +88,7 @@ impl<S: Clone + Send + Sync> BeliefTree<S> {
         self.beliefs.iter()
     }
 
-    /// Adds a belief whose lower bound is `lower` (the release node's value) and whose
+    /// Adds a belief whose lower bound is `lower`, the value of node `best` there, and whose
     /// upper bound is the mean of the problem's per-state bound, tightened by interpolation
     /// for a finite-state problem.
     pub fn add<P: Pomdp<State = S>>(
@@ -97,7 +97,7 @@ impl<S: Clone + Send + Sync> BeliefTree<S> {
         particles: Vec<S>,
         depth: usize,
         streak: Streak,
-        lower: f64,
+        (lower, best): (f64, NodeId),
     ) -> BeliefId {
         let upper = particles.iter().map(|s| pomdp.upper_bound(s)).sum::<f64>()
             / particles.len().max(1) as f64;
@@ -119,7 +119,7 @@ impl<S: Clone + Send + Sync> BeliefTree<S> {
             streak,
             upper: upper.min(interpolated),
             lower,
-            best: RELEASE,
+            best,
             histogram,
             branches: None,
         });

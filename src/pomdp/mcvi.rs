@@ -65,20 +65,22 @@ fn default_check_runs() -> usize {
     SolverParams::default().check_runs
 }
 
+/// The defaults are the shipped `config/solver.toml` (a test holds them equal): one set of
+/// parameters for every problem, the encounter models and the Tiger family alike.
 impl Default for SolverParams {
     fn default() -> Self {
         SolverParams {
             seed: 1,
-            initial_particles: 1024,
-            particles: 256,
-            max_iterations: 200,
-            time_limit_s: 55.0,
-            target_gap: 0.1,
-            max_belief_depth: 40,
-            rollout_tolerance: 0.01,
+            initial_particles: 4096,
+            particles: 768,
+            max_iterations: 140,
+            time_limit_s: 600.0,
+            target_gap: 0.01,
+            max_belief_depth: 10,
+            rollout_tolerance: 1.0,
             max_rollout_steps: 400,
             refill_factor: 4,
-            candidate_pool: 32,
+            candidate_pool: 6,
             check_runs: 200_000,
         }
     }
@@ -331,7 +333,7 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         for (observation, group) in groups {
             let weight = group.len() as f64 / total;
             let streak = observation.map_or(Streak::NONE, |o| Streak::NONE.then(o));
-            let belief = solver.add_belief(group, 0, streak);
+            let belief = solver.add_belief(group, 0, streak, &[RELEASE]);
             solver.entries.push(Entry {
                 observation,
                 weight,
@@ -364,7 +366,7 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             else {
                 continue;
             };
-            let id = self.add_belief(vec![state; self.params.particles], 0, Streak::NONE);
+            let id = self.add_belief(vec![state; self.params.particles], 0, Streak::NONE, &[RELEASE]);
             self.tree.set_corner(s, id);
         }
     }
@@ -433,22 +435,52 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         .value
     }
 
-    fn add_belief(&mut self, particles: Vec<P::State>, depth: usize, streak: Streak) -> BeliefId {
+    /// Adds a belief whose first lower bound is the best of `seeds` there (the node the
+    /// walk would already be at, the entries' best nodes, the release node): so a belief
+    /// the graph already handles well starts with a small gap and trials do not descend
+    /// into it.
+    fn add_belief(
+        &mut self,
+        particles: Vec<P::State>,
+        depth: usize,
+        streak: Streak,
+        seeds: &[NodeId],
+    ) -> BeliefId {
         let id = self.tree.len() as u64;
-        let values: Vec<f64> = particles
-            .par_iter()
-            .enumerate()
-            .map(|(i, s)| {
-                self.rollout(
-                    Cursor::Default,
-                    s,
-                    Purpose::BeliefLowerBound,
-                    &[id, i as u64],
-                )
+        let (lower, best) = seeds
+            .iter()
+            .map(|&node| {
+                let values: Vec<f64> = particles
+                    .par_iter()
+                    .enumerate()
+                    .map(|(i, s)| {
+                        self.rollout(
+                            Cursor::following(node, streak, self.pomdp),
+                            s,
+                            Purpose::BeliefLowerBound,
+                            &[id, i as u64],
+                        )
+                    })
+                    .collect();
+                (values.iter().sum::<f64>() / values.len().max(1) as f64, node)
             })
-            .collect();
-        let lower = values.iter().sum::<f64>() / values.len().max(1) as f64;
-        self.tree.add(self.pomdp, particles, depth, streak, lower)
+            .fold((f64::NEG_INFINITY, RELEASE), |b, x| if x.0 > b.0 { x } else { b });
+        self.tree.add(self.pomdp, particles, depth, streak, (lower, best))
+    }
+
+    /// The nodes a new child of `parent` (by `action`, then `observation`) starts from: the
+    /// successor the parent's best node takes there, the entries' best nodes, release.
+    fn seeds(&self, parent: BeliefId, action: usize, observation: usize) -> Vec<NodeId> {
+        let mut seeds = vec![RELEASE];
+        if let Some(node) = self.graph.node(self.tree.get(parent).best) {
+            if node.action == action {
+                seeds.push(node.next[observation]);
+            }
+        }
+        seeds.extend(self.entries.iter().map(|e| self.tree.get(e.belief).best));
+        seeds.sort_unstable();
+        seeds.dedup();
+        seeds
     }
 
     /// The tree's (lower, upper) at b0: the entries' bounds weighted by their probability.
@@ -495,7 +527,12 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             let child = groups
                 .into_iter()
                 .enumerate()
-                .map(|(o, g)| (!g.is_empty()).then(|| self.add_belief(g, depth, streak.then(o))))
+                .map(|(o, g)| {
+                    (!g.is_empty()).then(|| {
+                        let seeds = self.seeds(id, a, o);
+                        self.add_belief(g, depth, streak.then(o), &seeds)
+                    })
+                })
                 .collect();
             branches.push(Branch {
                 reward,
@@ -850,4 +887,35 @@ fn argmax(values: impl Iterator<Item = f64>) -> usize {
         }
     }
     best.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_defaults_are_the_shipped_solver_file() {
+        let text = include_str!("../../config/solver.toml");
+        let shipped: SolverParams = toml::from_str(text).expect("config/solver.toml parses");
+        assert_eq!(shipped, SolverParams::default());
+        assert!(shipped.validate().is_ok());
+    }
+
+    #[test]
+    fn the_gap_is_relative_to_the_larger_bound() {
+        let p = |lower_bound, upper_bound| Progress {
+            iteration: 1,
+            lower_bound,
+            lower_ci95: 0.1,
+            lower_runs: 100,
+            upper_bound,
+            tree_lower_bound: lower_bound,
+            nodes: 1,
+            beliefs: 1,
+            backups: 1,
+        };
+        assert!(p(19.0, 19.1).reached(0.01));
+        assert!(!p(19.0, 19.5).reached(0.01));
+        assert!(p(-10.0, -9.95).reached(0.01));
+    }
 }

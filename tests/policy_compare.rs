@@ -187,3 +187,16 @@ fn compare_does_not_depend_on_threads_and_prints_a_table_without_json() {
         assert!(err.contains(needle), "stderr lacks {needle:?}: {err}");
     }
 }
+
+#[test]
+fn across_models_judges_a_policy_on_an_objective_it_was_not_solved_for() {
+    // Refused without the flag (tests/cli_errors.rs), flown with it: the flight policy on
+    // the paper's model, beside the policy solved for that model, on the same encounters.
+    let v = json_of(&format!(
+        "policy compare policies/default.json policies/flight.json --model config/model.toml --across-models --runs {RUNS}"
+    ));
+    let rows = v["rows"].as_array().expect("rows");
+    assert_eq!(rows[1]["name"], "policies/flight.json");
+    assert!(f64_of(&rows[1], "value").is_finite());
+    assert_eq!(v["runs"], 2000);
+}

@@ -79,6 +79,11 @@ pub enum Command {
         /// Seed of the evaluation streams (independent of the solver's streams).
         #[arg(long, default_value_t = 2026)]
         seed: u64,
+        /// Also judge policies solved for another model on this one (their walk then
+        /// follows this model's protocol): how a policy does on an objective it was not
+        /// solved for. Without it such a policy is refused.
+        #[arg(long = "across-models")]
+        across_models: bool,
         /// Worker threads (default: one per core). Does not change the result.
         #[arg(long)]
         threads: Option<usize>,
@@ -106,9 +111,10 @@ pub fn run(command: Command) -> Result<()> {
             model,
             runs,
             seed,
+            across_models,
             threads,
             json,
-        } => compare(&files, model, runs, seed, threads, json),
+        } => compare(&files, model, runs, seed, across_models, threads, json),
     }
 }
 
@@ -185,10 +191,16 @@ fn info(file: PathBuf, json: bool) -> Result<()> {
         "  solver: seed {}, {} particles, {} trials ({:?})",
         f.solver.seed, f.solver.particles, f.bounds.iterations, f.bounds.stop
     );
-    eprintln!(
-        "  bounds at b0 (solver's estimate): lower {:.3}, upper {:.3}",
-        f.bounds.lower_bound, f.bounds.upper_bound
-    );
+    match f.bounds.lower_ci95 {
+        Some(ci) => eprintln!(
+            "  bounds at b0: value {:.3} ± {ci:.3} (the solver's independent simulation), upper bound {:.3}",
+            f.bounds.lower_bound, f.bounds.upper_bound
+        ),
+        None => eprintln!(
+            "  bounds at b0 (the solver's own, selection-biased estimate): lower {:.3}, upper {:.3}",
+            f.bounds.lower_bound, f.bounds.upper_bound
+        ),
+    }
     eprintln!(
         "  {} nodes (node 0 = release to the default policy); start {start}",
         policy.graph.len()
@@ -526,6 +538,7 @@ fn compare(
     model: Option<PathBuf>,
     runs: usize,
     seed: u64,
+    across_models: bool,
     threads: Option<usize>,
     json: bool,
 ) -> Result<()> {
@@ -534,7 +547,10 @@ fn compare(
     let params = super::model_params(model.as_deref())?;
     let policies = files
         .iter()
-        .map(|f| super::load_policy(Some(f), &params, model.as_deref()))
+        .map(|f| match across_models {
+            true => Ok(EncounterPolicy::load(f)?),
+            false => super::load_policy(Some(f), &params, model.as_deref()),
+        })
         .collect::<Result<Vec<_>>>()?;
     let label = super::model_label(model.as_deref());
     let fingerprint = params.fingerprint();

@@ -366,7 +366,12 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             else {
                 continue;
             };
-            let id = self.add_belief(vec![state; self.params.particles], 0, Streak::NONE, &[RELEASE]);
+            let id = self.add_belief(
+                vec![state; self.params.particles],
+                0,
+                Streak::NONE,
+                &[RELEASE],
+            );
             self.tree.set_corner(s, id);
         }
     }
@@ -462,10 +467,17 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
                         )
                     })
                     .collect();
-                (values.iter().sum::<f64>() / values.len().max(1) as f64, node)
+                (
+                    values.iter().sum::<f64>() / values.len().max(1) as f64,
+                    node,
+                )
             })
-            .fold((f64::NEG_INFINITY, RELEASE), |b, x| if x.0 > b.0 { x } else { b });
-        self.tree.add(self.pomdp, particles, depth, streak, (lower, best))
+            .fold(
+                (f64::NEG_INFINITY, RELEASE),
+                |b, x| if x.0 > b.0 { x } else { b },
+            );
+        self.tree
+            .add(self.pomdp, particles, depth, streak, (lower, best))
     }
 
     /// The nodes a new child of `parent` (by `action`, then `observation`) starts from: the
@@ -487,7 +499,10 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
     fn root_bounds(&self) -> (f64, f64) {
         self.entries.iter().fold((0.0, 0.0), |(l, u), e| {
             let lower = self.tree.get(e.belief).lower;
-            (l + e.weight * lower, u + e.weight * self.tree.upper(e.belief))
+            (
+                l + e.weight * lower,
+                u + e.weight * self.tree.upper(e.belief),
+            )
         })
     }
 

@@ -42,6 +42,8 @@ pub enum Purpose {
     SolverCheck = 12,
     /// The solver's final simulation of the graph it returns (its reported lower bound).
     SolverReport = 13,
+    /// The simulations behind a finite-state problem's cached α-values (the solver).
+    Alpha = 14,
 }
 
 /// SplitMix64 finaliser: a bijective mixer with full avalanche.

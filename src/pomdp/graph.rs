@@ -43,7 +43,7 @@ pub struct PolicyGraph {
 
 /// How many edges of one observation in a row a walk has just followed: what
 /// [`Pomdp::max_run`] limits (the encounter model: steps without a detection).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct Streak {
     /// The observation repeated (`usize::MAX` before any).
     pub observation: usize,
@@ -79,7 +79,7 @@ impl Streak {
 }
 
 /// Who is in charge during a walk.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Cursor {
     /// A non-terminal node of the graph, and the streak of observations that led to it.
     Node(NodeId, Streak),

@@ -16,6 +16,9 @@
 //! Time and stopping are the caller's: [`solve`] reports after every trial to an
 //! [`Observer`], which may stop it (time limit, Ctrl-C). Nothing here reads a clock.
 
+use std::collections::HashMap;
+use std::sync::Mutex;
+
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -255,6 +258,11 @@ pub struct Mcvi<'a, P: Pomdp> {
     best: (Start, Estimate, usize),
     /// The start most recently checked.
     checked: Start,
+    /// A finite-state problem whose walk never re-enters the graph: α-values, the value of
+    /// continuing at a cursor from a state, each simulated once and reused by every backup.
+    alpha: Option<Alpha<P::State>>,
+    /// Whether a walk's streak changes what it does ([`Pomdp::max_run`] limits some run).
+    streaks_matter: bool,
 }
 
 /// Solves `pomdp` with `params`, reporting to `observer` after every trial.
@@ -318,6 +326,8 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             trials: 0,
             best: (Start::Node(RELEASE), Estimate::of(&[]), 0),
             checked: Start::Node(RELEASE),
+            alpha: (pomdp.num_states().is_some() && !by_observation).then(Alpha::default),
+            streaks_matter: (0..no).any(|o| pomdp.max_run(o).is_some()),
         };
 
         let total = particles.len() as f64;
@@ -427,8 +437,12 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         self.graph.set_start(current);
     }
 
-    /// The value of continuing at `cursor` from each state, summed, on stream `purpose`.
+    /// The value of continuing at `cursor` from `state`: one simulation on stream
+    /// `purpose`/`key`, or the cached α-value of a finite-state problem.
     fn rollout(&self, cursor: Cursor, state: &P::State, purpose: Purpose, key: &[u64]) -> f64 {
+        if let Some(cache) = &self.alpha {
+            return self.alpha_value(cache, cursor, state);
+        }
         run(
             self.pomdp,
             &self.graph,
@@ -438,6 +452,121 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             self.horizon,
         )
         .value
+    }
+
+    /// α at (`cursor`, `state`) of a finite-state problem, by the one-step recursion of
+    /// policy evaluation on the sampled model: a node's α is its action's mean reward plus
+    /// γ times its successors' α-values weighted by the sampled (next state, observation)
+    /// frequencies. Successors are always older nodes, so the recursion ends at the release
+    /// node, whose α (the default policy's value) is simulated.
+    fn alpha_value(&self, alpha: &Alpha<P::State>, cursor: Cursor, state: &P::State) -> f64 {
+        let s = self.pomdp.state_index(state);
+        let cursor = match cursor {
+            Cursor::Node(id, _) if !self.streaks_matter => Cursor::Node(id, Streak::NONE),
+            c => c,
+        };
+        if let Some(&v) = alpha.values.lock().expect("α cache").get(&(cursor, s)) {
+            return v;
+        }
+        let v = if self.pomdp.is_terminal(state) {
+            0.0
+        } else {
+            match cursor
+                .node()
+                .and_then(|id| self.graph.node(id).map(|n| (id, n)))
+            {
+                None => {
+                    let n = ALPHA_SAMPLES / 64;
+                    (0..n as u64)
+                        .map(|j| {
+                            let rng = &mut stream(self.params.seed, Purpose::Alpha, &[s as u64, j]);
+                            run(
+                                self.pomdp,
+                                &self.graph,
+                                state,
+                                Cursor::Default,
+                                rng,
+                                self.horizon,
+                            )
+                            .value
+                        })
+                        .sum::<f64>()
+                        / n as f64
+                }
+                Some((_, node)) => {
+                    let streak = match cursor {
+                        Cursor::Node(_, streak) => streak,
+                        Cursor::Default => Streak::NONE,
+                    };
+                    let t = self.transition(alpha, state, s, node.action);
+                    let future: f64 = t
+                        .next
+                        .iter()
+                        .map(|&(next, o, p)| {
+                            let after = Cursor::following(node.next[o], streak.then(o), self.pomdp);
+                            let rep = alpha.states.lock().expect("α states")[next]
+                                .clone()
+                                .expect("a sampled state has a representative");
+                            p * self.alpha_value(alpha, after, &rep)
+                        })
+                        .sum();
+                    t.reward + self.pomdp.discount() * future
+                }
+            }
+        };
+        alpha.values.lock().expect("α cache").insert((cursor, s), v);
+        v
+    }
+
+    /// The sampled one-step model of (`state` = index `s`, `action`), sampled on first use.
+    fn transition(
+        &self,
+        alpha: &Alpha<P::State>,
+        state: &P::State,
+        s: usize,
+        action: usize,
+    ) -> std::sync::Arc<Transition> {
+        if let Some(t) = alpha.model.lock().expect("α model").get(&(s, action)) {
+            return t.clone();
+        }
+        let no = self.pomdp.num_observations();
+        let mut counts: HashMap<(usize, usize), usize> = HashMap::new();
+        let mut reward = 0.0;
+        for j in 0..ALPHA_SAMPLES as u64 {
+            let rng = &mut stream(
+                self.params.seed,
+                Purpose::Alpha,
+                &[s as u64, action as u64, j],
+            );
+            let step = self.pomdp.step(state, action, rng);
+            reward += step.reward;
+            let next = self.pomdp.state_index(&step.state);
+            {
+                let mut states = alpha.states.lock().expect("α states");
+                if states.len() <= next {
+                    states.resize(next + 1, None);
+                }
+                states[next].get_or_insert(step.state);
+            }
+            *counts
+                .entry((next, step.observation.min(no - 1)))
+                .or_default() += 1;
+        }
+        let mut next: Vec<(usize, usize, f64)> = counts
+            .into_iter()
+            .map(|((sn, o), c)| (sn, o, c as f64 / ALPHA_SAMPLES as f64))
+            .collect();
+        next.sort_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)));
+        let t = std::sync::Arc::new(Transition {
+            reward: reward / ALPHA_SAMPLES as f64,
+            next,
+        });
+        alpha
+            .model
+            .lock()
+            .expect("α model")
+            .insert((s, action), t.clone());
+        t
     }
 
     /// Adds a belief whose first lower bound is the best of `seeds` there (the node the
@@ -775,6 +904,11 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         };
         if winner != node_id && created {
             self.graph.pop_last();
+            // The next node made takes this id: forget the α-values of the one dropped.
+            if let Some(alpha) = &self.alpha {
+                let mut values = alpha.values.lock().expect("α cache");
+                values.retain(|(cursor, _), _| cursor.node() != Some(node_id));
+            }
         }
         let lower = self.mean_value(id, winner, &[key, 1]);
         let belief = self.tree.get_mut(id);
@@ -884,6 +1018,34 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             .collect();
         values.iter().sum::<f64>() / values.len().max(1) as f64
     }
+}
+
+/// Samples of each (state, action) of a finite-state problem's one-step model.
+const ALPHA_SAMPLES: usize = 1 << 17;
+
+/// A finite-state problem's sampled one-step model and the α-values evaluated on it.
+struct Alpha<S> {
+    values: Mutex<HashMap<(Cursor, usize), f64>>,
+    model: Mutex<HashMap<(usize, usize), std::sync::Arc<Transition>>>,
+    /// One state object per index, to step from.
+    states: Mutex<Vec<Option<S>>>,
+}
+
+impl<S> Default for Alpha<S> {
+    fn default() -> Self {
+        Alpha {
+            values: Mutex::new(HashMap::new()),
+            model: Mutex::new(HashMap::new()),
+            states: Mutex::new(Vec::new()),
+        }
+    }
+}
+
+/// One (state, action) of the sampled model: mean reward, and the frequency of each
+/// (next state, observation).
+struct Transition {
+    reward: f64,
+    next: Vec<(usize, usize, f64)>,
 }
 
 /// What [`Mcvi::choose`] found.

@@ -18,14 +18,15 @@ cargo test --release --all-targets --locked
 echo "== fuzzing: every cargo-fuzz target, briefly"
 scripts/fuzz.sh 5
 
-echo "== Tiger: value of the solved graph by independent simulation"
+echo "== Tiger: value of the solved graph by independent simulation, against the exact optimum"
 tiger=$(cargo run --release --locked --quiet --example tiger -- --json)
 echo "$tiger"
 python3 - "$tiger" <<'PY'
 import json, sys
 r = json.loads(sys.argv[1])
 ok = r["value"] >= 19.0 and r["seconds"] <= 10.0 * 3  # 10 s on an idle machine; CI gets slack
-print(("1 passed, 0 failed" if ok else "0 passed, 1 failed") + ": tiger value %.3f ± %.3f in %.1f s" % (r["value"], r["ci95"], r["seconds"]))
+# "exact" (the optimum, ≈ 19.37) and "ratio" (value / exact) are reported, not yet checked.
+print(("1 passed, 0 failed" if ok else "0 passed, 1 failed") + ": tiger value %.3f ± %.3f in %.1f s; exact optimum %.3f, ratio %.4f" % (r["value"], r["ci95"], r["seconds"], r["exact"], r["ratio"]))
 sys.exit(0 if ok else 1)
 PY
 

@@ -1,0 +1,382 @@
+//! The Tiger family as a test oracle for MCVI: the exact two-state solver
+//! (`examples/tiger/exact.rs`) is checked against the literature, a closed form and
+//! simulated hand-written policies, and then MCVI with its *default* parameters is held to
+//! 98% of the exact optimum on every variant of `examples/tiger/model.rs`. The modules are
+//! the example's own files, so the test checks exactly what the example runs.
+
+#[path = "../examples/tiger/compare.rs"]
+mod compare;
+#[path = "../examples/tiger/exact.rs"]
+mod exact;
+#[path = "../examples/tiger/model.rs"]
+mod model;
+
+use px4_cas::pomdp::evaluate::{evaluate, Controller};
+use px4_cas::pomdp::mcvi::{Control, Progress, SolverParams};
+
+use compare::{solve_and_compare, Report, EVAL_RUNS, EVAL_SEED, EVAL_STEPS};
+use exact::{ExactError, ExactSolution, FinitePomdp, TOLERANCE};
+use model::{family, Tiger, HEAR_LEFT, LISTEN, OPEN_LEFT, OPEN_RIGHT};
+
+/// "Listen until one side has been heard twice more than the other, then open the other
+/// door": memory is that difference (hear-left minus hear-right) since the last opening.
+struct CountTwo;
+
+impl CountTwo {
+    fn act(difference: i32) -> usize {
+        match difference {
+            2.. => OPEN_RIGHT,
+            ..=-2 => OPEN_LEFT,
+            _ => LISTEN,
+        }
+    }
+    fn next(difference: i32, observation: usize) -> i32 {
+        if Self::act(difference) != LISTEN {
+            0 // an opening resets the problem and its observation says nothing
+        } else if observation == HEAR_LEFT {
+            difference + 1
+        } else {
+            difference - 1
+        }
+    }
+    /// The policy's exact value at b0 on the explicit matrices: policy evaluation over
+    /// (memory, state) pairs, iterated until it is within 1e-9 of its fixed point.
+    fn exact_value(pomdp: &FinitePomdp) -> f64 {
+        let index = |d: i32| (d + 2) as usize;
+        let gamma = pomdp.discount;
+        let mut w = [[0.0f64; 2]; 5];
+        loop {
+            let mut next = [[0.0f64; 2]; 5];
+            for d in -2..=2 {
+                let a = Self::act(d);
+                for (s, v) in next[index(d)].iter_mut().enumerate() {
+                    let future: f64 = (0..2)
+                        .flat_map(|s2| (0..2).map(move |o| (s2, o)))
+                        .map(|(s2, o)| {
+                            pomdp.transition[a][s][s2]
+                                * pomdp.observation[a][s2][o]
+                                * w[index(Self::next(d, o))][s2]
+                        })
+                        .sum();
+                    *v = pomdp.reward[a][s] + gamma * future;
+                }
+            }
+            let change = (0..5)
+                .flat_map(|i| (0..2).map(move |s| (i, s)))
+                .map(|(i, s)| (next[i][s] - w[i][s]).abs())
+                .fold(0.0, f64::max);
+            w = next;
+            if change * gamma / (1.0 - gamma) <= 1e-9 {
+                break;
+            }
+        }
+        0.5 * (w[index(0)][0] + w[index(0)][1])
+    }
+}
+
+impl Controller<Tiger> for CountTwo {
+    type Memory = i32;
+    fn begin(&self, _: &Tiger, _: &model::Side) -> i32 {
+        0
+    }
+    fn act(&self, _: &Tiger, difference: i32, _: &model::Side) -> usize {
+        Self::act(difference)
+    }
+    fn observe(&self, _: &Tiger, difference: i32, observation: usize) -> i32 {
+        Self::next(difference, observation)
+    }
+}
+
+/// The exact optimal policy as a controller: memory is the belief P(tiger left), updated
+/// by Bayes' rule on the explicit matrices.
+struct Optimal {
+    pomdp: FinitePomdp,
+    solution: ExactSolution,
+}
+
+impl Controller<Tiger> for Optimal {
+    type Memory = f64;
+    fn begin(&self, _: &Tiger, _: &model::Side) -> f64 {
+        0.5
+    }
+    fn act(&self, _: &Tiger, p: f64, _: &model::Side) -> usize {
+        self.solution.action(p)
+    }
+    fn observe(&self, _: &Tiger, p: f64, observation: usize) -> f64 {
+        self.pomdp.update(p, self.solution.action(p), observation)
+    }
+}
+
+fn optimum(tiger: &Tiger) -> ExactSolution {
+    let solution = tiger
+        .as_finite()
+        .solve(TOLERANCE)
+        .expect("Tiger is two-state");
+    assert!(solution.error_bound <= TOLERANCE, "{solution:?}");
+    solution
+}
+
+#[test]
+fn exact_classic_tiger_is_the_published_19_37() {
+    let solution = optimum(&Tiger::classic());
+    let v = solution.value(0.5);
+    println!(
+        "classic Tiger: V*(0.5) = {v:.6} ({} vectors, {} sweeps, error ≤ {:e})",
+        solution.alphas.len(),
+        solution.sweeps,
+        solution.error_bound
+    );
+    assert!((v - 19.37).abs() < 0.005, "V*(0.5) = {v}");
+    assert_eq!(solution.action(0.5), LISTEN);
+    // Certain of the tiger's side, open the other door: +10, then back to b0.
+    for p in [0.0, 1.0] {
+        let known = 10.0 + 0.95 * v;
+        assert!((solution.value(p) - known).abs() < 1e-5, "V*({p})");
+    }
+    assert_eq!(solution.action(1.0), OPEN_RIGHT);
+    assert_eq!(solution.action(0.0), OPEN_LEFT);
+}
+
+#[test]
+fn exact_perfect_hearing_is_listen_once_then_open() {
+    // With accuracy 1 one listen reveals the side: V(½) = −c + γ(T + γ V(½)).
+    for tiger in family()
+        .into_iter()
+        .map(|(_, t)| Tiger { accuracy: 1.0, ..t })
+    {
+        let (c, g, t) = (tiger.listen_cost, tiger.discount, tiger.treasure_reward);
+        let closed = (-c + g * t) / (1.0 - g * g);
+        let solution = optimum(&tiger);
+        assert!(
+            (solution.value(0.5) - closed).abs() <= 1e-6,
+            "{tiger:?}: {} vs {closed}",
+            solution.value(0.5)
+        );
+        assert!((solution.value(1.0) - (t + g * closed)).abs() <= 1e-6);
+        assert_eq!(solution.action(0.5), LISTEN);
+    }
+}
+
+#[test]
+fn exact_without_a_future_is_the_best_immediate_reward() {
+    let solution = optimum(&Tiger {
+        discount: 0.0,
+        ..Tiger::classic()
+    });
+    assert_eq!(solution.value(0.5), -1.0);
+    assert_eq!(solution.value(1.0), 10.0);
+    // Opening right pays 10p − 100(1 − p), which beats listening from p = 99/110 on.
+    assert!((solution.value(0.95) - (10.0 * 0.95 - 100.0 * 0.05)).abs() < 1e-12);
+    assert_eq!(solution.alphas.len(), 3);
+}
+
+#[test]
+fn exact_solver_refuses_anything_but_two_states() {
+    let mut three = Tiger::classic().as_finite();
+    three.num_states = 3;
+    assert_eq!(three.solve(TOLERANCE), Err(ExactError::NotTwoStates(3)));
+    let mut skewed = Tiger::classic().as_finite();
+    skewed.observation[0][0] = vec![0.85, 0.2];
+    assert!(matches!(
+        skewed.solve(TOLERANCE),
+        Err(ExactError::NotADistribution(_))
+    ));
+}
+
+/// V_depth(p) by expectimax over the belief tree, from V_0 = 0: a brute-force check of the
+/// envelope arithmetic, within γ^depth·max|r|/(1−γ) of V*.
+fn expectimax(pomdp: &FinitePomdp, p: f64, depth: usize) -> f64 {
+    if depth == 0 {
+        return 0.0;
+    }
+    let b = [p, 1.0 - p];
+    (0..pomdp.num_actions)
+        .map(|a| {
+            let reward: f64 = (0..2).map(|s| b[s] * pomdp.reward[a][s]).sum();
+            let future: f64 = (0..pomdp.num_observations)
+                .map(|o| {
+                    let likelihood: f64 = (0..2)
+                        .flat_map(|s| (0..2).map(move |s2| (s, s2)))
+                        .map(|(s, s2)| {
+                            b[s] * pomdp.transition[a][s][s2] * pomdp.observation[a][s2][o]
+                        })
+                        .sum();
+                    if likelihood == 0.0 {
+                        0.0
+                    } else {
+                        likelihood * expectimax(pomdp, pomdp.update(p, a, o), depth - 1)
+                    }
+                })
+                .sum();
+            reward + pomdp.discount * future
+        })
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
+#[test]
+fn exact_matches_brute_force_expectimax_on_random_two_state_problems() {
+    use px4_cas::pomdp::Rng;
+    use rand::{Rng as _, SeedableRng as _};
+    fn distribution(rng: &mut Rng, n: usize) -> Vec<f64> {
+        let w: Vec<f64> = (0..n).map(|_| rng.gen_range(0.05..1.0)).collect();
+        let total: f64 = w.iter().sum();
+        w.into_iter().map(|x| x / total).collect()
+    }
+    let mut rng = Rng::seed_from_u64(7);
+    // (actions, observations, γ, depth): γ^depth/(1−γ) stays near the tolerance while the
+    // tree, (actions·observations)^depth, stays small.
+    for (actions, observations, gamma, depth) in [
+        (2, 2, 0.2, 9),
+        (2, 2, 0.3, 11),
+        (3, 3, 0.1, 6),
+        (3, 2, 0.2, 8),
+        (2, 3, 0.15, 7),
+    ] {
+        let matrix = |rng: &mut Rng, n: usize| vec![distribution(rng, n), distribution(rng, n)];
+        let pomdp = FinitePomdp {
+            num_states: 2,
+            num_actions: actions,
+            num_observations: observations,
+            transition: (0..actions).map(|_| matrix(&mut rng, 2)).collect(),
+            observation: (0..actions)
+                .map(|_| matrix(&mut rng, observations))
+                .collect(),
+            reward: (0..actions)
+                .map(|_| vec![rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)])
+                .collect(),
+            discount: gamma,
+        };
+        let solution = pomdp.solve(TOLERANCE).expect("a valid problem");
+        let truncation = gamma.powi(depth as i32) / (1.0 - gamma);
+        for p in [0.0, 0.1, 0.37, 0.5, 0.81, 1.0] {
+            let brute = expectimax(&pomdp, p, depth);
+            assert!(
+                (solution.value(p) - brute).abs() <= TOLERANCE + truncation,
+                "{pomdp:?} at {p}: {} vs {brute}",
+                solution.value(p)
+            );
+        }
+        println!(
+            "{actions} actions, {observations} observations, γ {gamma}: {} vectors",
+            solution.alphas.len()
+        );
+    }
+}
+
+#[test]
+fn every_variant_is_positive_and_listens_twice_before_opening() {
+    let mut optima = Vec::new();
+    for (name, tiger) in family() {
+        let solution = optimum(&tiger);
+        let v = solution.value(0.5);
+        // Along a streak of hear-left from b0, how many listens before the first opening.
+        let finite = tiger.as_finite();
+        let mut p = 0.5;
+        let mut listens = 0;
+        while solution.action(p) == LISTEN && listens < 100 {
+            p = finite.update(p, LISTEN, HEAR_LEFT);
+            listens += 1;
+        }
+        println!(
+            "{name:<13} {tiger:?}: V*(0.5) = {v:.6}, {listens} listens, {} vectors, {} sweeps",
+            solution.alphas.len(),
+            solution.sweeps
+        );
+        assert!(v > 5.0, "{name}: V*(0.5) = {v}");
+        assert!((2..100).contains(&listens), "{name}: {listens} listens");
+        assert_eq!(solution.action(p), OPEN_RIGHT, "{name}");
+        optima.push(v);
+    }
+    assert!((8..=10).contains(&optima.len()));
+    assert!(family().iter().any(|(_, t)| *t == Tiger::classic()));
+    assert!(family().iter().any(|(_, t)| *t
+        == Tiger {
+            accuracy: 0.8,
+            discount: 0.97,
+            ..Tiger::classic()
+        }));
+}
+
+#[test]
+fn optimal_policy_simulates_to_the_exact_value() {
+    // The same policy on both descriptions of the problem: the simulation runs the
+    // generative model, the value comes from the matrices, so this checks `as_finite`
+    // against `step`. It also checks that 2% of every optimum is well above the noise of
+    // the evaluation the MCVI test uses.
+    for (name, tiger) in family() {
+        let solution = optimum(&tiger);
+        let best = solution.value(0.5);
+        let policy = Optimal {
+            pomdp: tiger.as_finite(),
+            solution,
+        };
+        let sim = evaluate(&tiger, &policy, EVAL_RUNS, EVAL_SEED, EVAL_STEPS).value;
+        let sigma = sim.ci95 / 1.96;
+        println!(
+            "{name:<13} optimal policy simulated {:.3} ± {:.3}; exact {best:.3}; 2% = {:.1} σ",
+            sim.mean,
+            sim.ci95,
+            0.02 * best / sigma
+        );
+        assert!(
+            (sim.mean - best).abs() <= 4.0 * sigma,
+            "{name}: {sim:?} vs {best}"
+        );
+        assert!(
+            0.02 * best >= 3.5 * sigma,
+            "{name}: 2% of {best} is within the noise"
+        );
+    }
+}
+
+#[test]
+fn hand_written_policy_simulates_to_its_exact_value_and_never_beats_the_optimum() {
+    for (name, tiger) in family() {
+        let sim = evaluate(&tiger, &CountTwo, EVAL_RUNS, EVAL_SEED, EVAL_STEPS).value;
+        let policy = CountTwo::exact_value(&tiger.as_finite());
+        let best = optimum(&tiger).value(0.5);
+        println!(
+            "{name:<13} count-two simulated {:.3} ± {:.3}, exact {policy:.3}; optimum {best:.3}",
+            sim.mean, sim.ci95
+        );
+        assert!(
+            (sim.mean - policy).abs() <= 4.0 * sim.ci95 / 1.96,
+            "{name}: simulated {sim:?} vs exact {policy}"
+        );
+        assert!(sim.mean - sim.ci95 <= best, "{name}: {sim:?} beats {best}");
+        assert!(policy <= best + TOLERANCE, "{name}: {policy} beats {best}");
+        if name == "classic" {
+            // The classic optimum is known to be exactly this policy.
+            assert!((policy - best).abs() <= TOLERANCE, "{policy} vs {best}");
+        }
+    }
+}
+
+// Expected to fail until MCVI's defaults are general enough (another change is working on
+// them); run it with `cargo test --release --test tiger_family -- --ignored --nocapture`.
+#[test]
+#[ignore = "MCVI with default parameters does not yet reach 98% on every variant"]
+fn mcvi_with_defaults_reaches_98_percent_of_every_tiger_optimum() {
+    let params = SolverParams::default();
+    // Trial-stopped only: no clock, so the result is the same on any machine.
+    let mut never_stop = |_: &Progress| Control::Continue;
+    let mut reports = Vec::new();
+    for (name, tiger) in family() {
+        let report = Report {
+            name: Some(name),
+            ..solve_and_compare(&tiger, &params, &mut never_stop)
+        };
+        eprintln!("{}", report.row());
+        reports.push(report);
+    }
+    println!("{}", Report::header());
+    for r in &reports {
+        println!("{}", r.row());
+    }
+    let short: Vec<&str> = reports
+        .iter()
+        .filter(|r| r.value < 0.98 * r.exact)
+        .map(|r| r.name.as_deref().unwrap_or("?"))
+        .collect();
+    assert!(short.is_empty(), "below 98% of the optimum: {short:?}");
+}

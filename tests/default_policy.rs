@@ -1,13 +1,15 @@
 //! The shipped policies are what `config/` says they are: `policies/default.json` solved for
 //! the paper's model (`config/model.toml`), `policies/flight.json` for the flight model
-//! (`config/model-flight.toml`), both with `config/solver.toml`, and each reproduced bit for
-//! bit by re-solving with its recorded seed (the flight policy's re-solve is `--ignored`).
+//! (`config/model-flight.toml`), both with `config/solver.toml` (each with its own seed), and
+//! each reproduced bit for bit by re-solving with its recorded seed (the flight policy's
+//! re-solve is `--ignored`).
 
 use std::path::Path;
 use std::process::Command;
 
 use px4_cas::encounter::params::ModelParams;
 use px4_cas::encounter::policy::EncounterPolicy;
+use px4_cas::pomdp::mcvi::SolverParams;
 
 /// (policy, the model it was solved for).
 const SHIPPED: [(&str, &str); 2] = [
@@ -32,17 +34,29 @@ fn shipped_policies_match_their_models() {
 #[test]
 fn shipped_policies_were_solved_with_the_shipped_solver_settings() {
     let text = std::fs::read_to_string(root().join("config/solver.toml")).unwrap();
-    let shipped: px4_cas::pomdp::mcvi::SolverParams = toml::from_str(&text).unwrap();
+    let shipped: SolverParams = toml::from_str(&text).unwrap();
     for (policy, _) in SHIPPED {
         let p = EncounterPolicy::load(&root().join(policy)).unwrap();
-        assert_eq!(p.file.solver, shipped, "{policy}");
+        // The seed is each policy's own (`solve --seed`); everything else is the file's.
+        let settings = SolverParams {
+            seed: shipped.seed,
+            ..p.file.solver.clone()
+        };
+        assert_eq!(settings, shipped, "{policy}");
     }
 }
 
-/// Re-solves `model` with the shipped solver settings and compares with `policy`'s bytes.
+/// Re-solves `model` with the shipped solver settings and the policy's recorded seed, and
+/// compares with `policy`'s bytes.
 fn resolving_reproduces(policy: &str, model: &str) {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("again.json");
+    let seed = EncounterPolicy::load(&root().join(policy))
+        .unwrap()
+        .file
+        .solver
+        .seed
+        .to_string();
     let status = Command::new(env!("CARGO_BIN_EXE_px4-cas"))
         .args([
             "solve",
@@ -50,6 +64,8 @@ fn resolving_reproduces(policy: &str, model: &str) {
             model,
             "--solver",
             "config/solver.toml",
+            "--seed",
+            &seed,
             "--out",
             out.to_str().unwrap(),
         ])

@@ -556,7 +556,7 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             .into_iter()
             .map(|((sn, o), c)| (sn, o, c as f64 / ALPHA_SAMPLES as f64))
             .collect();
-        next.sort_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)));
+        next.sort_by_key(|&(s, o, _)| (s, o));
         let t = std::sync::Arc::new(Transition {
             reward: reward / ALPHA_SAMPLES as f64,
             next,

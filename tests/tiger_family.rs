@@ -1,8 +1,10 @@
 //! The Tiger family as a test oracle for MCVI: the exact two-state solver
 //! (`examples/tiger/exact.rs`) is checked against the literature, a closed form and
-//! simulated hand-written policies, and then MCVI with its *default* parameters is held to
-//! 98% of the exact optimum on every variant of `examples/tiger/model.rs`. The modules are
-//! the example's own files, so the test checks exactly what the example runs.
+//! simulated hand-written policies; then MCVI with its *default* parameters must, on every
+//! variant of `examples/tiger/model.rs`, report an upper bound above the exact optimum and a
+//! lower bound that an independent simulation confirms, and reach 98% of the optimum (four
+//! variants are held to the lower fraction they reach today, `SHORT_OF_98_PERCENT`). The
+//! modules are the example's own files, so the test checks exactly what the example runs.
 
 #[path = "../examples/tiger/compare.rs"]
 mod compare;
@@ -352,27 +354,78 @@ fn hand_written_policy_simulates_to_its_exact_value_and_never_beats_the_optimum(
     }
 }
 
-// Expected to fail until MCVI's defaults are general enough (another change is working on
-// them); run it with `cargo test --release --test tiger_family -- --ignored --nocapture`.
-#[test]
-#[ignore = "MCVI with default parameters does not yet reach 98% on every variant"]
-fn mcvi_with_defaults_reaches_98_percent_of_every_tiger_optimum() {
+/// Solves every variant with the defaults, stopped by the trial count only (no clock, so the
+/// result is the same on any machine), and prints the table.
+fn family_with_defaults() -> Vec<Report> {
     let params = SolverParams::default();
-    // Trial-stopped only: no clock, so the result is the same on any machine.
     let mut never_stop = |_: &Progress| Control::Continue;
-    let mut reports = Vec::new();
-    for (name, tiger) in family() {
-        let report = Report {
+    let reports: Vec<Report> = family()
+        .into_iter()
+        .map(|(name, tiger)| Report {
             name: Some(name),
             ..solve_and_compare(&tiger, &params, &mut never_stop)
-        };
-        eprintln!("{}", report.row());
-        reports.push(report);
-    }
+        })
+        .collect();
     println!("{}", Report::header());
     for r in &reports {
         println!("{}", r.row());
     }
+    reports
+}
+
+/// The variants MCVI with the defaults does not yet bring to 98% of the optimum, with the
+/// fraction it does reach (measured: docs/solver.md), so that a regression still fails.
+const SHORT_OF_98_PERCENT: [(&str, f64); 4] = [
+    ("patient", 0.96),
+    ("noisy", 0.88),
+    ("noisy-deadly", 0.65),
+    ("small-prize", 0.93),
+];
+
+#[test]
+fn mcvi_with_defaults_bounds_every_tiger_optimum_reports_its_own_value_and_nears_it() {
+    for r in family_with_defaults() {
+        let name = r.name.as_deref().unwrap_or("?");
+        // The upper bound is valid (up to its particles' sampling error, 1% here).
+        assert!(
+            r.upper_bound >= r.exact - 0.01 * r.exact.abs(),
+            "{name}: upper bound {} below the optimum {}",
+            r.upper_bound,
+            r.exact
+        );
+        // The reported lower bound is the graph's value: it agrees with an independent
+        // evaluation within their intervals, and does not exceed the optimum beyond them.
+        assert!(
+            (r.lower_bound - r.value).abs() <= r.lower_ci95 + r.ci95,
+            "{name}: reported {} ± {} against simulated {} ± {}",
+            r.lower_bound,
+            r.lower_ci95,
+            r.value,
+            r.ci95
+        );
+        assert!(r.lower_bound <= r.exact + r.lower_ci95, "{name}");
+        let floor = SHORT_OF_98_PERCENT
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map_or(0.98, |&(_, f)| f);
+        assert!(
+            r.ratio >= floor,
+            "{name}: {:.4} of the optimum, expected at least {floor}",
+            r.ratio
+        );
+        if name == "classic" {
+            let gap = r.upper_bound - r.lower_bound;
+            assert!(gap <= 0.25 * r.value, "classic: gap {gap} at value {}", r.value);
+        }
+    }
+}
+
+// The goal: every variant at 98% (SHORT_OF_98_PERCENT lists where it is not yet met); run it
+// with `cargo test --release --test tiger_family -- --ignored --nocapture`.
+#[test]
+#[ignore = "four variants are still short of 98% (SHORT_OF_98_PERCENT)"]
+fn mcvi_with_defaults_reaches_98_percent_of_every_tiger_optimum() {
+    let reports = family_with_defaults();
     let short: Vec<&str> = reports
         .iter()
         .filter(|r| r.value < 0.98 * r.exact)

@@ -26,8 +26,10 @@ pub struct Report {
     /// The variant's name in `model::family()` (absent for a single solve).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub name: Option<String>,
-    /// MCVI's bounds at b0 when it stopped.
+    /// MCVI's bounds at b0 when it stopped: the returned graph's value by the solver's
+    /// own independent simulation (with its 95% half-width), and the upper bound.
     pub lower_bound: f64,
+    pub lower_ci95: f64,
     pub upper_bound: f64,
     /// The solved graph's value by independent simulation, with its 95% half-width.
     pub value: f64,
@@ -63,6 +65,7 @@ pub fn solve_and_compare(
     Report {
         name: None,
         lower_bound: solution.progress.lower_bound,
+        lower_ci95: solution.progress.lower_ci95,
         upper_bound: solution.progress.upper_bound,
         value: eval.value.mean,
         ci95: eval.value.ci95,
@@ -79,20 +82,21 @@ impl Report {
     /// The header of [`Report::row`]'s table.
     pub fn header() -> String {
         format!(
-            "{:<18} {:>9} {:>8} {:>9} {:>9} {:>7} {:>6} {:>6} {:>8}",
-            "variant", "value", "±ci95", "exact", "ratio", "lower", "nodes", "iters", "seconds"
+            "{:<18} {:>9} {:>8} {:>9} {:>9} {:>7} {:>7} {:>6} {:>6} {:>8}",
+            "variant", "value", "±ci95", "exact", "ratio", "lower", "upper", "nodes", "iters", "seconds"
         )
     }
     /// One line of a human-readable table.
     pub fn row(&self) -> String {
         format!(
-            "{:<18} {:>9.3} {:>8.3} {:>9.3} {:>9.4} {:>7.2} {:>6} {:>6} {:>8.1}",
+            "{:<18} {:>9.3} {:>8.3} {:>9.3} {:>9.4} {:>7.2} {:>7.2} {:>6} {:>6} {:>8.1}",
             self.name.as_deref().unwrap_or("-"),
             self.value,
             self.ci95,
             self.exact,
             self.ratio,
             self.lower_bound,
+            self.upper_bound,
             self.nodes,
             self.iterations,
             self.seconds

@@ -3,7 +3,7 @@
 //! A problem implements [`Pomdp`] as a *generative* model: it can sample an initial state
 //! and step a state with an action and a random stream. Nothing here knows about aircraft;
 //! the encounter model (`crate::encounter`) is one implementor and the Tiger problem
-//! (`examples/tiger.rs`) another, written outside this crate to prove that the trait is
+//! (`examples/tiger/`) another, written outside this crate to prove that the trait is
 //! enough. The solver ([`mcvi`]), the policy graph ([`graph`]), its file format
 //! ([`policy_file`]) and the independent evaluation ([`evaluate`]) only use the trait.
 

@@ -83,7 +83,16 @@ impl Report {
     pub fn header() -> String {
         format!(
             "{:<18} {:>9} {:>8} {:>9} {:>9} {:>7} {:>7} {:>6} {:>6} {:>8}",
-            "variant", "value", "±ci95", "exact", "ratio", "lower", "upper", "nodes", "iters", "seconds"
+            "variant",
+            "value",
+            "±ci95",
+            "exact",
+            "ratio",
+            "lower",
+            "upper",
+            "nodes",
+            "iters",
+            "seconds"
         )
     }
     /// One line of a human-readable table.

@@ -18,15 +18,16 @@ cargo test --release --all-targets --locked
 echo "== fuzzing: every cargo-fuzz target, briefly"
 scripts/fuzz.sh 5
 
-echo "== Tiger: value of the solved graph by independent simulation, against the exact optimum"
+echo "== Tiger: the solved graph against the exact optimum, with the default solver settings"
 tiger=$(cargo run --release --locked --quiet --example tiger -- --json)
 echo "$tiger"
 python3 - "$tiger" <<'PY'
 import json, sys
 r = json.loads(sys.argv[1])
-ok = r["value"] >= 19.0 and r["seconds"] <= 10.0 * 3  # 10 s on an idle machine; CI gets slack
-# "exact" (the optimum, ≈ 19.37) and "ratio" (value / exact) are reported, not yet checked.
-print(("1 passed, 0 failed" if ok else "0 passed, 1 failed") + ": tiger value %.3f ± %.3f in %.1f s; exact optimum %.3f, ratio %.4f" % (r["value"], r["ci95"], r["seconds"], r["exact"], r["ratio"]))
+# ≥ 98% of the optimum, an upper bound above it, and well within 20 s (8 s on an idle
+# 2-core machine; CI gets slack).
+ok = r["ratio"] >= 0.98 and r["upper_bound"] >= r["exact"] and r["seconds"] <= 20.0 * 1.5
+print(("1 passed, 0 failed" if ok else "0 passed, 1 failed") + ": tiger value %.3f ± %.3f (exact %.3f, ratio %.4f), bounds [%.3f, %.3f], in %.1f s" % (r["value"], r["ci95"], r["exact"], r["ratio"], r["lower_bound"], r["upper_bound"], r["seconds"]))
 sys.exit(0 if ok else 1)
 PY
 

@@ -11,8 +11,9 @@ out=docs/results/solver
 mkdir -p "$out"
 cargo build --release --locked --quiet --bins --examples
 bin=target/release/px4-cas
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
+# The timed solves are kept for inspection (policy info, policy compare) under target/.
+work=target/solver-figures
+mkdir -p "$work"
 # The shipped settings, stopped by the clock only.
 sed 's/^max_iterations.*/max_iterations = 1000000/' config/solver.toml > "$work/solver.toml"
 
@@ -28,7 +29,7 @@ for model in model model-flight; do
     policies+=("$p")
   done
   "$bin" policy compare policies/default.json policies/flight.json "${policies[@]}" \
-    --model "config/$model.toml" --runs "$runs" --json > "$out/$model-compare.json"
+    --model "config/$model.toml" --across-models --runs "$runs" --json > "$out/$model-compare.json"
 done
 target/release/examples/tiger --family --json > "$out/tiger-family.json"
 echo "wrote $out"

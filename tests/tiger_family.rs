@@ -415,7 +415,11 @@ fn mcvi_with_defaults_bounds_every_tiger_optimum_reports_its_own_value_and_nears
         );
         if name == "classic" {
             let gap = r.upper_bound - r.lower_bound;
-            assert!(gap <= 0.25 * r.value, "classic: gap {gap} at value {}", r.value);
+            assert!(
+                gap <= 0.25 * r.value,
+                "classic: gap {gap} at value {}",
+                r.value
+            );
         }
     }
 }

@@ -51,15 +51,8 @@ pub enum Command {
         /// Model file the policy must match (fingerprint).
         #[arg(long)]
         model: Option<PathBuf>,
-        /// Simulated encounters.
-        #[arg(long, default_value_t = 10_000)]
-        runs: usize,
-        /// Seed of the evaluation streams (independent of the solver's streams).
-        #[arg(long, default_value_t = 2026)]
-        seed: u64,
-        /// Worker threads (default: one per core). Does not change the result.
-        #[arg(long)]
-        threads: Option<usize>,
+        #[command(flatten)]
+        sampling: Sampling,
         #[arg(long)]
         json: bool,
     },
@@ -73,24 +66,31 @@ pub enum Command {
         /// (default: the shipped config/model.toml, embedded).
         #[arg(long)]
         model: Option<PathBuf>,
-        /// Simulated encounters per controller (the same ones for all).
-        #[arg(long, default_value_t = 10_000)]
-        runs: usize,
-        /// Seed of the evaluation streams (independent of the solver's streams).
-        #[arg(long, default_value_t = 2026)]
-        seed: u64,
+        #[command(flatten)]
+        sampling: Sampling,
         /// Also judge policies solved for another model on this one (their walk then
         /// follows this model's protocol): how a policy does on an objective it was not
         /// solved for. Without it such a policy is refused.
         #[arg(long = "across-models")]
         across_models: bool,
-        /// Worker threads (default: one per core). Does not change the result.
-        #[arg(long)]
-        threads: Option<usize>,
         /// Print rows, pairs and the best row as JSON on stdout (the table goes to stderr).
         #[arg(long)]
         json: bool,
     },
+}
+
+/// Which encounters `eval` and `compare` fly, and on how many threads.
+#[derive(clap::Args)]
+pub struct Sampling {
+    /// Simulated encounters per controller (the same ones for every controller).
+    #[arg(long, default_value_t = 10_000)]
+    runs: usize,
+    /// Seed of the evaluation streams (independent of the solver's streams).
+    #[arg(long, default_value_t = 2026)]
+    seed: u64,
+    /// Worker threads (default: one per core). Does not change the result.
+    #[arg(long)]
+    threads: Option<usize>,
 }
 
 pub fn run(command: Command) -> Result<()> {
@@ -101,20 +101,16 @@ pub fn run(command: Command) -> Result<()> {
         Command::Eval {
             file,
             model,
-            runs,
-            seed,
-            threads,
+            sampling,
             json,
-        } => eval(file, model, runs, seed, threads, json),
+        } => eval(file, model, sampling, json),
         Command::Compare {
             files,
             model,
-            runs,
-            seed,
+            sampling,
             across_models,
-            threads,
             json,
-        } => compare(&files, model, runs, seed, across_models, threads, json),
+        } => compare(&files, model, sampling, across_models, json),
     }
 }
 
@@ -236,14 +232,12 @@ fn dot(file: PathBuf, json: bool) -> Result<()> {
     }
 }
 
-fn eval(
-    file: PathBuf,
-    model: Option<PathBuf>,
-    runs: usize,
-    seed: u64,
-    threads: Option<usize>,
-    json: bool,
-) -> Result<()> {
+fn eval(file: PathBuf, model: Option<PathBuf>, sampling: Sampling, json: bool) -> Result<()> {
+    let Sampling {
+        runs,
+        seed,
+        threads,
+    } = sampling;
     check_runs(runs)?;
     super::set_threads(threads)?;
     let policy = load(&file, model.as_deref())?;
@@ -536,12 +530,15 @@ impl Comparison {
 fn compare(
     files: &[PathBuf],
     model: Option<PathBuf>,
-    runs: usize,
-    seed: u64,
+    sampling: Sampling,
     across_models: bool,
-    threads: Option<usize>,
     json: bool,
 ) -> Result<()> {
+    let Sampling {
+        runs,
+        seed,
+        threads,
+    } = sampling;
     check_runs(runs)?;
     super::set_threads(threads)?;
     let params = super::model_params(model.as_deref())?;

@@ -93,6 +93,15 @@ pub struct Sampling {
     threads: Option<usize>,
 }
 
+impl Sampling {
+    /// Checks the run count and sizes the thread pool; gives (runs, seed).
+    fn start(self) -> Result<(usize, u64)> {
+        check_runs(self.runs)?;
+        super::set_threads(self.threads)?;
+        Ok((self.runs, self.seed))
+    }
+}
+
 pub fn run(command: Command) -> Result<()> {
     match command {
         Command::Check { file, model, json } => check(file, model, json),
@@ -233,13 +242,7 @@ fn dot(file: PathBuf, json: bool) -> Result<()> {
 }
 
 fn eval(file: PathBuf, model: Option<PathBuf>, sampling: Sampling, json: bool) -> Result<()> {
-    let Sampling {
-        runs,
-        seed,
-        threads,
-    } = sampling;
-    check_runs(runs)?;
-    super::set_threads(threads)?;
+    let (runs, seed) = sampling.start()?;
     let policy = load(&file, model.as_deref())?;
     let m = &policy.model;
     let mcvi = fly(m, &policy.graph, runs, seed);
@@ -534,13 +537,7 @@ fn compare(
     across_models: bool,
     json: bool,
 ) -> Result<()> {
-    let Sampling {
-        runs,
-        seed,
-        threads,
-    } = sampling;
-    check_runs(runs)?;
-    super::set_threads(threads)?;
+    let (runs, seed) = sampling.start()?;
     let params = super::model_params(model.as_deref())?;
     let policies = files
         .iter()

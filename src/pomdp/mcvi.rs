@@ -324,8 +324,16 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             entries: Vec::new(),
             backups: 0,
             trials: 0,
-            best: (Start::Node(RELEASE), Estimate::of(&[]), 0),
-            checked: Start::Node(RELEASE),
+            // Nothing checked yet: no real start has zero entries, and any value beats −∞.
+            best: (
+                Start::ByObservation(Vec::new()),
+                Estimate {
+                    mean: f64::NEG_INFINITY,
+                    ci95: f64::INFINITY,
+                },
+                0,
+            ),
+            checked: Start::ByObservation(Vec::new()),
             alpha: (pomdp.num_states().is_some() && !by_observation).then(Alpha::default),
             streaks_matter: (0..no).any(|o| pomdp.max_run(o).is_some()),
         };
@@ -351,10 +359,7 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             });
         }
         solver.add_corners();
-        solver.best.0 = solver.graph.start().clone();
-        solver.best.1 = solver.simulate(solver.params.check_runs / 8, Purpose::SolverCheck);
-        solver.best.2 = solver.params.check_runs / 8;
-        solver.checked = solver.best.0.clone();
+        solver.check();
         solver
     }
 
@@ -471,10 +476,7 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         let v = if self.pomdp.is_terminal(state) {
             0.0
         } else {
-            match cursor
-                .node()
-                .and_then(|id| self.graph.node(id).map(|n| (id, n)))
-            {
+            match cursor.node().and_then(|id| self.graph.node(id)) {
                 None => {
                     let n = ALPHA_SAMPLES / 64;
                     (0..n as u64)
@@ -493,7 +495,7 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
                         .sum::<f64>()
                         / n as f64
                 }
-                Some((_, node)) => {
+                Some(node) => {
                     let streak = match cursor {
                         Cursor::Node(_, streak) => streak,
                         Cursor::Default => Streak::NONE,
@@ -529,8 +531,8 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         if let Some(t) = alpha.model.lock().expect("α model").get(&(s, action)) {
             return t.clone();
         }
-        let no = self.pomdp.num_observations();
         let mut counts: HashMap<(usize, usize), usize> = HashMap::new();
+        let mut representatives: HashMap<usize, P::State> = HashMap::new();
         let mut reward = 0.0;
         for j in 0..ALPHA_SAMPLES as u64 {
             let rng = &mut stream(
@@ -541,16 +543,17 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             let step = self.pomdp.step(state, action, rng);
             reward += step.reward;
             let next = self.pomdp.state_index(&step.state);
-            {
-                let mut states = alpha.states.lock().expect("α states");
+            *counts.entry((next, step.observation)).or_default() += 1;
+            representatives.entry(next).or_insert(step.state);
+        }
+        {
+            let mut states = alpha.states.lock().expect("α states");
+            for (next, state) in representatives {
                 if states.len() <= next {
                     states.resize(next + 1, None);
                 }
-                states[next].get_or_insert(step.state);
+                states[next].get_or_insert(state);
             }
-            *counts
-                .entry((next, step.observation.min(no - 1)))
-                .or_default() += 1;
         }
         let mut next: Vec<(usize, usize, f64)> = counts
             .into_iter()

@@ -121,6 +121,14 @@ pub fn progress_bar(len: u64, unit: &str) -> ProgressBar {
     bar
 }
 
+/// This process's peak resident memory (Linux's VmHWM), MiB; `None` where /proc is not.
+pub fn peak_rss_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
+}
+
 /// Prints a JSON value on stdout.
 pub fn print_json(value: &serde_json::Value) -> Result<()> {
     println!(

@@ -1,7 +1,9 @@
-//! `px4-cas sim {paper|campaign|sweep}`: the encounter simulator's reports.
+//! `px4-cas sim {paper|campaign|merge|sweep}`: the encounter simulator's reports.
 //!
 //! Results go to stdout as JSON with `--json` and to files under `--out`; tables for
-//! people, and progress, go to stderr.
+//! people, and progress, go to stderr. A campaign is flown in memory, as one shard of a
+//! cluster job (`--shard`, a part file in `--out`), or in parts on this machine that a
+//! killed run resumes from (`--out` alone); `merge` combines parts.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -10,9 +12,10 @@ use std::time::Instant;
 use anyhow::{ensure, Context, Result};
 use clap::{Args as ClapArgs, Subcommand};
 use px4_cas::encounter::EncounterModel;
-use px4_cas::sim::campaign::{self, CampaignSpec};
+use px4_cas::sim::campaign::{self, CampaignId, CampaignReport, CampaignSpec, Tally};
 use px4_cas::sim::flight::{ControllerKind, Simulator, VehicleModel};
 use px4_cas::sim::scenario::Scenario;
+use px4_cas::sim::shard::{self, Part, Shard};
 use px4_cas::sim::{paper, sweep};
 
 /// What every simulation needs: the model, the simulator's parameters, the vehicle model
@@ -72,6 +75,30 @@ pub enum Command {
         encounters: u64,
         #[arg(long, default_value_t = 2026)]
         seed: u64,
+        /// Fly one shard only: I/N flies encounters I, I+N, I+2N, …; auto/N takes I from
+        /// SLURM_ARRAY_TASK_ID (Slurm array job) or JOB_COMPLETION_INDEX (Kubernetes indexed
+        /// Job). Its part file goes to --out; `sim merge` combines the N parts.
+        #[arg(long)]
+        shard: Option<String>,
+        /// Directory for part files. With --shard: that shard's part. Without: the whole
+        /// campaign, flown in --parts parts, each written as it finishes; run again after a
+        /// kill, it resumes from the parts already there. The report goes to campaign.json.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// With --out and no --shard: how many parts to fly the campaign in.
+        #[arg(long)]
+        parts: Option<u64>,
+        /// Print the report as JSON on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Merges the parts of a campaign (part files, or directories of them) into its report,
+    /// identical to the single run's; refuses parts of different campaigns or splits, and a
+    /// missing, repeated or damaged part.
+    Merge {
+        /// Part files, or directories holding part-*.json files.
+        #[arg(required = true)]
+        parts: Vec<PathBuf>,
         /// Print the report as JSON on stdout.
         #[arg(long)]
         json: bool,
@@ -112,6 +139,9 @@ pub fn run(command: Command) -> Result<()> {
             controller,
             encounters,
             seed,
+            shard,
+            out,
+            parts,
             json,
         } => run_campaign(
             &setup,
@@ -121,8 +151,10 @@ pub fn run(command: Command) -> Result<()> {
                 encounters,
                 seed,
             },
+            &Split { shard, out, parts },
             json,
         ),
+        Command::Merge { parts, json } => run_merge(&parts, json),
         Command::Sweep {
             setup,
             encounters,
@@ -191,24 +223,206 @@ fn run_paper(setup: &Setup, seed: u64, runs: u64, out: &Path, json: bool) -> Res
     Ok(())
 }
 
-fn run_campaign(setup: &Setup, spec: &CampaignSpec, json: bool) -> Result<()> {
+/// How a campaign is split: `--shard`, `--out`, `--parts`.
+struct Split {
+    shard: Option<String>,
+    out: Option<PathBuf>,
+    parts: Option<u64>,
+}
+
+/// Parts a campaign with `--out` and no `--parts` is flown in.
+const DEFAULT_PARTS: u64 = 16;
+
+fn run_campaign(setup: &Setup, spec: &CampaignSpec, split: &Split, json: bool) -> Result<()> {
     ensure!(
         spec.encounters >= 1,
         "--encounters must be at least 1; got {}",
         spec.encounters
     );
+    ensure!(
+        split.parts.is_none() || (split.out.is_some() && split.shard.is_none()),
+        "--parts splits a campaign flown on this machine into part files: it needs --out DIR and no --shard"
+    );
+    let shard = split
+        .shard
+        .as_deref()
+        .map(|s| Shard::parse(s, &|name| std::env::var(name).ok()))
+        .transpose()
+        .map_err(anyhow::Error::msg)?;
+    if shard.is_some() {
+        ensure!(
+            split.out.is_some(),
+            "--shard needs --out DIR: the shard's part file goes there, for `sim merge`"
+        );
+    }
     let sim = setup.simulator(spec.controller == ControllerKind::Mcvi)?;
-    let bar = super::progress_bar(spec.encounters, "encounters");
+    let id = CampaignId::new(&sim, spec);
     let started = Instant::now();
-    let report = campaign::run(&sim, spec, &|n| bar.inc(n)).context("no policy for MCVI")?;
+    let (tally, mut extra) = match (&split.out, shard) {
+        (None, _) => {
+            let bar = super::progress_bar(spec.encounters, "encounters");
+            let tally = campaign::run(&sim, spec, Shard::WHOLE, &|n| bar.inc(n))
+                .context("no policy for MCVI")?;
+            bar.finish_and_clear();
+            (tally, serde_json::json!({ "flown": spec.encounters }))
+        }
+        (Some(dir), Some(shard)) => {
+            shard.check(spec.encounters).map_err(anyhow::Error::msg)?;
+            create_dir(dir)?;
+            let n = shard.encounters(spec.encounters);
+            let bar = super::progress_bar(n, "encounters");
+            let tally =
+                campaign::run(&sim, spec, shard, &|n| bar.inc(n)).context("no policy for MCVI")?;
+            bar.finish_and_clear();
+            let path = Part::write(dir, &id, shard, &tally).map_err(anyhow::Error::msg)?;
+            eprintln!("wrote {shard} to {}", path.display());
+            let extra = serde_json::json!({
+                "flown": n,
+                "shard": shard,
+                "part": path.display().to_string(),
+                "campaign_encounters": spec.encounters,
+            });
+            (tally, extra)
+        }
+        (Some(dir), None) => fly_in_parts(&sim, spec, &id, dir, split.parts)?,
+    };
     let seconds = started.elapsed().as_secs_f64();
+    let flown = extra["flown"].as_u64().unwrap_or(0);
+    eprintln!(
+        "flew {flown} encounters in {seconds:.2} s ({:.0}/s)",
+        flown as f64 / seconds
+    );
+    let report = CampaignReport::of(&id, &tally);
+    if let Some(dir) = split.out.as_ref().filter(|_| shard.is_none()) {
+        let text = serde_json::to_string_pretty(&report)?;
+        let path = write(dir, "campaign.json", &text)?;
+        eprintln!("wrote the report to {}", path.display());
+    }
+    extra["seconds"] = seconds.into();
+    extra["encounters_per_s"] = (flown as f64 / seconds).into();
+    if let Some(mib) = super::peak_rss_mib() {
+        extra["peak_rss_mib"] = mib.into();
+    }
+    print_report(&report, extra, json)
+}
+
+/// Flies the whole campaign on this machine in `parts` parts (default [`DEFAULT_PARTS`], at
+/// most one per encounter) written to `dir` as each finishes; parts already there (from a
+/// run that was killed) are checked and reused instead of flown again.
+fn fly_in_parts(
+    sim: &Simulator,
+    spec: &CampaignSpec,
+    id: &CampaignId,
+    dir: &Path,
+    parts: Option<u64>,
+) -> Result<(Tally, serde_json::Value)> {
+    let count = parts.unwrap_or(DEFAULT_PARTS.min(spec.encounters));
+    ensure!(count >= 1, "--parts must be at least 1; got {count}");
+    Shard { index: 0, count }
+        .check(spec.encounters)
+        .map_err(|e| anyhow::anyhow!("--parts {count}: {e}"))?;
+    create_dir(dir)?;
+    let bar = super::progress_bar(spec.encounters, "encounters");
+    let (mut done, mut resumed, mut flown) = (Vec::new(), 0u64, 0u64);
+    for index in 0..count {
+        let shard = Shard { index, count };
+        let path = dir.join(shard.file_name());
+        let part = if path.exists() {
+            let part = Part::read(&path).map_err(|e| {
+                anyhow::anyhow!(
+                    "{e}\n(resuming the campaign in {}: delete the file to fly its shard again)",
+                    dir.display()
+                )
+            })?;
+            let differ = shard::differences(&part.campaign, id);
+            ensure!(
+                differ.is_empty(),
+                "{} is a part of another campaign (the part's vs this run's: {}): use another --out, or delete the directory's parts",
+                path.display(),
+                differ.join(", ")
+            );
+            resumed += 1;
+            bar.inc(part.tally.encounters);
+            part
+        } else {
+            let tally =
+                campaign::run(sim, spec, shard, &|n| bar.inc(n)).context("no policy for MCVI")?;
+            Part::write(dir, id, shard, &tally).map_err(anyhow::Error::msg)?;
+            flown += tally.encounters;
+            Part {
+                path,
+                campaign: id.clone(),
+                shard,
+                tally,
+            }
+        };
+        done.push(part);
+    }
     bar.finish_and_clear();
-    let rate = spec.encounters as f64 / seconds;
+    if resumed > 0 {
+        eprintln!(
+            "resumed {resumed} of {count} parts already in {}",
+            dir.display()
+        );
+    }
+    let (_, tally) = shard::merge(&done).map_err(anyhow::Error::msg)?;
+    Ok((
+        tally,
+        serde_json::json!({ "flown": flown, "parts": count, "resumed_parts": resumed }),
+    ))
+}
+
+fn run_merge(paths: &[PathBuf], json: bool) -> Result<()> {
+    let mut files = Vec::new();
+    for path in paths {
+        if path.is_dir() {
+            let mut found: Vec<PathBuf> = std::fs::read_dir(path)
+                .with_context(|| format!("reading {}", path.display()))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| {
+                    p.file_name()
+                        .and_then(|n| n.to_str())
+                        .is_some_and(|n| n.starts_with("part-") && n.ends_with(".json"))
+                })
+                .collect();
+            ensure!(
+                !found.is_empty(),
+                "{} holds no part-*.json files (written by `sim campaign --shard I/N --out DIR`)",
+                path.display()
+            );
+            found.sort();
+            files.extend(found);
+        } else {
+            files.push(path.clone());
+        }
+    }
+    let parts: Vec<Part> = files
+        .iter()
+        .map(|p| Part::read(p))
+        .collect::<Result<_, _>>()
+        .map_err(anyhow::Error::msg)?;
+    let (id, tally) = shard::merge(&parts).map_err(anyhow::Error::msg)?;
+    eprintln!(
+        "merged {} parts of {}",
+        parts.len(),
+        parts[0].path.display()
+    );
+    let report = CampaignReport::of(&id, &tally);
+    print_report(&report, serde_json::json!({ "parts": parts.len() }), json)
+}
+
+fn create_dir(dir: &Path) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))
+}
+
+/// The report for people on stderr and, with `--json`, as JSON on stdout with `extra`'s
+/// members (how it was flown) beside the report's.
+fn print_report(report: &CampaignReport, extra: serde_json::Value, json: bool) -> Result<()> {
     let p = &report.nmac;
     let u = &report.unequipped_nmac;
     let m = &report.metrics;
     eprintln!(
-        "{} × {} ({} vehicle), seed {}: {} encounters in {seconds:.2} s ({rate:.0}/s)",
+        "{} × {} ({} vehicle), seed {}: {} encounters",
         report.scenario, report.controller, report.vehicle, report.seed, report.encounters
     );
     eprintln!(
@@ -229,9 +443,10 @@ fn run_campaign(setup: &Setup, spec: &CampaignSpec, json: bool) -> Result<()> {
         m.inc_flt_dis_m.mean, m.inc_flt_dis_m.median, m.inc_flt_dis_m.p95,
     );
     if json {
-        let mut value = serde_json::to_value(&report)?;
-        value["seconds"] = seconds.into();
-        value["encounters_per_s"] = rate.into();
+        let mut value = serde_json::to_value(report)?;
+        if let (Some(v), Some(extra)) = (value.as_object_mut(), extra.as_object()) {
+            v.extend(extra.clone());
+        }
         super::print_json(&value)?;
     }
     Ok(())

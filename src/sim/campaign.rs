@@ -4,16 +4,22 @@
 //! Encounter `i` is drawn from streams keyed by (seed, scenario, i) alone — its geometry
 //! from one, each intruder's turns from another — so the same seed gives the same
 //! encounters to every controller, on any number of threads, in any order. Results are
-//! gathered in encounter order, which makes the report independent of scheduling too.
+//! summarised in a [`Tally`] of integers only (counts, fixed-point sums, histograms), so the
+//! report is independent of scheduling too, and a campaign split into shards — on threads,
+//! processes or machines — merges into exactly the single run's result. Memory does not
+//! grow with the number of encounters.
 
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::flight::{ControllerKind, Flight, Simulator};
 use super::metrics::Metrics;
 use super::scenario::{Encounter, Scenario};
-use super::stats::{Distribution, Proportion, RiskRatio};
+use super::shard::Shard;
+use super::sketch::{Column, ColumnRecord, Distribution};
+use super::stats::{Proportion, RiskRatio};
 use crate::encounter::params::ModelParams;
+use crate::pomdp::policy_file::sha256;
 use crate::rng::{stream, Purpose, Rng};
 
 /// Encounters per unit of parallel work (and per progress update).
@@ -68,7 +74,215 @@ pub struct CampaignSpec {
     pub seed: u64,
 }
 
-/// Mean, median and 95th percentile of each metric.
+/// Everything that decides a campaign's encounters and how they are flown: two runs with
+/// the same identity fly the same flights, so only their parts may be merged.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CampaignId {
+    pub scenario: String,
+    pub controller: String,
+    pub vehicle: String,
+    pub seed: u64,
+    /// Encounters of the whole campaign (all shards).
+    pub encounters: u64,
+    /// Fingerprint of the model parameters.
+    pub model: String,
+    /// Fingerprint of the simulator parameters.
+    pub sim: String,
+    /// Fingerprint of the policy file's contents, for the MCVI controller.
+    pub policy: Option<String>,
+}
+
+impl CampaignId {
+    /// The identity of `spec` flown on `sim`.
+    pub fn new(sim: &Simulator, spec: &CampaignSpec) -> CampaignId {
+        CampaignId {
+            scenario: spec.scenario.name().to_string(),
+            controller: spec.controller.name().to_string(),
+            vehicle: sim.vehicle.name().to_string(),
+            seed: spec.seed,
+            encounters: spec.encounters,
+            model: sim.model.params().fingerprint(),
+            sim: fingerprint(&sim.params),
+            policy: (spec.controller == ControllerKind::Mcvi)
+                .then(|| sim.policy().map(|p| fingerprint(&p.file)))
+                .flatten(),
+        }
+    }
+}
+
+/// `sha256:` and the hex SHA-256 of `value`'s JSON.
+fn fingerprint<T: Serialize>(value: &T) -> String {
+    sha256(
+        serde_json::to_string(value)
+            .expect("parameters serialise")
+            .as_bytes(),
+    )
+}
+
+/// Resolution of the metre-valued metrics' quantiles, m.
+const METRE_RESOLUTION: f64 = 0.001;
+/// Resolution of the times' quantiles, s.
+const SECOND_RESOLUTION: f64 = 0.001;
+/// actNum is an integer: its quantiles are exact.
+const COUNT_RESOLUTION: f64 = 1.0;
+
+/// NMAC agreement between the controller and the unequipped aircraft on the same encounters.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Pairs {
+    pub both: u64,
+    pub only_controller: u64,
+    pub only_unequipped: u64,
+}
+
+/// Everything a campaign (or any part of one) measured, in integers: merging tallies of
+/// disjoint encounters, in any order, gives the tally of their union bit for bit.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Tally {
+    pub encounters: u64,
+    pub pairs: Pairs,
+    pub completed: u64,
+    act_num: Column,
+    min_dis_m: Column,
+    max_dvt_dis_m: Column,
+    inc_flt_dis_m: Column,
+    /// Over the flights that reached the destination.
+    time_s: Column,
+}
+
+/// How a [`Tally`] is written into a campaign part.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TallyRecord {
+    pub encounters: u64,
+    pub pairs: Pairs,
+    pub completed: u64,
+    pub metrics: MetricRecords,
+}
+
+/// The metrics' summaries, named as in the report.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MetricRecords {
+    #[serde(rename = "actNum")]
+    pub act_num: ColumnRecord,
+    #[serde(rename = "minDis")]
+    pub min_dis_m: ColumnRecord,
+    #[serde(rename = "maxDvtDis")]
+    pub max_dvt_dis_m: ColumnRecord,
+    #[serde(rename = "incFltDis")]
+    pub inc_flt_dis_m: ColumnRecord,
+    pub time_s: ColumnRecord,
+}
+
+impl Default for Tally {
+    fn default() -> Tally {
+        Tally {
+            encounters: 0,
+            pairs: Pairs::default(),
+            completed: 0,
+            act_num: Column::new(COUNT_RESOLUTION),
+            min_dis_m: Column::new(METRE_RESOLUTION),
+            max_dvt_dis_m: Column::new(METRE_RESOLUTION),
+            inc_flt_dis_m: Column::new(METRE_RESOLUTION),
+            time_s: Column::new(SECOND_RESOLUTION),
+        }
+    }
+}
+
+impl Tally {
+    /// One encounter: the controller's flight, and whether the unequipped aircraft had an
+    /// NMAC in the same encounter.
+    pub fn record(&mut self, flight: &Metrics, unequipped_nmac: bool) {
+        self.encounters += 1;
+        match (flight.nmac, unequipped_nmac) {
+            (true, true) => self.pairs.both += 1,
+            (true, false) => self.pairs.only_controller += 1,
+            (false, true) => self.pairs.only_unequipped += 1,
+            (false, false) => {}
+        }
+        self.act_num.record(f64::from(flight.act_num));
+        self.min_dis_m.record(flight.min_dis_m);
+        self.max_dvt_dis_m.record(flight.max_dvt_dis_m);
+        self.inc_flt_dis_m.record(flight.inc_flt_dis_m);
+        if let Some(t) = flight.time_s {
+            self.completed += 1;
+            self.time_s.record(t);
+        }
+    }
+
+    /// Adds the tally of other encounters.
+    pub fn merge(&mut self, other: &Tally) {
+        self.encounters += other.encounters;
+        self.pairs.both += other.pairs.both;
+        self.pairs.only_controller += other.pairs.only_controller;
+        self.pairs.only_unequipped += other.pairs.only_unequipped;
+        self.completed += other.completed;
+        self.act_num.merge(&other.act_num);
+        self.min_dis_m.merge(&other.min_dis_m);
+        self.max_dvt_dis_m.merge(&other.max_dvt_dis_m);
+        self.inc_flt_dis_m.merge(&other.inc_flt_dis_m);
+        self.time_s.merge(&other.time_s);
+    }
+
+    pub fn record_of(&self) -> TallyRecord {
+        TallyRecord {
+            encounters: self.encounters,
+            pairs: self.pairs,
+            completed: self.completed,
+            metrics: MetricRecords {
+                act_num: self.act_num.record_of(),
+                min_dis_m: self.min_dis_m.record_of(),
+                max_dvt_dis_m: self.max_dvt_dis_m.record_of(),
+                inc_flt_dis_m: self.inc_flt_dis_m.record_of(),
+                time_s: self.time_s.record_of(),
+            },
+        }
+    }
+
+    /// Rebuilds a tally from its record, checking that its counts agree with each other.
+    pub fn from_record(r: &TallyRecord) -> Result<Tally, String> {
+        let column = |name: &str, record: &ColumnRecord, resolution: f64| {
+            Column::from_record(record, resolution).map_err(|e| format!("metrics.{name}: {e}"))
+        };
+        let m = &r.metrics;
+        let tally = Tally {
+            encounters: r.encounters,
+            pairs: r.pairs,
+            completed: r.completed,
+            act_num: column("actNum", &m.act_num, COUNT_RESOLUTION)?,
+            min_dis_m: column("minDis", &m.min_dis_m, METRE_RESOLUTION)?,
+            max_dvt_dis_m: column("maxDvtDis", &m.max_dvt_dis_m, METRE_RESOLUTION)?,
+            inc_flt_dis_m: column("incFltDis", &m.inc_flt_dis_m, METRE_RESOLUTION)?,
+            time_s: column("time_s", &m.time_s, SECOND_RESOLUTION)?,
+        };
+        let p = &r.pairs;
+        let counts = [
+            ("metrics.actNum.n", m.act_num.n, r.encounters),
+            ("metrics.minDis.n", m.min_dis_m.n, r.encounters),
+            ("metrics.maxDvtDis.n", m.max_dvt_dis_m.n, r.encounters),
+            ("metrics.incFltDis.n", m.inc_flt_dis_m.n, r.encounters),
+            ("metrics.time_s.n", m.time_s.n, r.completed),
+        ];
+        for (name, n, expected) in counts {
+            if n != expected {
+                return Err(format!("{name} is {n} but should be {expected}"));
+            }
+        }
+        let nmacs = p.both + p.only_controller + p.only_unequipped;
+        if r.completed > r.encounters || nmacs > r.encounters {
+            return Err(format!(
+                "more completions ({}) or NMAC pairs ({nmacs}) than encounters ({})",
+                r.completed, r.encounters
+            ));
+        }
+        Ok(tally)
+    }
+}
+
+/// Mean, standard deviation, median and 95th percentile of each metric (quantiles within
+/// the bound of [`super::sketch`]).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct MetricSummary {
     #[serde(rename = "actNum")]
@@ -83,28 +297,13 @@ pub struct MetricSummary {
     pub time_s: Distribution,
 }
 
-impl MetricSummary {
-    pub fn of(flights: &[Metrics]) -> MetricSummary {
-        let column = |f: fn(&Metrics) -> Option<f64>| {
-            let mut v: Vec<f64> = flights.iter().filter_map(f).collect();
-            Distribution::of(&mut v)
-        };
-        MetricSummary {
-            act_num: column(|m| Some(f64::from(m.act_num))),
-            min_dis_m: column(|m| Some(m.min_dis_m)),
-            max_dvt_dis_m: column(|m| Some(m.max_dvt_dis_m)),
-            inc_flt_dis_m: column(|m| Some(m.inc_flt_dis_m)),
-            time_s: column(|m| m.time_s),
-        }
-    }
-}
-
 /// A campaign's results.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct CampaignReport {
     pub scenario: String,
     pub controller: String,
     pub vehicle: String,
+    /// Encounters this report covers (the shard's, for one shard).
     pub encounters: u64,
     pub seed: u64,
     /// NMAC probability of the controller, with its Clopper–Pearson 95% interval.
@@ -118,72 +317,66 @@ pub struct CampaignReport {
     pub metrics: MetricSummary,
 }
 
-/// NMAC agreement between the controller and the unequipped aircraft on the same encounters.
-#[derive(Clone, Copy, Debug, Default)]
-struct Pairs {
-    both: u64,
-    only_controller: u64,
-    only_unequipped: u64,
+impl CampaignReport {
+    /// The report of the encounters `tally` summarises, of the campaign `id`.
+    pub fn of(id: &CampaignId, tally: &Tally) -> CampaignReport {
+        let (p, n) = (&tally.pairs, tally.encounters);
+        CampaignReport {
+            scenario: id.scenario.clone(),
+            controller: id.controller.clone(),
+            vehicle: id.vehicle.clone(),
+            encounters: n,
+            seed: id.seed,
+            nmac: Proportion::clopper_pearson(p.both + p.only_controller, n),
+            unequipped_nmac: Proportion::clopper_pearson(p.both + p.only_unequipped, n),
+            risk_ratio: RiskRatio::paired(p.both, p.only_controller, p.only_unequipped),
+            completion: Proportion::clopper_pearson(tally.completed, n),
+            metrics: MetricSummary {
+                act_num: tally.act_num.distribution(),
+                min_dis_m: tally.min_dis_m.distribution(),
+                max_dvt_dis_m: tally.max_dvt_dis_m.distribution(),
+                inc_flt_dis_m: tally.inc_flt_dis_m.distribution(),
+                time_s: tally.time_s.distribution(),
+            },
+        }
+    }
 }
 
-/// Flies `spec` (each encounter by the controller and by the unequipped aircraft), calling
-/// `progress` with the number of encounters finished by each unit of work.
-/// `None` if the controller needs a policy the simulator was not given.
+/// Flies the encounters of `shard` of `spec` (each by the controller and by the unequipped
+/// aircraft), calling `progress` with the number of encounters finished by each unit of
+/// work. `None` if the controller needs a policy the simulator was not given.
 pub fn run(
     sim: &Simulator,
     spec: &CampaignSpec,
+    shard: Shard,
     progress: &(dyn Fn(u64) + Sync),
-) -> Option<CampaignReport> {
+) -> Option<Tally> {
     sim.controller(spec.controller)?;
-    let chunks: Vec<(Vec<Metrics>, Pairs)> = (0..spec.encounters.div_ceil(CHUNK))
+    let n = shard.encounters(spec.encounters);
+    (0..n.div_ceil(CHUNK))
         .into_par_iter()
         .map(|c| {
-            let range = c * CHUNK..((c + 1) * CHUNK).min(spec.encounters);
-            let mut pairs = Pairs::default();
-            let mut flights = Vec::with_capacity((range.end - range.start) as usize);
-            for i in range.clone() {
+            let range = c * CHUNK..((c + 1) * CHUNK).min(n);
+            let mut tally = Tally::default();
+            for j in range.clone() {
+                let i = shard.encounter(j);
                 let fly = |kind| {
                     sim.encounter(spec.scenario, spec.seed, i, kind, false)
                         .map(|f| f.metrics)
                 };
                 let mine = fly(spec.controller)?;
-                let reference = if spec.controller == ControllerKind::Unequipped {
-                    mine
+                let unequipped_nmac = if spec.controller == ControllerKind::Unequipped {
+                    mine.nmac
                 } else {
-                    fly(ControllerKind::Unequipped)?
+                    fly(ControllerKind::Unequipped)?.nmac
                 };
-                match (mine.nmac, reference.nmac) {
-                    (true, true) => pairs.both += 1,
-                    (true, false) => pairs.only_controller += 1,
-                    (false, true) => pairs.only_unequipped += 1,
-                    (false, false) => {}
-                }
-                flights.push(mine);
+                tally.record(&mine, unequipped_nmac);
             }
             progress(range.end - range.start);
-            Some((flights, pairs))
+            Some(tally)
         })
-        .collect::<Option<_>>()?;
-    let mut pairs = Pairs::default();
-    let mut flights = Vec::with_capacity(spec.encounters as usize);
-    for (f, p) in chunks {
-        flights.extend(f);
-        pairs.both += p.both;
-        pairs.only_controller += p.only_controller;
-        pairs.only_unequipped += p.only_unequipped;
-    }
-    let n = spec.encounters;
-    let completed = flights.iter().filter(|m| m.completed()).count() as u64;
-    Some(CampaignReport {
-        scenario: spec.scenario.name().to_string(),
-        controller: spec.controller.name().to_string(),
-        vehicle: sim.vehicle.name().to_string(),
-        encounters: n,
-        seed: spec.seed,
-        nmac: Proportion::clopper_pearson(pairs.both + pairs.only_controller, n),
-        unequipped_nmac: Proportion::clopper_pearson(pairs.both + pairs.only_unequipped, n),
-        risk_ratio: RiskRatio::paired(pairs.both, pairs.only_controller, pairs.only_unequipped),
-        completion: Proportion::clopper_pearson(completed, n),
-        metrics: MetricSummary::of(&flights),
-    })
+        .try_reduce(Tally::default, |mut a, b| {
+            a.merge(&b);
+            Some(a)
+        })
 }

@@ -164,6 +164,11 @@ impl Simulator {
         }
     }
 
+    /// The policy the MCVI controller flies, if the simulator was given one.
+    pub fn policy(&self) -> Option<&EncounterPolicy> {
+        self.policy.as_deref()
+    }
+
     /// A fresh controller of `kind` (released, no intruder seen yet). `None` for MCVI
     /// without a policy.
     pub fn controller(&self, kind: ControllerKind) -> Option<Box<dyn Avoidance>> {

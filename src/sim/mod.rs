@@ -3,8 +3,9 @@
 //!
 //! [`scenario`] places intruders, [`flight`] flies one encounter with one controller on one
 //! vehicle model, [`metrics`] measures it as the paper does, [`campaign`] flies many paired
-//! encounters in parallel and [`stats`] summarises them; [`paper`] and [`sweep`] are the
-//! reports, drawn by [`svg`].
+//! encounters in parallel, summarised in bounded memory by [`sketch`] and [`stats`], and
+//! [`shard`] splits a campaign across processes and merges it back; [`paper`] and
+//! [`sweep`] are the reports, drawn by [`svg`].
 
 pub mod campaign;
 pub mod flight;
@@ -12,6 +13,8 @@ pub mod metrics;
 pub mod paper;
 pub mod params;
 pub mod scenario;
+pub mod shard;
+pub mod sketch;
 pub mod stats;
 pub mod svg;
 pub mod sweep;

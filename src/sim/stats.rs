@@ -1,96 +1,27 @@
 //! The statistics a campaign reports: exact binomial intervals for rare NMACs, the paired
-//! risk ratio against the unequipped aircraft, and distribution summaries of the metrics.
+//! risk ratio against the unequipped aircraft, and order-statistic quantiles of small samples
+//! (a campaign's metrics are summarised by [`super::sketch`]).
 //!
 //! A million encounters with a handful of NMACs is exactly where normal approximations
 //! fail, so the NMAC probability gets the Clopper–Pearson interval (exact, never below 0
 //! or above 1, honest at zero events). Both controllers fly the *same* encounters, so the
 //! risk ratio uses the matched-pairs variance, which is what makes small differences
-//! visible at all.
+//! visible at all. The Beta distribution behind Clopper–Pearson is `statrs`'s; its
+//! quantile is found here by bisection on `statrs`'s CDF, because `statrs`'s own inverse
+//! (AS 64 with Newton steps) misses by 0.15% at the shapes of a rare event in a big campaign
+//! (3 in 10⁶: 6.196e-7 where the exact bound is 6.187e-7).
 
 use serde::Serialize;
+use statrs::distribution::{Beta, ContinuousCDF};
 
-/// ln Γ(x) for x > 0 (Lanczos, g = 7, n = 9; relative error ≈ 1e-15).
-fn ln_gamma(x: f64) -> f64 {
-    const G: f64 = 7.0;
-    const C: [f64; 9] = [
-        0.999_999_999_999_809_9,
-        676.520_368_121_885_1,
-        -1_259.139_216_722_402_8,
-        771.323_428_777_653_1,
-        -176.615_029_162_140_6,
-        12.507_343_278_686_905,
-        -0.138_571_095_265_720_12,
-        9.984_369_578_019_572e-6,
-        1.505_632_735_149_311_6e-7,
-    ];
-    if x < 0.5 {
-        // Reflection: Γ(x)Γ(1−x) = π / sin(πx).
-        let pi = std::f64::consts::PI;
-        return (pi / (pi * x).sin()).ln() - ln_gamma(1.0 - x);
-    }
-    let x = x - 1.0;
-    let t = x + G + 0.5;
-    let sum = C[1..]
-        .iter()
-        .enumerate()
-        .fold(C[0], |acc, (i, c)| acc + c / (x + i as f64 + 1.0));
-    0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + sum.ln()
-}
-
-/// The continued fraction of the incomplete beta function (modified Lentz).
-fn beta_fraction(a: f64, b: f64, x: f64) -> f64 {
-    const TINY: f64 = 1e-300;
-    let (qab, qap, qam) = (a + b, a + 1.0, a - 1.0);
-    let mut c = 1.0;
-    let mut d = 1.0 - qab * x / qap;
-    d = 1.0 / if d.abs() < TINY { TINY } else { d };
-    let mut h = d;
-    for m in 1..=300 {
-        let m = f64::from(m);
-        let m2 = 2.0 * m;
-        for aa in [
-            m * (b - m) * x / ((qam + m2) * (a + m2)),
-            -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2)),
-        ] {
-            d = 1.0 + aa * d;
-            d = 1.0 / if d.abs() < TINY { TINY } else { d };
-            c = 1.0 + aa / c;
-            if c.abs() < TINY {
-                c = TINY;
-            }
-            h *= d * c;
-            if (d * c - 1.0).abs() < 1e-15 {
-                return h;
-            }
-        }
-    }
-    h
-}
-
-/// The regularised incomplete beta function I_x(a, b).
-fn beta_cdf(x: f64, a: f64, b: f64) -> f64 {
-    if x <= 0.0 {
-        return 0.0;
-    }
-    if x >= 1.0 {
-        return 1.0;
-    }
-    let front =
-        (ln_gamma(a + b) - ln_gamma(a) - ln_gamma(b) + a * x.ln() + b * (1.0 - x).ln()).exp();
-    if x < (a + 1.0) / (a + b + 2.0) {
-        front * beta_fraction(a, b, x) / a
-    } else {
-        1.0 - front * beta_fraction(b, a, 1.0 - x) / b
-    }
-}
-
-/// The p-quantile of Beta(a, b), by bisection (the CDF is monotone; 200 halvings reach the
-/// resolution of f64).
+/// The p-quantile of Beta(a, b), for a, b > 0 (which Clopper–Pearson guarantees), by
+/// bisection (the CDF is monotone; 200 halvings reach the resolution of f64).
 fn beta_quantile(p: f64, a: f64, b: f64) -> f64 {
+    let beta = Beta::new(a, b).expect("Clopper–Pearson's Beta shapes are positive");
     let (mut lo, mut hi) = (0.0f64, 1.0f64);
     for _ in 0..200 {
         let mid = 0.5 * (lo + hi);
-        if beta_cdf(mid, a, b) < p {
+        if beta.cdf(mid) < p {
             lo = mid;
         } else {
             hi = mid;
@@ -166,15 +97,6 @@ impl RiskRatio {
     }
 }
 
-/// Mean, median and 95th percentile of a sample.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
-pub struct Distribution {
-    pub n: usize,
-    pub mean: f64,
-    pub median: f64,
-    pub p95: f64,
-}
-
 /// The q-quantile of sorted values, interpolating between order statistics (type 7).
 pub fn quantile(sorted: &[f64], q: f64) -> f64 {
     match sorted.len() {
@@ -189,25 +111,6 @@ pub fn quantile(sorted: &[f64], q: f64) -> f64 {
             } else {
                 sorted[n - 1]
             }
-        }
-    }
-}
-
-impl Distribution {
-    /// Summarises `values` (sorted in place). An empty sample gives NaNs, serialised as null.
-    pub fn of(values: &mut [f64]) -> Distribution {
-        values.sort_unstable_by(f64::total_cmp);
-        let n = values.len();
-        let mean = if n == 0 {
-            f64::NAN
-        } else {
-            values.iter().sum::<f64>() / n as f64
-        };
-        Distribution {
-            n,
-            mean,
-            median: quantile(values, 0.5),
-            p95: quantile(values, 0.95),
         }
     }
 }
@@ -235,19 +138,10 @@ mod tests {
         assert!(close(p.ci95[0], 0.187_086, 1e-5) && close(p.ci95[1], 0.812_914, 1e-5));
         // A rare event in a big campaign: 3 in 1,000,000 → [6.19e-7, 8.77e-6].
         let p = Proportion::clopper_pearson(3, 1_000_000);
-        assert!(close(p.ci95[0], 6.187e-7, 2e-10) && close(p.ci95[1], 8.767e-6, 2e-9));
-    }
-
-    #[test]
-    fn ln_gamma_is_exact_on_factorials() {
-        for (n, fact) in [(1.0, 1.0f64), (5.0, 24.0), (11.0, 3_628_800.0)] {
-            assert!(close(ln_gamma(n), fact.ln(), 1e-10));
-        }
-        assert!(close(
-            ln_gamma(0.5),
-            std::f64::consts::PI.sqrt().ln(),
-            1e-10
-        ));
+        assert!(
+            close(p.ci95[0], 6.187e-7, 2e-10) && close(p.ci95[1], 8.767e-6, 2e-9),
+            "{p:?}"
+        );
     }
 
     #[test]
@@ -261,14 +155,5 @@ mod tests {
         assert_eq!(RiskRatio::paired(0, 0, 0).value, None);
         assert_eq!(RiskRatio::paired(0, 0, 7).value, Some(0.0));
         assert_eq!(RiskRatio::paired(0, 0, 7).ci95, None);
-    }
-
-    #[test]
-    fn distribution_uses_interpolated_order_statistics() {
-        let mut v = vec![4.0, 1.0, 3.0, 2.0];
-        let d = Distribution::of(&mut v);
-        assert_eq!((d.n, d.mean, d.median), (4, 2.5, 2.5));
-        assert!(close(d.p95, 3.85, 1e-12));
-        assert!(Distribution::of(&mut []).mean.is_nan());
     }
 }

@@ -243,7 +243,9 @@ fn a_campaign_is_the_same_on_one_thread_and_two() {
         );
         let mut r = json(&px4_cas(&words(&line)));
         let o = r.as_object_mut().unwrap();
-        assert!(o.remove("seconds").is_some() && o.remove("encounters_per_s").is_some());
+        for run_member in ["seconds", "encounters_per_s", "peak_rss_mib", "flown"] {
+            assert!(o.remove(run_member).is_some(), "{run_member}");
+        }
         r
     };
     let one = run(1);

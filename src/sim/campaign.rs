@@ -355,9 +355,8 @@ pub fn run(
     let n = shard.encounters(spec.encounters);
     (0..n.div_ceil(CHUNK))
         .into_par_iter()
-        .map(|c| {
+        .try_fold(Tally::default, |mut tally, c| {
             let range = c * CHUNK..((c + 1) * CHUNK).min(n);
-            let mut tally = Tally::default();
             for j in range.clone() {
                 let i = shard.encounter(j);
                 let fly = |kind| {

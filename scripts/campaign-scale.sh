@@ -3,12 +3,16 @@
 # benchmark behind docs/experiments.md, "Campaigns at scale". Each size is flown by this
 # checkout's release binary and, when BASELINE is given (another build of px4-cas, e.g. an
 # older commit's), by it too, alternately, so both see the same machine load.
-# Usage: scripts/campaign-scale.sh [--baseline BIN] [SIZES...]   (default 100000 1000000 10000000)
+# Usage: scripts/campaign-scale.sh [--baseline BIN [--baseline-max N]] [SIZES...]
+#   (default sizes 100000 1000000 10000000; sizes above N are flown by this checkout only,
+#   e.g. where the baseline would need more memory than the machine has)
 # Writes docs/results/scale/scale.jsonl and scale.md.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 baseline=
+baseline_max=
 if [ "${1:-}" = --baseline ]; then baseline=$2; shift 2; fi
+if [ "${1:-}" = --baseline-max ]; then baseline_max=$2; shift 2; fi
 sizes=("${@:-100000 1000000 10000000}")
 read -r -a sizes <<< "${sizes[*]}"
 cargo build --release --locked --quiet
@@ -29,9 +33,12 @@ print(json.dumps({"binary": label, "encounters": n, "peak_rss_mib": rss_kib / 10
 PY
 }
 for n in "${sizes[@]}"; do
-  [ -n "$baseline" ] && measure baseline "$baseline" "$n"
+  if [ -n "$baseline" ] && { [ -z "$baseline_max" ] || [ "$n" -le "$baseline_max" ]; }; then
+    measure baseline "$baseline" "$n"
+    tail -n 1 "$runs" >&2
+  fi
   measure current target/release/px4-cas "$n"
-  tail -n "$([ -n "$baseline" ] && echo 2 || echo 1)" "$runs" >&2
+  tail -n 1 "$runs" >&2
 done
 rm -f "$out/.run.json" "$out/.rss"
 python3 - "$runs" > "$out/scale.md" <<'PY'

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # The one test command (README and .ci/run both call it): formatting, lints, every test,
-# the solver's must-show checks and the independent pymavlink peer. Installs nothing it does
-# not need: pymavlink (pinned) goes into .venv once; otherwise offline except for the crates
-# registry.
+# the solver's must-show checks, the campaign's Slurm path and the independent pymavlink peer.
+# Installs nothing it does not need: pymavlink (pinned) goes into .venv once, Debian's
+# slurmctld/slurmd/munge packages once; otherwise offline except for those registries.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -14,6 +14,9 @@ cargo clippy --release --all-targets --locked -- -D warnings
 
 echo "== cargo test (release: the solver tests run real solves)"
 cargo test --release --all-targets --locked
+
+echo "== a campaign as a Slurm array job on a single-node Slurm cluster started here (installs slurm-wlm and munge)"
+scripts/slurm/campaign-test.sh
 
 echo "== fuzzing: every cargo-fuzz target, briefly"
 scripts/fuzz.sh 5

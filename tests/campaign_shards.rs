@@ -303,3 +303,62 @@ fn a_split_that_cannot_be_flown_is_refused() {
         "{e}"
     );
 }
+
+/// The shipped Kubernetes indexed Job's arguments, run as its pods would be (each with its
+/// JOB_COMPLETION_INDEX), with a small campaign and a local directory for its volume.
+#[test]
+fn the_kubernetes_job_flies_every_shard_once_and_merges() {
+    let manifest = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/kubernetes/campaign-job.yaml"),
+    )
+    .unwrap();
+    let value = |key: &str| {
+        manifest
+            .lines()
+            .find_map(|l| l.trim().strip_prefix(key))
+            .unwrap_or_else(|| panic!("the manifest has {key}"))
+            .trim()
+            .to_string()
+    };
+    assert_eq!(value("completionMode:"), "Indexed");
+    let completions: u64 = value("completions:").parse().unwrap();
+    let args: Vec<String> = manifest
+        .lines()
+        .skip_while(|l| l.trim() != "args:")
+        .skip(1)
+        .map_while(|l| l.trim().strip_prefix("- ").map(str::to_string))
+        .collect();
+    assert!(
+        args.contains(&format!("--shard=auto/{completions}")),
+        "{args:?}"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let local: Vec<String> = args
+        .iter()
+        .map(|a| match a.split_once('=') {
+            Some(("--encounters", _)) => "--encounters=3200".to_string(),
+            Some(("--out", _)) => format!("--out={}", dir.path().display()),
+            _ => a.clone(),
+        })
+        .collect();
+    for index in 0..completions {
+        let o = Command::new(env!("CARGO_BIN_EXE_px4-cas"))
+            .args(&local)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .env_remove("SLURM_ARRAY_TASK_ID")
+            .env("JOB_COMPLETION_INDEX", index.to_string())
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let single: Vec<String> = local
+        .iter()
+        .filter(|a| !a.starts_with("--shard") && !a.starts_with("--out"))
+        .cloned()
+        .collect();
+    let line = single.join(" ");
+    assert_eq!(
+        report(&format!("sim merge {}", dir.path().display())),
+        report(line.trim_end_matches(" --json")),
+    );
+}

@@ -3,9 +3,10 @@
 # pods share; then `px4-cas sim merge /parts --json` (e.g. a second Job on the same volume)
 # gives the campaign's report, identical to a single-process run.
 # Keep the N in --shard auto/N equal to `completions`. The image is any image with the
-# px4-cas binary on PATH (the release binary is static apart from glibc: a debian:12-slim
-# base with it copied to /usr/local/bin works). Not run on our machines (no Kubernetes
-# here); the Slurm path is the one tested (scripts/slurm/campaign-test.sh).
+# px4-cas binary on PATH (it links only glibc, libm and libgcc_s, which a debian:12-slim
+# base has). Its arguments are run per index by tests/campaign_shards.rs; the manifest
+# itself has not been applied to a cluster (no Kubernetes on our machines); the Slurm path
+# is tested on a real Slurm (scripts/slurm/campaign-test.sh).
 apiVersion: batch/v1
 kind: Job
 metadata:

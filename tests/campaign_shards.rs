@@ -8,7 +8,7 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{px4_cas, words};
+use common::{json_of, px4_cas, words};
 use serde_json::Value;
 
 /// Members of a `--json` report that say how it was flown, not what was measured.
@@ -26,24 +26,12 @@ const RUN_MEMBERS: [&str; 9] = [
 
 /// The report of a successful `px4-cas LINE --json`, without its run members.
 fn report(line: &str) -> Value {
-    let mut r = run_json(line);
+    let mut r = json_of(line);
     let o = r.as_object_mut().unwrap();
     for k in RUN_MEMBERS {
         o.remove(k);
     }
     r
-}
-
-fn run_json(line: &str) -> Value {
-    let mut args = words(line);
-    args.push("--json");
-    let o = px4_cas(&args);
-    assert!(
-        o.status.success(),
-        "{line}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    serde_json::from_slice(&o.stdout).expect("stdout is one JSON document")
 }
 
 /// The error `px4-cas LINE` fails with.
@@ -56,7 +44,7 @@ fn refusal(line: &str) -> String {
 fn shards(campaign: &str, count: u64, dir: &Path) {
     for i in 0..count {
         let line = format!("{campaign} --shard {i}/{count} --out {}", dir.display());
-        let part = run_json(&line);
+        let part = json_of(&line);
         assert_eq!(part["shard"]["index"], i);
     }
 }
@@ -133,7 +121,7 @@ fn a_campaign_in_parts_resumes_after_a_kill_without_flying_them_again() {
         })
         .count() as u64;
 
-    let resumed = run_json(&line);
+    let resumed = json_of(&line);
     assert_eq!(resumed["resumed_parts"].as_u64().unwrap(), written);
     assert_eq!(
         resumed["flown"].as_u64().unwrap(),
@@ -295,7 +283,7 @@ fn a_split_that_cannot_be_flown_is_refused() {
     // A directory holding another campaign's parts is not resumed into.
     let out = dir.path().join("run");
     let line = format!("{base} --out {} --parts 2", out.display());
-    run_json(&line);
+    json_of(&line);
     let e = refusal(&line.replace("--encounters 5", "--encounters 5 --seed 3"));
     assert!(
         e.contains("part-0000-of-0002.json is a part of another campaign")

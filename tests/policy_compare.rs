@@ -5,22 +5,9 @@
 use serde_json::Value;
 
 mod common;
-use common::{px4_cas, words};
+use common::{json_of, px4_cas, words};
 
 const RUNS: &str = "2000";
-
-/// Runs `px4-cas <line> --json` and parses its stdout.
-fn json_of(line: &str) -> Value {
-    let mut args = words(line);
-    args.push("--json");
-    let o = px4_cas(&args);
-    assert!(
-        o.status.success(),
-        "{line}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    serde_json::from_slice(&o.stdout).expect("stdout is JSON")
-}
 
 /// `policy compare` of the default policy given twice, against the shipped model.
 fn compare_default_twice(extra: &str) -> Value {

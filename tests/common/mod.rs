@@ -15,3 +15,17 @@ pub fn px4_cas(args: &[&str]) -> Output {
 pub fn words(line: &str) -> Vec<&str> {
     line.split_whitespace().collect()
 }
+
+/// Runs `px4-cas LINE --json`, requires success and parses its stdout.
+#[allow(dead_code)] // not every test binary that shares this module reads JSON
+pub fn json_of(line: &str) -> serde_json::Value {
+    let mut args = words(line);
+    args.push("--json");
+    let o = px4_cas(&args);
+    assert!(
+        o.status.success(),
+        "{line}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&o.stdout).expect("stdout is one JSON document")
+}

@@ -16,7 +16,7 @@ use px4_cas::cas::executor::McviExecutor;
 use px4_cas::cas::Avoidance;
 use px4_cas::daemon::config::{Fallback, Mode};
 use px4_cas::daemon::frames::{LatLon, Px4Mode, EARTH_RADIUS_M};
-use px4_cas::daemon::machine::Control;
+use px4_cas::daemon::machine::{Control, Shutdown};
 use px4_cas::daemon::messages::Setpoint;
 use px4_cas::daemon::record::TickRecord;
 use px4_cas::daemon::{Daemon, DaemonConfig, Outputs, Sender};
@@ -692,16 +692,71 @@ fn own_heartbeat_at_one_hertz_as_an_onboard_controller() {
     assert_eq!(h.autopilot, MavAutopilot::MAV_AUTOPILOT_INVALID);
 }
 
+/// SIGTERM mid-avoidance, the intruder still within the detection range: handing back at
+/// once would fly the mission into it, so the manoeuvre goes on until the policy releases.
 #[test]
-fn shutdown_hands_back_to_the_mission() {
+fn shutdown_mid_avoidance_finishes_the_manoeuvre_then_hands_back() {
     let mut sim = Sim::new(Mode::Active);
     sim.run_until_that(20.0, avoiding);
     let mut out = Outputs::default();
-    sim.daemon.shutdown(sim.now(), &mut out);
+    let plan = sim.daemon.shutdown(sim.now(), &mut out);
     sim.take(out);
+    assert_eq!(plan, Shutdown::Finish { within_s: 20.0 });
+    assert_eq!(plan.budget_s(3.0), 23.0);
+    assert!(sim.noticed("CAS: stopping after this avoidance, <=20 s"));
+    let stopped_s = sim.t_s;
+    let settled_s = sim.run_until_that(20.0, |s| s.daemon.settled());
+    let commands = sim.set_mode_commands();
+    let (handed_back_s, mode) = *commands.last().unwrap();
+    assert_eq!(mode, Px4Mode::MISSION, "the policy's release, not a hold");
+    assert!(
+        handed_back_s > stopped_s + 1.0,
+        "went on avoiding: handed back {:.1} s after the SIGTERM",
+        handed_back_s - stopped_s
+    );
+    assert!(sim.noticed("back to mission"), "{:?}", sim.notices);
+    assert_eq!(sim.mode, Px4Mode::MISSION);
+    assert!(settled_s <= stopped_s + 20.0);
+}
+
+/// The manoeuvre outlasts `offboard.shutdown_finish_s`: PX4 holds where it brought us.
+#[test]
+fn shutdown_holds_in_loiter_when_the_manoeuvre_outlasts_its_budget() {
+    for (finish_s, expect) in [
+        (0.5, Shutdown::Finish { within_s: 0.5 }),
+        (0.0, Shutdown::HandBack),
+    ] {
+        let mut config = DaemonConfig::default();
+        config.offboard.shutdown_finish_s = finish_s;
+        let mut sim = Sim::with(config);
+        sim.run_until_that(20.0, avoiding);
+        let mut out = Outputs::default();
+        assert_eq!(sim.daemon.shutdown(sim.now(), &mut out), expect);
+        sim.take(out);
+        sim.run_until_that(finish_s + 3.0, |s| s.daemon.settled());
+        assert_eq!(sim.set_mode_commands().last().unwrap().1, Px4Mode::LOITER);
+        assert!(sim.noticed("CAS: stopping, intruder"), "{:?}", sim.notices);
+        assert!(sim.noticed("holding (LOITER)"));
+    }
+}
+
+/// No intruder near (its track dropped while the policy walks on): back to the mission at
+/// once, as before.
+#[test]
+fn shutdown_without_an_intruder_near_hands_back_to_the_mission_at_once() {
+    let mut config = DaemonConfig::default();
+    config.traffic.stale_s = 0.4;
+    let mut sim = Sim::with(config);
+    sim.run_until_that(20.0, avoiding);
+    sim.intruder = None;
+    sim.run_until(sim.t_s + 1.0);
+    assert!(avoiding(&sim), "still walking the graph on N");
+    let mut out = Outputs::default();
+    assert_eq!(sim.daemon.shutdown(sim.now(), &mut out), Shutdown::HandBack);
+    sim.take(out);
+    assert!(sim.noticed("CAS: shutting down, back to mission"));
     sim.run_until_that(3.0, |s| s.daemon.settled());
     assert_eq!(sim.set_mode_commands().last().unwrap().1, Px4Mode::MISSION);
-    assert_eq!(sim.mode, Px4Mode::MISSION);
 }
 
 /// Each other watchdog input, tripped while avoiding: the stream stops and the fallback

@@ -4,7 +4,8 @@
 //!
 //! The peer talks first, as PX4 does on its onboard link; the daemon must answer on the
 //! same socket with its HEARTBEAT, see the intruder, stream setpoints, take OFFBOARD, and on
-//! SIGTERM hand back to AUTO.MISSION before exiting 0 with its recorder flushed. Two more
+//! SIGTERM, the intruder still near, finish the avoidance, hand back to AUTO.MISSION and
+//! exit 0 with its recorder flushed. Two more
 //! runs check the links' gate from outside: a `require` link counting unsigned, forged and
 //! replayed frames exactly, and senders not trusted for telemetry or commands ignored.
 
@@ -328,12 +329,19 @@ fn the_daemon_flies_over_udp_and_hands_back_on_sigterm() {
     let mut daemon = Reaped(Some(child));
     let mut peer = Peer::connect(port);
     let start = Instant::now();
-    let deadline = start + Duration::from_secs(30);
+    let deadline = start + Duration::from_secs(40);
     let (mut next_beat, mut next_adsb, mut last) = (start, start, start);
     let mut intruder_north_m = 16.0;
     let mut sigterm_at: Option<Instant> = None;
     let mut offboard_steps = 0;
+    // READY once up, WATCHDOG at half of WATCHDOG_USEC, STOPPING on SIGTERM; read as they
+    // come, as systemd does (a full socket would block the daemon's sd_notify).
+    let mut states = String::new();
+    let mut buf = [0u8; 512];
     let status = loop {
+        while let Ok(n) = notify.recv(&mut buf) {
+            states.push_str(&String::from_utf8_lossy(&buf[..n]));
+        }
         assert!(
             Instant::now() < deadline,
             "timed out; stderr:\n{}",
@@ -389,8 +397,9 @@ fn the_daemon_flies_over_udp_and_hands_back_on_sigterm() {
     let stderr = std::fs::read_to_string(dir.path().join("stderr.log")).unwrap();
     assert!(status.success(), "exit {status}; stderr:\n{stderr}");
     let sigterm_at = sigterm_at.expect("the daemon took OFFBOARD");
+    // Bounded by offboard.shutdown_finish_s (20 s) + shutdown_timeout_s (3 s).
     assert!(
-        sigterm_at.elapsed() < Duration::from_secs(4),
+        sigterm_at.elapsed() < Duration::from_secs(23),
         "exit bounded"
     );
     assert_eq!(
@@ -421,7 +430,9 @@ fn the_daemon_flies_over_udp_and_hands_back_on_sigterm() {
         "{texts:?}"
     );
     assert!(
-        texts.iter().any(|t| t.contains("shutting down")),
+        texts
+            .iter()
+            .any(|t| t == "CAS: stopping after this avoidance, <=20 s"),
         "{texts:?}"
     );
 
@@ -439,9 +450,6 @@ fn the_daemon_flies_over_udp_and_hands_back_on_sigterm() {
     );
     assert!(stderr.contains("policy loaded"), "{stderr}");
 
-    // READY once up, WATCHDOG at half of WATCHDOG_USEC, STOPPING on SIGTERM.
-    let mut states = String::new();
-    let mut buf = [0u8; 512];
     while let Ok(n) = notify.recv(&mut buf) {
         states.push_str(&String::from_utf8_lossy(&buf[..n]));
     }

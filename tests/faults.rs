@@ -630,6 +630,58 @@ fn daemon_killed() -> Result<Row, String> {
     })
 }
 
+/// `systemctl stop` mid avoidance, the intruder still near: the daemon finishes the
+/// manoeuvre (handing back to the mission into the intruder is what gave an NMAC on real
+/// PX4), then hands back and exits 0.
+fn daemon_terminated() -> Result<Row, String> {
+    let dir = tempfile::tempdir().unwrap();
+    let s = opposite(dir.path(), "");
+    let (mut avoiding_unix_s, mut term_unix_s) = (None, None);
+    let f = flown(&s, |rig: &mut Rig| {
+        if avoiding_unix_s.is_none() && avoiding(&rig.log) {
+            avoiding_unix_s = Some(now_unix_s());
+        }
+        if term_unix_s.is_none()
+            && avoiding_unix_s.is_some_and(|t| now_unix_s() >= t + INTO_OFFBOARD_S)
+        {
+            rig.daemon.terminate();
+            term_unix_s = Some(now_unix_s());
+        }
+    })?;
+    let boot = f.finished.vehicle["boot_unix_s"]
+        .as_f64()
+        .unwrap_or(f64::NAN);
+    let term_s = term_unix_s.ok_or("never in OFFBOARD, daemon not stopped")? - boot;
+    let told = told_at(&f, "CAS: stopping after this avoidance");
+    check(
+        told.iter().any(|t| *t >= term_s - 0.05),
+        format!("no \"stopping after this avoidance\" after the TERM: {told:?}"),
+    )?;
+    let back_s = mode_after(&f, term_s, "AUTO.MISSION", Some("command"))
+        .ok_or(format!("not handed back after the TERM: {:?}", modes(&f)))?;
+    check(
+        f.finished.daemon["settled_on_exit"] == true,
+        format!("not settled on exit: {}", f.finished.daemon),
+    )?;
+    // The recorder log ends at the daemon's exit, after the intruder had passed (the
+    // policy released: "clear of …"); the vehicle goes on to the destination.
+    check(
+        f.analysis["metrics"]["nmac"] == false,
+        format!("NMAC: {}", f.analysis["metrics"]),
+    )?;
+    check(
+        f.finished.vehicle["reached_s"].is_number(),
+        format!("destination not reached: {:?}", modes(&f)),
+    )?;
+    Row::of(
+        &f,
+        "daemon stopped (SIGTERM, `systemctl stop`) 1 s into the avoidance, intruder near",
+        "\"CAS: stopping after this avoidance, <=20 s\" (WARNING); the policy flies on until it \
+         releases (\"clear of …, back to mission\"), AUTO.MISSION, exit 0 settled",
+        format!("AUTO.MISSION {:.0} after the TERM", ms(term_s, back_s)),
+    )
+}
+
 fn disk_full() -> Result<Row, String> {
     let dir = tempfile::tempdir().unwrap();
     let mut s = opposite(dir.path(), "");
@@ -813,7 +865,7 @@ fn corrupt_policy() -> Result<Row, String> {
 #[test]
 fn faults_end_to_end() {
     type Case = fn() -> Result<Row, String>;
-    let cases: [(&str, Case); 10] = [
+    let cases: [(&str, Case); 11] = [
         ("1 telemetry stops", telemetry_stops),
         ("2 telemetry gap", telemetry_gap),
         ("3 link flaps", link_flaps),
@@ -824,6 +876,7 @@ fn faults_end_to_end() {
         ("8 daemon killed", daemon_killed),
         ("9 corrupt policy", corrupt_policy),
         ("10 disk full", disk_full),
+        ("11 daemon stopped", daemon_terminated),
     ];
     let start = Instant::now();
     let count = cases.len();

@@ -68,18 +68,20 @@ impl Reaped {
         }
     }
 
+    /// SIGTERM, as `systemctl stop` sends, without waiting for it to exit.
+    pub fn terminate(&mut self) {
+        if let Some(child) = self.child.as_ref() {
+            terminate(child);
+        }
+    }
+
     /// SIGTERM, then up to `grace` to exit, then SIGKILL; returns its stdout.
     pub fn stop(&mut self, grace: Duration) -> String {
         let Some(mut child) = self.child.take() else {
             return String::new();
         };
         if child.try_wait().ok().flatten().is_none() {
-            if let Ok(pid) = i32::try_from(child.id()) {
-                // SAFETY: kill(2) on a pid we spawned and have not reaped yet.
-                unsafe {
-                    libc::kill(pid, libc::SIGTERM);
-                }
-            }
+            terminate(&child);
             let until = Instant::now() + grace;
             while child.try_wait().ok().flatten().is_none() && Instant::now() < until {
                 std::thread::sleep(Duration::from_millis(10));
@@ -95,6 +97,16 @@ impl Reaped {
         }
         let _ = child.wait();
         stdout
+    }
+}
+
+/// SIGTERM to a child not reaped yet.
+fn terminate(child: &Child) {
+    if let Ok(pid) = i32::try_from(child.id()) {
+        // SAFETY: kill(2) on a pid we spawned and have not reaped yet.
+        unsafe {
+            libc::kill(pid, libc::SIGTERM);
+        }
     }
 }
 

@@ -245,6 +245,10 @@ pub struct Offboard {
     pub retry_backoff_s: f64,
     pub fallback_mode: Fallback,
     pub pilot_holdoff_s: f64,
+    /// On SIGTERM/SIGINT with an intruder within the detection range while avoiding: go on
+    /// avoiding at most this long, handing back to the mission when the policy releases,
+    /// else hold (AUTO.LOITER) where the manoeuvre brought us. 0: hold at once.
+    pub shutdown_finish_s: f64,
     pub shutdown_timeout_s: f64,
 }
 
@@ -366,6 +370,7 @@ impl Default for Offboard {
             retry_backoff_s: 0.5,
             fallback_mode: Fallback::Mission,
             pilot_holdoff_s: 30.0,
+            shutdown_finish_s: 20.0,
             shutdown_timeout_s: 3.0,
         }
     }
@@ -679,6 +684,13 @@ impl DaemonConfig {
             o.pilot_holdoff_s,
             0.0,
             3600.0,
+        )?;
+        within(
+            "offboard",
+            "shutdown_finish_s",
+            o.shutdown_finish_s,
+            0.0,
+            300.0,
         )?;
         positive("offboard", "shutdown_timeout_s", o.shutdown_timeout_s)?;
         let w = &self.watchdog;

@@ -190,6 +190,30 @@ pub struct Daemon {
     reported: Option<(u32, Observation)>,
     last_trip: Option<Trip>,
     shutting_down: bool,
+    /// Shutting down mid-avoidance with an intruder near: the manoeuvre goes on until the
+    /// policy releases, or until this time, when PX4 is told to hold.
+    finish_by_s: Option<f64>,
+}
+
+/// What a shutdown does, so that the shell gives it the time it needs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Shutdown {
+    /// Hands back (to the mission) at once, or holds nothing: at most
+    /// `offboard.shutdown_timeout_s` for PX4 to confirm.
+    HandBack,
+    /// Finishes the manoeuvre against an intruder within the detection range for at most
+    /// `within_s`, then holds (AUTO.LOITER); the confirmation's timeout comes on top.
+    Finish { within_s: f64 },
+}
+
+impl Shutdown {
+    /// How long the shell waits for [`Daemon::settled`] before it gives up.
+    pub fn budget_s(self, confirm_timeout_s: f64) -> f64 {
+        match self {
+            Shutdown::HandBack => confirm_timeout_s,
+            Shutdown::Finish { within_s } => within_s + confirm_timeout_s,
+        }
+    }
 }
 
 impl Daemon {
@@ -215,6 +239,7 @@ impl Daemon {
             reported: None,
             last_trip: None,
             shutting_down: false,
+            finish_by_s: None,
         }
     }
 
@@ -299,6 +324,7 @@ impl Daemon {
                 self.control = Control::Idle;
             }
         }
+        self.finish_or_hold(now_s, out);
         self.watchdog(now_s, out);
         self.drive_request(now_s, out);
         let next_decision_s = *self.next_decision_s.get_or_insert(now_s);
@@ -321,22 +347,97 @@ impl Daemon {
         self.stream_setpoint(now_s, out);
     }
 
-    /// SIGTERM/SIGINT: hand back to the mission if we hold (or are taking) OFFBOARD, and
-    /// take nothing new. The shell polls until [`Daemon::settled`] or its timeout.
-    pub fn shutdown(&mut self, now: Duration, out: &mut Outputs) {
+    /// SIGTERM/SIGINT: take nothing new, and hand back if we hold (or are taking) OFFBOARD.
+    /// Without an intruder within the detection range, to the mission at once. With one,
+    /// handing back would fly the mission into it (as it did on real PX4), so the manoeuvre
+    /// goes on for at most `offboard.shutdown_finish_s`: the policy's release hands back to
+    /// the mission as always, and at the deadline PX4 is told to hold (AUTO.LOITER) where
+    /// the manoeuvre brought it. The shell polls until [`Daemon::settled`] or the returned
+    /// plan's budget.
+    pub fn shutdown(&mut self, now: Duration, out: &mut Outputs) -> Shutdown {
         let now_s = now.as_secs_f64();
         self.shutting_down = true;
-        match self.control {
-            Control::Engaging | Control::Avoiding => {
+        if !matches!(self.control, Control::Engaging | Control::Avoiding) {
+            return Shutdown::HandBack;
+        }
+        let within_s = self.config.offboard.shutdown_finish_s;
+        match self.nearest_intruder_m(now_s) {
+            Some(d) if d <= self.range_m && within_s > 0.0 => {
+                tracing::info!(
+                    distance_m = d,
+                    within_s,
+                    "shutdown: finishing the avoidance first"
+                );
+                self.notify(
+                    out,
+                    MavSeverity::MAV_SEVERITY_WARNING,
+                    format!("CAS: stopping after this avoidance, <={within_s:.0} s"),
+                );
+                self.finish_by_s = Some(now_s + within_s);
+                Shutdown::Finish { within_s }
+            }
+            Some(d) if d <= self.range_m => {
+                self.hold_for_shutdown(now_s, d, out);
+                Shutdown::HandBack
+            }
+            _ => {
                 self.notify(
                     out,
                     MavSeverity::MAV_SEVERITY_WARNING,
                     "CAS: shutting down, back to mission",
                 );
                 self.release(now_s, Px4Mode::MISSION, true);
+                Shutdown::HandBack
             }
-            Control::Releasing { .. } | Control::Idle | Control::Holdoff { .. } => {}
         }
+    }
+
+    /// Shutting down with an intruder `distance_m` away and no time left to avoid it: hold.
+    fn hold_for_shutdown(&mut self, now_s: f64, distance_m: f64, out: &mut Outputs) {
+        self.notify(
+            out,
+            MavSeverity::MAV_SEVERITY_WARNING,
+            format!("CAS: stopping, intruder {distance_m:.0} m: holding (LOITER)"),
+        );
+        self.finish_by_s = None;
+        self.executor.reset();
+        self.release(now_s, Px4Mode::LOITER, true);
+    }
+
+    /// Shutting down mid-avoidance: once the manoeuvre is over the plan is done; at its
+    /// deadline, hold if the intruder is still near, else hand back to the mission.
+    fn finish_or_hold(&mut self, now_s: f64, out: &mut Outputs) {
+        let Some(by_s) = self.finish_by_s else {
+            return;
+        };
+        if !matches!(self.control, Control::Engaging | Control::Avoiding) {
+            self.finish_by_s = None;
+        } else if now_s >= by_s {
+            match self.nearest_intruder_m(now_s) {
+                Some(d) if d <= self.range_m => self.hold_for_shutdown(now_s, d, out),
+                _ => {
+                    self.notify(
+                        out,
+                        MavSeverity::MAV_SEVERITY_WARNING,
+                        "CAS: shutting down, back to mission",
+                    );
+                    self.finish_by_s = None;
+                    self.executor.reset();
+                    self.release(now_s, Px4Mode::MISSION, true);
+                }
+            }
+        }
+    }
+
+    /// The distance to the nearest intruder we know of (a fresh track), all around, m.
+    fn nearest_intruder_m(&mut self, now_s: f64) -> Option<f64> {
+        self.traffic.expire(now_s);
+        let own = self.fresh_pose(now_s)?;
+        self.traffic
+            .intruders(now_s, self.vehicle.up_m())
+            .iter()
+            .map(|i| own.distance_to(i.x_m, i.y_m))
+            .min_by(f64::total_cmp)
     }
 
     fn send(&self, to: Dest, message: MavMessage, out: &mut Outputs) {
@@ -630,7 +731,9 @@ impl Daemon {
 
     /// Why the daemon may not take control now, if it may not.
     fn passive_reason(&self, now_s: f64) -> Option<String> {
-        if self.shutting_down {
+        let finishing = self.finish_by_s.is_some()
+            && matches!(self.control, Control::Engaging | Control::Avoiding);
+        if self.shutting_down && !finishing {
             return Some("shutting down".into());
         }
         if let Control::Holdoff { .. } = self.control {

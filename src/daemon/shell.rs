@@ -7,7 +7,8 @@
 //! [`Gate`]: each frame passes the gate (signature, allowed sender) with the wall time, then
 //! goes to the daemon with the monotonic time since start; every outgoing message is
 //! encoded (and signed) by the gate. The daemon is polled every [`POLL_PERIOD`]. A SIGTERM
-//! or SIGINT hands OFFBOARD back to the mission first (bounded by
+//! or SIGINT hands OFFBOARD back first ([`Daemon::shutdown`]: to the mission, or after the
+//! manoeuvre against a near intruder, bounded by `offboard.shutdown_finish_s` and
 //! `offboard.shutdown_timeout_s`), then the writers drain, the recorder is already flushed
 //! line by line, and `run` returns.
 //!
@@ -336,16 +337,16 @@ pub async fn run(config: DaemonConfig, policy: Arc<EncounterPolicy>) -> Result<S
                 }
             }
             _ = sigterm.recv(), if stop_by.is_none() => {
-                stop_by = Some(Instant::now() + Duration::from_secs_f64(config.offboard.shutdown_timeout_s));
-                tracing::info!("SIGTERM: handing back and stopping");
                 let _ = sd_notify::notify(&[sd_notify::NotifyState::Stopping]);
-                daemon.shutdown(start.elapsed(), &mut out);
+                let plan = daemon.shutdown(start.elapsed(), &mut out);
+                tracing::info!(?plan, "SIGTERM: handing back and stopping");
+                stop_by = Some(Instant::now() + Duration::from_secs_f64(plan.budget_s(config.offboard.shutdown_timeout_s)));
             }
             _ = sigint.recv(), if stop_by.is_none() => {
-                stop_by = Some(Instant::now() + Duration::from_secs_f64(config.offboard.shutdown_timeout_s));
-                tracing::info!("SIGINT: handing back and stopping");
                 let _ = sd_notify::notify(&[sd_notify::NotifyState::Stopping]);
-                daemon.shutdown(start.elapsed(), &mut out);
+                let plan = daemon.shutdown(start.elapsed(), &mut out);
+                tracing::info!(?plan, "SIGINT: handing back and stopping");
+                stop_by = Some(Instant::now() + Duration::from_secs_f64(plan.budget_s(config.offboard.shutdown_timeout_s)));
             }
         }
         dispatch.take(&mut out);
@@ -354,7 +355,7 @@ pub async fn run(config: DaemonConfig, policy: Arc<EncounterPolicy>) -> Result<S
             if settled || Instant::now() >= deadline {
                 dispatch.summary.settled_on_exit = settled;
                 if !settled {
-                    tracing::error!("shutdown timeout: PX4 did not confirm the mission mode; its offboard-loss failsafe takes over");
+                    tracing::error!("shutdown timeout: PX4 did not confirm the mode handed back to; its offboard-loss failsafe takes over");
                 }
                 break;
             }

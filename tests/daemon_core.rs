@@ -999,3 +999,44 @@ fn a_first_detection_is_acted_on_at_once_and_the_step_streams_as_a_moving_refere
         );
     }
 }
+
+/// The ground station hears that the daemon is up (and whether passive, and why) once the
+/// autopilot is heard, and every change between passive and monitoring after that.
+#[test]
+fn the_daemon_announces_itself_and_every_change_of_passivity() {
+    let mut sim = Sim::new(Mode::Active);
+    sim.mode = Px4Mode::LOITER;
+    sim.intruder = None;
+    sim.run_until(3.0);
+    sim.mode = Px4Mode::MISSION;
+    sim.run_until(6.0);
+    let said: Vec<&str> = sim
+        .notices
+        .iter()
+        .map(|(_, n)| n.as_str())
+        .filter(|n| n.contains("px4-cas up") || n.contains("passive") || n.contains("monitoring"))
+        .collect();
+    assert_eq!(
+        said,
+        vec![
+            "CAS: px4-cas up, passive: not in mission (AUTO.LOITER)",
+            "CAS: monitoring"
+        ]
+    );
+    // The first text is longer than one STATUSTEXT: it goes out in chunks.
+    let chunks: Vec<(u16, u8)> = sim
+        .sent
+        .iter()
+        .filter_map(|s| match &s.message {
+            MavMessage::STATUSTEXT(t) if t.id != 0 => Some((t.id, t.chunk_seq)),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(chunks, vec![(1, 0), (1, 1)]);
+    let mut out = Outputs::default();
+    sim.daemon.farewell("SIGTERM", &mut out);
+    assert_eq!(
+        out.notices[0].text,
+        "CAS: px4-cas stopped (SIGTERM), PX4 in AUTO.MISSION: no collision avoidance until it is restarted"
+    );
+}

@@ -611,13 +611,25 @@ fn daemon_killed() -> Result<Row, String> {
         !restart_log.contains("CAS: intruder"),
         "the restarted daemon engaged",
     )?;
+    // Restarted beside the intruder: its reference point comes with the first telemetry,
+    // so no report is refused for want of one.
+    let no_origin = &f.finished.daemon["rejected"]["no_origin"];
+    check(
+        no_origin == 0,
+        format!("the restarted daemon refused reports as no_origin: {no_origin}"),
+    )?;
+    check(
+        restart_log.contains("CAS: px4-cas up, passive: not in mission (POSCTL)"),
+        "the restarted daemon did not announce itself as passive",
+    )?;
     let records = records_intact(&f, k.lines)?;
     Ok(Row {
         fault: "daemon killed (SIGKILL) mid avoidance, restarted 2.5 s later",
         did: format!(
             "nothing (killed); the vehicle's offboard-loss failsafe holds in POSCTL; the \
-             restarted daemon stays passive (\"not in mission (POSCTL)\"), sends no setpoint or \
-             command; {} lines logged up to the kill, none torn",
+             restarted daemon says \"CAS: px4-cas up, passive: not in mission (POSCTL)\", stays \
+             passive, sends no setpoint or command, refuses no ADS-B report for want of an \
+             origin; {} lines logged up to the kill, none torn",
             k.lines
         ),
         reaction: format!(

@@ -25,7 +25,7 @@ use serde::Serialize;
 
 use super::telemetry::{self, Streams};
 use crate::daemon::frames::{heading_from_yaw, LatLon, Px4Mode};
-use crate::daemon::messages::statustext;
+use crate::daemon::messages::{Reassembly, StatusTexts};
 use crate::daemon::Sender;
 use crate::encounter::geometry::Pose;
 use crate::sim::vehicle::{PointMass, PointMassParams, Setpoint};
@@ -228,6 +228,10 @@ pub struct BenchVehicle {
     last_adsb_s: Option<f64>,
     streams: Streams,
     report: Report,
+    /// Numbers the vehicle's chunked STATUSTEXTs.
+    texts: StatusTexts,
+    /// The daemon's chunked STATUSTEXTs, put back together.
+    heard: Reassembly,
 }
 
 /// One outgoing message and the link it goes out on.
@@ -252,6 +256,8 @@ impl BenchVehicle {
             rebooted: false,
             last_adsb_s: None,
             report: Report::default(),
+            texts: StatusTexts::default(),
+            heard: Reassembly::default(),
         };
         v.set_mode(0.0, Px4Mode::LOITER, "boot", &mut vec![]);
         v
@@ -303,7 +309,9 @@ impl BenchVehicle {
         if cause != "command" && cause != "boot" {
             let text = format!("{}: {}", cause, mode.name());
             for link in Link::ALL {
-                out.push((link, statustext(MavSeverity::MAV_SEVERITY_WARNING, &text)));
+                for message in self.texts.encode(MavSeverity::MAV_SEVERITY_WARNING, &text) {
+                    out.push((link, message));
+                }
             }
         }
     }
@@ -353,9 +361,10 @@ impl BenchVehicle {
             }
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(s) => self.setpoint(now_s, s),
             MavMessage::STATUSTEXT(t) if link == Link::Onboard => {
-                let text = String::from_utf8_lossy(t.text.as_slice());
-                let text = text.trim_end_matches('\0').to_string();
-                self.report.statustexts.push((now_s, text));
+                let sender = (from.system_id, from.component_id);
+                if let Some(text) = self.heard.feed(sender, t) {
+                    self.report.statustexts.push((now_s, text));
+                }
             }
             MavMessage::ADSB_VEHICLE(a) => {
                 // PX4 re-publishes traffic on its other links, without the SIMULATED bit.
@@ -967,9 +976,19 @@ mod tests {
     fn what_the_daemon_tells_the_pilot_is_in_the_report() {
         let mut v = BenchVehicle::new(VehicleParams::default());
         let text = "CAS: recorder write failed, flying on";
-        let message = statustext(MavSeverity::MAV_SEVERITY_ERROR, text);
-        v.handle(at(1.5), Link::Onboard, DAEMON, &message, &mut vec![]);
-        assert_eq!(v.report().statustexts, vec![(1.5, text.to_string())]);
+        let long = format!("{text}; {}", "and more ".repeat(10))[..120].to_string();
+        assert_eq!(long.len(), 120);
+        let mut texts = StatusTexts::default();
+        for (t, said) in [(1.5, text), (2.0, long.as_str())] {
+            for message in texts.encode(MavSeverity::MAV_SEVERITY_ERROR, said) {
+                v.handle(at(t), Link::Onboard, DAEMON, &message, &mut vec![]);
+            }
+        }
+        assert_eq!(
+            v.report().statustexts,
+            vec![(1.5, text.to_string()), (2.0, long.clone())],
+            "a chunked text is heard whole"
+        );
     }
 
     #[test]

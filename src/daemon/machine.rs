@@ -23,7 +23,7 @@ use mavlink::dialects::common::{MavCmd, MavMessage, MavResult, MavSeverity};
 
 use super::config::{DaemonConfig, Mode};
 use super::frames::{ned_from_paper, yaw_from_heading, Px4Mode};
-use super::messages::{self, Setpoint, Threat};
+use super::messages::{self, Setpoint, StatusTexts, Threat};
 use super::record::{ThreatRecord, TickRecord, TrackRecord, WatchdogRecord};
 use super::reference::StepReference;
 use super::traffic::TrafficTable;
@@ -193,6 +193,11 @@ pub struct Daemon {
     /// Shutting down mid-avoidance with an intruder near: the manoeuvre goes on until the
     /// policy releases, or until this time, when PX4 is told to hold.
     finish_by_s: Option<f64>,
+    /// Numbers our chunked STATUSTEXTs.
+    texts: StatusTexts,
+    /// Why we were passive when we last said so (`None` inside: monitoring); `None` until
+    /// the first announcement, made once the autopilot is heard.
+    announced: Option<Option<String>>,
 }
 
 /// What a shutdown does, so that the shell gives it the time it needs.
@@ -240,6 +245,8 @@ impl Daemon {
             last_trip: None,
             shutting_down: false,
             finish_by_s: None,
+            texts: StatusTexts::default(),
+            announced: None,
         }
     }
 
@@ -429,6 +436,40 @@ impl Daemon {
         }
     }
 
+    /// Tells the ground station that we are up, and every change between passive (with
+    /// why) and monitoring, from the first tick at which the autopilot has been heard (before,
+    /// a text would go nowhere: links learn their peer from what it sends).
+    fn announce(&mut self, passive: &Option<String>, out: &mut Outputs) {
+        if self.vehicle.mode.is_none() || self.announced.as_ref() == Some(passive) {
+            return;
+        }
+        let state = passive
+            .as_ref()
+            .map_or("monitoring".to_string(), |why| format!("passive: {why}"));
+        let text = match self.announced {
+            None => format!("CAS: px4-cas up, {state}"),
+            Some(_) => format!("CAS: {state}"),
+        };
+        self.announced = Some(passive.clone());
+        self.notify(out, MavSeverity::MAV_SEVERITY_INFO, text);
+    }
+
+    /// The last words before the process exits: why, what PX4 was left in, and that nothing
+    /// avoids collisions any more.
+    pub fn farewell(&mut self, why: &str, out: &mut Outputs) {
+        let mode = self
+            .vehicle
+            .mode
+            .map_or("mode unknown".to_string(), Px4Mode::name);
+        self.notify(
+            out,
+            MavSeverity::MAV_SEVERITY_NOTICE,
+            format!(
+                "CAS: px4-cas stopped ({why}), PX4 in {mode}: no collision avoidance until it is restarted"
+            ),
+        );
+    }
+
     /// The distance to the nearest intruder we know of (a fresh track), all around, m.
     fn nearest_intruder_m(&mut self, now_s: f64) -> Option<f64> {
         self.traffic.expire(now_s);
@@ -447,9 +488,11 @@ impl Daemon {
         out.messages.push(Outgoing { to, message });
     }
 
-    fn notify(&self, out: &mut Outputs, severity: MavSeverity, text: impl Into<String>) {
+    fn notify(&mut self, out: &mut Outputs, severity: MavSeverity, text: impl Into<String>) {
         let text = text.into();
-        self.send(Dest::All, messages::statustext(severity, &text), out);
+        for message in self.texts.encode(severity, &text) {
+            self.send(Dest::All, message, out);
+        }
         out.notices.push(Notice { severity, text });
     }
 
@@ -855,6 +898,7 @@ impl Daemon {
         let intruders = self.traffic.intruders(now_s, self.vehicle.up_m());
         let classification = own.map(|p| classify(&p, &intruders, self.range_m));
         let passive = self.passive_reason(now_s);
+        self.announce(&passive, out);
         let may_decide = passive.is_none() || self.advisory();
         let command = match classification {
             Some(c) if may_decide => self.executor.decide(c.observation),

@@ -83,21 +83,101 @@ pub fn setpoint(vehicle: Ids, time_boot_ms: u32, sp: &Setpoint) -> MavMessage {
     })
 }
 
-/// STATUSTEXT, cut to the 50 characters one message holds.
-pub fn statustext(severity: MavSeverity, text: &str) -> MavMessage {
-    let mut cut = String::new();
-    for c in text.chars() {
-        if cut.len() + c.len_utf8() > 50 {
-            break;
+/// Bytes of text in one STATUSTEXT.
+pub const STATUSTEXT_LEN: usize = 50;
+
+/// STATUSTEXT as MAVLink 2 sends a text of any length: up to 50 bytes in one message with
+/// `id` 0; longer, in chunks of 50 bytes (cut at character boundaries) sharing a nonzero
+/// `id`, `chunk_seq` from 0, the last one shorter than 50 bytes (an empty one follows a
+/// text that fills its last chunk), so a ground station shows the whole text. One per
+/// sender: it numbers the chunked texts it sends.
+#[derive(Clone, Debug, Default)]
+pub struct StatusTexts {
+    last_id: u16,
+}
+
+impl StatusTexts {
+    /// The messages that carry `text` (at most 255 chunks, 12,750 bytes; beyond is cut).
+    pub fn encode(&mut self, severity: MavSeverity, text: &str) -> Vec<MavMessage> {
+        let message = |piece: &str, id: u16, chunk_seq: u8| {
+            MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+                severity,
+                text: piece.into(),
+                id,
+                chunk_seq,
+            })
+        };
+        if text.len() <= STATUSTEXT_LEN {
+            return vec![message(text, 0, 0)];
         }
-        cut.push(c);
+        let max_chunks = usize::from(u8::MAX);
+        let mut pieces: Vec<&str> = Vec::new();
+        let mut rest = text;
+        while !rest.is_empty() && pieces.len() < max_chunks {
+            let mut cut = rest.len().min(STATUSTEXT_LEN);
+            while !rest.is_char_boundary(cut) {
+                cut -= 1;
+            }
+            let (piece, tail) = rest.split_at(cut);
+            pieces.push(piece);
+            rest = tail;
+        }
+        if pieces.last().is_some_and(|p| p.len() == STATUSTEXT_LEN) && pieces.len() < max_chunks {
+            pieces.push("");
+        }
+        self.last_id = self.last_id.checked_add(1).unwrap_or(1);
+        let id = self.last_id;
+        pieces
+            .iter()
+            .zip(0u8..)
+            .map(|(piece, seq)| message(piece, id, seq))
+            .collect()
     }
-    MavMessage::STATUSTEXT(STATUSTEXT_DATA {
-        severity,
-        text: cut.as_str().into(),
-        id: 0,
-        chunk_seq: 0,
-    })
+}
+
+/// Puts chunked STATUSTEXTs back together, per sender and `id`; a chunk out of sequence
+/// (one was lost) drops the text it belonged to. Holds at most [`Reassembly::MAX_OPEN`]
+/// texts at once, forgetting the oldest.
+#[derive(Clone, Debug, Default)]
+pub struct Reassembly {
+    /// (sender system, component, id), the next chunk_seq expected, the text so far.
+    open: Vec<((u8, u8, u16), u8, String)>,
+}
+
+impl Reassembly {
+    pub const MAX_OPEN: usize = 16;
+
+    /// One STATUSTEXT from `(system, component)`: the whole text once it is complete.
+    pub fn feed(&mut self, from: (u8, u8), t: &STATUSTEXT_DATA) -> Option<String> {
+        let bytes: &[u8] = &t.text[..];
+        let end = bytes.iter().position(|&b| b == 0);
+        let piece = String::from_utf8_lossy(&bytes[..end.unwrap_or(bytes.len())]).into_owned();
+        if t.id == 0 {
+            return Some(piece);
+        }
+        let key = (from.0, from.1, t.id);
+        let mut text = match (
+            self.open.iter().position(|(k, _, _)| *k == key),
+            t.chunk_seq,
+        ) {
+            (Some(i), seq) if self.open[i].1 == seq => self.open.remove(i).2,
+            (Some(i), _) => {
+                self.open.remove(i);
+                return None;
+            }
+            (None, 0) => String::new(),
+            (None, _) => return None,
+        };
+        text.push_str(&piece);
+        if end.is_some() {
+            return Some(text);
+        }
+        if self.open.len() == Self::MAX_OPEN {
+            self.open.remove(0);
+        }
+        self.open.push((key, t.chunk_seq.wrapping_add(1), text));
+        None
+    }
 }
 
 /// What the COLLISION message reports about the threat.
@@ -163,10 +243,78 @@ mod tests {
             unreachable!()
         };
         assert!(h.base_mode.is_empty());
-        let MavMessage::STATUSTEXT(t) = statustext(MavSeverity::MAV_SEVERITY_INFO, &"x".repeat(80))
-        else {
+    }
+
+    fn texts(messages: &[MavMessage]) -> Vec<(u16, u8, String)> {
+        messages
+            .iter()
+            .map(|m| match m {
+                MavMessage::STATUSTEXT(t) => {
+                    (t.id, t.chunk_seq, t.text.to_str().unwrap().to_string())
+                }
+                _ => unreachable!(),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_long_statustext_goes_in_chunks_that_reassemble() {
+        let mut out = StatusTexts::default();
+        let short = out.encode(MavSeverity::MAV_SEVERITY_INFO, "CAS: monitoring");
+        assert_eq!(texts(&short), vec![(0, 0, "CAS: monitoring".to_string())]);
+        let long = format!("CAS: advisory: would turn {}", "é".repeat(47));
+        assert_eq!(long.len(), 120);
+        let chunks = out.encode(MavSeverity::MAV_SEVERITY_INFO, &long);
+        let got = texts(&chunks);
+        assert_eq!(
+            got.iter().map(|c| (c.0, c.1)).collect::<Vec<_>>(),
+            vec![(1, 0), (1, 1), (1, 2)]
+        );
+        assert!(
+            got.iter().all(|c| c.2.len() <= STATUSTEXT_LEN),
+            "cut at char boundaries"
+        );
+        let mut asm = Reassembly::default();
+        let whole: Vec<String> = chunks
+            .iter()
+            .filter_map(|m| match m {
+                MavMessage::STATUSTEXT(t) => asm.feed((1, 191), t),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(whole, vec![long]);
+        // Exactly 100 bytes: two full chunks and an empty one to end it; the next id.
+        let full = out.encode(MavSeverity::MAV_SEVERITY_INFO, &"x".repeat(100));
+        assert_eq!(
+            texts(&full)
+                .iter()
+                .map(|c| (c.0, c.1, c.2.len()))
+                .collect::<Vec<_>>(),
+            vec![(2, 0, 50), (2, 1, 50), (2, 2, 0)]
+        );
+        let whole: Vec<String> = full
+            .iter()
+            .filter_map(|m| match m {
+                MavMessage::STATUSTEXT(t) => asm.feed((1, 191), t),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(whole, vec!["x".repeat(100)]);
+    }
+
+    #[test]
+    fn a_lost_chunk_drops_its_text() {
+        let mut out = StatusTexts::default();
+        let chunks = out.encode(MavSeverity::MAV_SEVERITY_INFO, &"y".repeat(120));
+        let mut asm = Reassembly::default();
+        let MavMessage::STATUSTEXT(first) = &chunks[0] else {
             unreachable!()
         };
-        assert_eq!(t.text.to_str().map(str::len), Ok(50));
+        let MavMessage::STATUSTEXT(third) = &chunks[2] else {
+            unreachable!()
+        };
+        assert_eq!(asm.feed((1, 191), first), None);
+        assert_eq!(asm.feed((1, 191), third), None, "chunk 1 was lost");
+        assert!(asm.open.is_empty());
     }
 }

@@ -30,7 +30,7 @@ use tokio::time::{Instant, MissedTickBehavior};
 use super::config::DaemonConfig;
 use super::gate::{Gate, LinkCounters};
 use super::machine::{Daemon, Dest, Outputs};
-use super::messages::statustext;
+use super::messages::StatusTexts;
 use super::recorder::{Health, Recorder, RecorderStats, BACKLOG_RECORDS};
 use super::traffic::Rejections;
 use crate::encounter::policy::EncounterPolicy;
@@ -170,6 +170,8 @@ struct Dispatch {
     /// The recorder's reports made before anyone was heard (a `udpin` link has nowhere to
     /// send yet: at start-up a full disk is found before PX4 talks), sent once someone is.
     held: Vec<MavMessage>,
+    /// Numbers the shell's own chunked STATUSTEXTs (the recorder's reports).
+    texts: StatusTexts,
 }
 
 impl Dispatch {
@@ -236,11 +238,12 @@ impl Dispatch {
                 )
             }
         };
-        let message = statustext(severity, &text);
-        if self.summary.received > 0 {
-            self.send(Dest::All, &message);
-        } else {
-            self.held.push(message);
+        for message in self.texts.encode(severity, &text) {
+            if self.summary.received > 0 {
+                self.send(Dest::All, &message);
+            } else {
+                self.held.push(message);
+            }
         }
     }
 }
@@ -309,6 +312,7 @@ pub async fn run(config: DaemonConfig, policy: Arc<EncounterPolicy>) -> Result<S
         },
         recorder,
         held: vec![],
+        texts: StatusTexts::default(),
     };
     let mut out = Outputs::default();
     let mut sigterm = signal(SignalKind::terminate()).context("installing the SIGTERM handler")?;
@@ -321,6 +325,7 @@ pub async fn run(config: DaemonConfig, policy: Arc<EncounterPolicy>) -> Result<S
     let _ = sd_notify::notify(&[sd_notify::NotifyState::Ready]);
     tracing::info!(mode = ?config.mode, "px4-cas running");
 
+    let mut stop_signal = "";
     loop {
         tokio::select! {
             Some(r) = received.recv() => {
@@ -337,12 +342,14 @@ pub async fn run(config: DaemonConfig, policy: Arc<EncounterPolicy>) -> Result<S
                 }
             }
             _ = sigterm.recv(), if stop_by.is_none() => {
+                stop_signal = "SIGTERM";
                 let _ = sd_notify::notify(&[sd_notify::NotifyState::Stopping]);
                 let plan = daemon.shutdown(start.elapsed(), &mut out);
                 tracing::info!(?plan, "SIGTERM: handing back and stopping");
                 stop_by = Some(Instant::now() + Duration::from_secs_f64(plan.budget_s(config.offboard.shutdown_timeout_s)));
             }
             _ = sigint.recv(), if stop_by.is_none() => {
+                stop_signal = "SIGINT";
                 let _ = sd_notify::notify(&[sd_notify::NotifyState::Stopping]);
                 let plan = daemon.shutdown(start.elapsed(), &mut out);
                 tracing::info!(?plan, "SIGINT: handing back and stopping");
@@ -354,6 +361,13 @@ pub async fn run(config: DaemonConfig, policy: Arc<EncounterPolicy>) -> Result<S
             let settled = daemon.settled();
             if settled || Instant::now() >= deadline {
                 dispatch.summary.settled_on_exit = settled;
+                let why = if settled {
+                    stop_signal.to_string()
+                } else {
+                    format!("{stop_signal}, hand-back unconfirmed")
+                };
+                daemon.farewell(&why, &mut out);
+                dispatch.take(&mut out);
                 if !settled {
                     tracing::error!("shutdown timeout: PX4 did not confirm the mode handed back to; its offboard-loss failsafe takes over");
                 }

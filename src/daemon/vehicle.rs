@@ -18,7 +18,7 @@
 
 use mavlink::dialects::common::{MavLandedState, MavMessage, MavModeFlag};
 
-use super::frames::{heading_from_yaw, project, yaw_from_quaternion, LatLon, Px4Mode};
+use super::frames::{heading_from_yaw, project, reproject, yaw_from_quaternion, LatLon, Px4Mode};
 use crate::encounter::geometry::Pose;
 
 /// A value with the time it arrived.
@@ -50,7 +50,17 @@ pub enum OriginSource {
     GlobalOrigin,
     /// HOME_POSITION, used until (or unless) GPS_GLOBAL_ORIGIN arrives.
     Home,
+    /// PX4's local origin worked out from GLOBAL_POSITION_INT and LOCAL_POSITION_NED (or
+    /// ODOMETRY) that arrived together: the first telemetry gives it, so traffic counts
+    /// from the first report after a (re)start instead of waiting seconds for
+    /// HOME_POSITION. GPS_GLOBAL_ORIGIN, the same point from PX4 itself, replaces it;
+    /// HOME_POSITION (which may be elsewhere) does not.
+    Derived,
 }
+
+/// GLOBAL_POSITION_INT and the local position arriving at most this far apart describe the
+/// same moment closely enough to give the local origin (10 cm at 1 m/s).
+const ORIGIN_PAIR_S: f64 = 0.1;
 
 fn at<T>(value: T, at_s: f64) -> Option<Stamped<T>> {
     Some(Stamped { value, at_s })
@@ -167,7 +177,10 @@ impl Vehicle {
                 }
             }
             MavMessage::HOME_POSITION(h) => {
-                let from_origin = matches!(self.origin, Some((_, OriginSource::GlobalOrigin)));
+                let from_origin = matches!(
+                    self.origin,
+                    Some((_, OriginSource::GlobalOrigin | OriginSource::Derived))
+                );
                 if let (Some(p), false) = (LatLon::from_e7(h.latitude, h.longitude), from_origin) {
                     let alt_m = f64::from(h.altitude) / 1000.0;
                     self.origin = Some((Geodetic { at: p, alt_m }, OriginSource::Home));
@@ -183,7 +196,23 @@ impl Vehicle {
             MavMessage::MISSION_CURRENT(m) => self.mission_item = Some(m.seq),
             _ => return false,
         }
+        self.derive_origin();
         true
+    }
+
+    /// With no reference point yet, PX4's local origin from a global and a local position
+    /// of the same moment: the global position moved back by the local offset.
+    fn derive_origin(&mut self) {
+        let (None, Some(global), Some(local)) = (self.origin, self.global, self.local) else {
+            return;
+        };
+        if (global.at_s - local.at_s).abs() > ORIGIN_PAIR_S {
+            return;
+        }
+        let (north_m, east_m) = (local.value.north_m, local.value.east_m);
+        let at = reproject(global.value.at, -east_m, -north_m);
+        let alt_m = global.value.alt_m + local.value.down_m;
+        self.origin = Some((Geodetic { at, alt_m }, OriginSource::Derived));
     }
 
     /// Own pose in the paper frame (metres from the reference point), if everything it
@@ -267,6 +296,67 @@ mod tests {
             v.rebooted_by(&MavMessage::HEARTBEAT(HEARTBEAT_DATA::default())),
             None
         );
+    }
+
+    #[test]
+    fn the_first_telemetry_gives_the_local_origin_and_px4s_own_replaces_it() {
+        use mavlink::dialects::common::{
+            GLOBAL_POSITION_INT_DATA, GPS_GLOBAL_ORIGIN_DATA, HOME_POSITION_DATA,
+        };
+        let origin = LatLon {
+            lat_deg: 47.397_744_6,
+            lon_deg: 8.545_593_7,
+        };
+        // 20 m North, 5 m East of the origin, 10 m above it (489.1 m AMSL).
+        let here = reproject(origin, 5.0, 20.0);
+        let (lat, lon) = here.to_e7();
+        let global = MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
+            lat,
+            lon,
+            alt: 499_100,
+            ..Default::default()
+        });
+        let local = MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+            x: 20.0,
+            y: 5.0,
+            z: -10.0,
+            ..Default::default()
+        });
+        let mut v = Vehicle::default();
+        v.update(1.0, &global);
+        v.update(1.5, &local);
+        assert_eq!(v.origin, None, "0.5 s apart: not the same moment");
+        v.update(1.52, &global);
+        let (o, source) = v.origin.expect("derived");
+        assert_eq!(source, OriginSource::Derived);
+        let (e, n) = project(origin, o.at);
+        assert!(e.abs() < 0.02 && n.abs() < 0.02, "{e} {n}");
+        assert!((o.alt_m - 489.1).abs() < 1e-6);
+        let (hl, hn) = reproject(origin, 30.0, 0.0).to_e7();
+        v.update(
+            2.0,
+            &MavMessage::HOME_POSITION(HOME_POSITION_DATA {
+                latitude: hl,
+                longitude: hn,
+                ..Default::default()
+            }),
+        );
+        assert_eq!(
+            v.origin.unwrap().1,
+            OriginSource::Derived,
+            "home is not the origin"
+        );
+        let (ol, on) = origin.to_e7();
+        v.update(
+            3.0,
+            &MavMessage::GPS_GLOBAL_ORIGIN(GPS_GLOBAL_ORIGIN_DATA {
+                latitude: ol,
+                longitude: on,
+                altitude: 489_100,
+                ..Default::default()
+            }),
+        );
+        assert_eq!(v.origin.unwrap().1, OriginSource::GlobalOrigin);
     }
 
     #[test]

@@ -70,7 +70,8 @@ class Peer:
         self.setpoints = []  # receive times
         self.commands = []  # (t, COMMAND_LONG)
         self.heartbeats = []  # (sysid, compid, msg)
-        self.texts = []
+        self.texts = []  # (t, whole text), chunked STATUSTEXTs put back together here
+        self.chunks = {}  # (sysid, compid, id) -> [next chunk_seq, text so far]
         self.modes = [(0.0, MISSION)]
 
     def send(self, msg):
@@ -108,7 +109,24 @@ class Peer:
             elif kind == "HEARTBEAT":
                 self.heartbeats.append((m.get_srcSystem(), m.get_srcComponent(), m))
             elif kind == "STATUSTEXT":
-                self.texts.append((now, m.text))
+                self.statustext(now, m)
+
+    def statustext(self, now, m):
+        """MAVLink 2 chunking as the message definition gives it (pymavlink leaves it to
+        us): id 0 is a whole text; otherwise chunks share the id, chunk_seq counts from 0,
+        and a chunk with a null (shorter than 50 bytes) is the last."""
+        if m.id == 0:
+            self.texts.append((now, m.text))
+            return
+        key = (m.get_srcSystem(), m.get_srcComponent(), m.id)
+        seq, text = self.chunks.pop(key, [0, ""])
+        if m.chunk_seq != seq:
+            return  # a chunk was lost: the text is dropped
+        text += m.text
+        if len(m.text.encode()) < 50:
+            self.texts.append((now, text))
+        else:
+            self.chunks[key] = [seq + 1, text]
 
     def fly(self, dt):
         if self.mode == MISSION:
@@ -201,6 +219,12 @@ def main():
             run(peer, check)
         finally:
             daemon.terminate()
+            # Hear its last words while it hands back and exits (bounded).
+            until = time.monotonic() + 5.0
+            while daemon.poll() is None and time.monotonic() < until:
+                peer.receive(time.monotonic())
+                time.sleep(0.02)
+            peer.receive(time.monotonic())
             try:
                 out, _ = daemon.communicate(timeout=5)
                 summary = json.loads(out) if daemon.returncode == 0 else None
@@ -209,6 +233,7 @@ def main():
                 daemon.wait()
             stderr.close()
         check_signing(peer, summary, check)
+        check_texts(peer, check)
         if not all(results):
             print(open(os.path.join(tmp, "daemon.log")).read()[-3000:])
     passed = sum(results)
@@ -307,6 +332,20 @@ def run(peer, check):
     )
     if delay is not None:
         print("     (fallback %.3f s after the last position)" % delay)
+
+
+def check_texts(peer, check):
+    texts = [t for _, t in peer.texts]
+    up = [t for t in texts if t.startswith("CAS: px4-cas up, ")]
+    check("the daemon announces itself once (\"CAS: px4-cas up, ...\")", len(up) == 1, str(texts))
+    bye = [t for t in texts if t.startswith("CAS: px4-cas stopped (SIGTERM")]
+    check(
+        "its last words, longer than one STATUSTEXT, arrive whole in chunks",
+        len(bye) == 1 and len(bye[0]) > 50 and bye[0].endswith("until it is restarted"),
+        str(texts),
+    )
+    if bye:
+        print("     (%d characters: %r)" % (len(bye[0]), bye[0]))
 
 
 def check_signing(peer, summary, check):

@@ -90,11 +90,16 @@ fn unix_s(stamp: &str) -> Option<f64> {
     Some(days as f64 * 86_400.0 + h * 3600.0 + m * 60.0 + s)
 }
 
+/// When the vehicle booted, on the wall clock.
+fn boot_unix_s(f: &Flight) -> f64 {
+    f.finished.vehicle["boot_unix_s"]
+        .as_f64()
+        .unwrap_or(f64::NAN)
+}
+
 /// The daemon's log lines on the vehicle's clock: (s since the vehicle booted, line).
 fn log_lines(f: &Flight, log: &str) -> Vec<(f64, String)> {
-    let boot = f.finished.vehicle["boot_unix_s"]
-        .as_f64()
-        .unwrap_or(f64::NAN);
+    let boot = boot_unix_s(f);
     log.lines()
         .filter_map(|l| {
             let (stamp, rest) = l.split_once(' ')?;
@@ -122,6 +127,19 @@ fn logged(f: &Flight, log: &str, needle: &str, after_s: f64) -> Option<f64> {
         .into_iter()
         .find(|(t, l)| *t >= after_s && l.contains(needle))
         .map(|(t, _)| t)
+}
+
+/// A wall-clock instant the test noted (`what` if it never came) on the vehicle's clock.
+fn vehicle_s(f: &Flight, unix_s: Option<f64>, what: &str) -> Result<f64, String> {
+    Ok(unix_s.ok_or(what)? - boot_unix_s(f))
+}
+
+/// The vehicle reached the destination, whether or not the daemon's log shows it.
+fn vehicle_reached(f: &Flight) -> Result<(), String> {
+    check(
+        f.finished.vehicle["reached_s"].is_number(),
+        format!("destination not reached: {:?}", modes(f)),
+    )
 }
 
 fn ms(from_s: f64, to_s: f64) -> f64 {
@@ -272,10 +290,7 @@ fn telemetry_stops() -> Result<Row, String> {
     let noticed_s = logged(&f, &f.daemon_log, "watchdog: telemetry stale", lost_s - 0.1)
         .ok_or("no watchdog notice")?;
     // The daemon saw no position after the loss, so only the vehicle knows it arrived.
-    check(
-        f.finished.vehicle["reached_s"].is_number(),
-        format!("destination not reached: {:?}", modes(&f)),
-    )?;
+    vehicle_reached(&f)?;
     Row::of(
         &f,
         "telemetry stops (position + attitude, for good)",
@@ -508,10 +523,7 @@ fn injector_dies() -> Result<Row, String> {
             killed_unix_s = Some(now_unix_s());
         }
     })?;
-    let boot = f.finished.vehicle["boot_unix_s"]
-        .as_f64()
-        .unwrap_or(f64::NAN);
-    let killed_s = killed_unix_s.ok_or("never avoiding, injector not killed")? - boot;
+    let killed_s = vehicle_s(&f, killed_unix_s, "never avoiding, injector not killed")?;
     offboard_entered_and_left(&f)?;
     let back_s = mode_after(&f, killed_s, "AUTO.MISSION", Some("command")).ok_or(format!(
         "no release after the injector died: {:?}",
@@ -571,11 +583,8 @@ fn daemon_killed() -> Result<Row, String> {
         return Err(e);
     }
     let k = kill.ok_or("never avoiding, daemon not killed")?;
-    let boot = f.finished.vehicle["boot_unix_s"]
-        .as_f64()
-        .unwrap_or(f64::NAN);
-    let killed_s = k.unix_s - boot;
-    let restarted_s = k.restarted_unix_s.ok_or("not restarted")? - boot;
+    let killed_s = vehicle_s(&f, Some(k.unix_s), "")?;
+    let restarted_s = vehicle_s(&f, k.restarted_unix_s, "not restarted")?;
     let (failsafe_s, last_sp) = offboard_loss_failsafe(&f, killed_s - 0.2)?;
     // The restarted daemon finds POSCTL, a mode it did not command: it stays passive.
     check(
@@ -660,10 +669,7 @@ fn daemon_terminated() -> Result<Row, String> {
             term_unix_s = Some(now_unix_s());
         }
     })?;
-    let boot = f.finished.vehicle["boot_unix_s"]
-        .as_f64()
-        .unwrap_or(f64::NAN);
-    let term_s = term_unix_s.ok_or("never in OFFBOARD, daemon not stopped")? - boot;
+    let term_s = vehicle_s(&f, term_unix_s, "never avoiding, daemon not stopped")?;
     let told = told_at(&f, "CAS: stopping after this avoidance");
     check(
         told.iter().any(|t| *t >= term_s - 0.05),
@@ -681,10 +687,7 @@ fn daemon_terminated() -> Result<Row, String> {
         f.analysis["metrics"]["nmac"] == false,
         format!("NMAC: {}", f.analysis["metrics"]),
     )?;
-    check(
-        f.finished.vehicle["reached_s"].is_number(),
-        format!("destination not reached: {:?}", modes(&f)),
-    )?;
+    vehicle_reached(&f)?;
     Row::of(
         &f,
         "daemon stopped (SIGTERM, `systemctl stop`) 1 s into the avoidance, intruder near",

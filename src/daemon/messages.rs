@@ -257,6 +257,17 @@ mod tests {
             .collect()
     }
 
+    /// The whole texts `asm` puts together from `messages`, sent by 1/191.
+    fn heard(asm: &mut Reassembly, messages: &[MavMessage]) -> Vec<String> {
+        messages
+            .iter()
+            .filter_map(|m| match m {
+                MavMessage::STATUSTEXT(t) => asm.feed((1, 191), t),
+                _ => None,
+            })
+            .collect()
+    }
+
     #[test]
     fn a_long_statustext_goes_in_chunks_that_reassemble() {
         let mut out = StatusTexts::default();
@@ -275,14 +286,7 @@ mod tests {
             "cut at char boundaries"
         );
         let mut asm = Reassembly::default();
-        let whole: Vec<String> = chunks
-            .iter()
-            .filter_map(|m| match m {
-                MavMessage::STATUSTEXT(t) => asm.feed((1, 191), t),
-                _ => None,
-            })
-            .collect();
-        assert_eq!(whole, vec![long]);
+        assert_eq!(heard(&mut asm, &chunks), vec![long]);
         // Exactly 100 bytes: two full chunks and an empty one to end it; the next id.
         let full = out.encode(MavSeverity::MAV_SEVERITY_INFO, &"x".repeat(100));
         assert_eq!(
@@ -292,14 +296,7 @@ mod tests {
                 .collect::<Vec<_>>(),
             vec![(2, 0, 50), (2, 1, 50), (2, 2, 0)]
         );
-        let whole: Vec<String> = full
-            .iter()
-            .filter_map(|m| match m {
-                MavMessage::STATUSTEXT(t) => asm.feed((1, 191), t),
-                _ => None,
-            })
-            .collect();
-        assert_eq!(whole, vec!["x".repeat(100)]);
+        assert_eq!(heard(&mut asm, &full), vec!["x".repeat(100)]);
     }
 
     #[test]

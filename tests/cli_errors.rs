@@ -344,3 +344,15 @@ fn compare_refuses_a_missing_policy_and_too_few_runs() {
         &["--runs must be at least 2", "got 1"],
     );
 }
+
+#[test]
+fn an_offboard_loss_action_the_bench_does_not_model_is_refused_with_those_it_does() {
+    let o = px4_cas(&words("vehicle --com-obl-rc-act 3 --max-s 1"));
+    assert_fails_on_one_line(
+        &o,
+        &[
+            "--com-obl-rc-act 3",
+            "0 (Position), 1 (Altitude), 4 (Land) and 5 (Hold)",
+        ],
+    );
+}

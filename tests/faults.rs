@@ -194,7 +194,12 @@ fn ended(f: &Flight) -> String {
         Some(d) => format!(", NMAC (minDis {d:.2} m)"),
         None => String::new(),
     };
-    format!("{last}, {reached}{nmac}")
+    let landed = if f.finished.vehicle["landed_s"].is_number() {
+        ", descended blind, landed and disarmed"
+    } else {
+        ""
+    };
+    format!("{last}{landed}, {reached}{nmac}")
 }
 
 /// The recorder log parses completely with `analyze` and has one line per tick the
@@ -255,10 +260,11 @@ fn timeline(f: &Flight, from_s: f64) -> String {
 }
 
 /// PX4's offboard-loss failsafe after `after_s`, as the bench vehicle mirrors it: exactly
-/// `COM_OF_LOSS_T` after the last setpoint it received, POSCTL (`COM_OBL_RC_ACT` 0, hold);
+/// `COM_OF_LOSS_T` after the last setpoint it received, `mode` (POSCTL for `COM_OBL_RC_ACT`
+/// 0, AUTO.LOITER for 5);
 /// returns (failsafe, last setpoint).
-fn offboard_loss_failsafe(f: &Flight, after_s: f64) -> Result<(f64, f64), String> {
-    let failsafe_s = mode_after(f, after_s, "POSCTL", Some("offboard loss"))
+fn offboard_loss_failsafe(f: &Flight, after_s: f64, mode: &str) -> Result<(f64, f64), String> {
+    let failsafe_s = mode_after(f, after_s, mode, Some("offboard loss"))
         .ok_or(format!("no offboard-loss failsafe: {:?}", modes(f)))?;
     let last_sp = last_setpoint_before(f, failsafe_s).unwrap_or(f64::NAN);
     check(
@@ -345,7 +351,7 @@ fn link_flaps() -> Result<Row, String> {
     )?;
     let down_s = first_offboard_s(&f)? + INTO_OFFBOARD_S;
     // PX4's side: the setpoints stop reaching it, COM_OF_LOSS_T later it holds (POSCTL).
-    let (failsafe_s, _) = offboard_loss_failsafe(&f, down_s)?;
+    let (failsafe_s, _) = offboard_loss_failsafe(&f, down_s, "POSCTL")?;
     let noticed_s = logged(&f, &f.daemon_log, "watchdog: telemetry stale", down_s - 0.1)
         .ok_or("no watchdog notice")?;
     // Back up, PX4 shows its failsafe's POSCTL, a mode the daemon did not command: it
@@ -548,10 +554,18 @@ struct AtKill {
     restart_log: Option<std::path::PathBuf>,
 }
 
-fn daemon_killed() -> Result<Row, String> {
+/// The daemon killed mid avoidance with PX4's `COM_OBL_RC_ACT` = `action` and no RC, as
+/// on PX4 SITL: 0 (PX4's default) makes PX4 switch to POSCTL, which cannot run without an
+/// RC: it comes down blind; 5 holds in AUTO.LOITER.
+fn daemon_killed(action: u8) -> Result<Row, String> {
+    let (failsafe, fault) = match action {
+        0 => ("POSCTL", "daemon killed (SIGKILL) mid avoidance, restarted 2.5 s later; PX4's default COM_OBL_RC_ACT = 0, no RC"),
+        _ => ("AUTO.LOITER", "daemon killed (SIGKILL) mid avoidance, restarted 2.5 s later; COM_OBL_RC_ACT = 5 (Hold), no RC"),
+    };
     let dir = tempfile::tempdir().unwrap();
-    let mut s = opposite(dir.path(), "");
-    s.max_s = 30.0;
+    let mut s = opposite(dir.path(), &format!("--com-obl-rc-act {action}"));
+    // Room for the blind descent (10 m at 0.7 m/s) and the disarm after it.
+    s.max_s = 40.0;
     let mut kill: Option<AtKill> = None;
     let mut restart_error = None;
     let f = flown(&s, |rig: &mut Rig| match kill.as_mut() {
@@ -585,8 +599,9 @@ fn daemon_killed() -> Result<Row, String> {
     let k = kill.ok_or("never avoiding, daemon not killed")?;
     let killed_s = vehicle_s(&f, Some(k.unix_s), "")?;
     let restarted_s = vehicle_s(&f, k.restarted_unix_s, "not restarted")?;
-    let (failsafe_s, last_sp) = offboard_loss_failsafe(&f, killed_s - 0.2)?;
-    // The restarted daemon finds POSCTL, a mode it did not command: it stays passive.
+    let (failsafe_s, last_sp) = offboard_loss_failsafe(&f, killed_s - 0.2, failsafe)?;
+    // The restarted daemon finds the failsafe's mode, one it did not command: it stays
+    // passive.
     check(
         modes(&f).last().is_some_and(|(t, _, _)| *t == failsafe_s),
         format!("a mode change after the restart: {:?}", modes(&f)),
@@ -611,7 +626,7 @@ fn daemon_killed() -> Result<Row, String> {
             .all(|l| l["control"] == "idle" && l["passive"].is_string())
             && after
                 .iter()
-                .any(|l| l["passive"] == "not in mission (POSCTL)"),
+                .any(|l| l["passive"] == format!("not in mission ({failsafe})")),
         format!("the restarted daemon's lines: {after:?}"),
     )?;
     let restart_log =
@@ -627,18 +642,28 @@ fn daemon_killed() -> Result<Row, String> {
         no_origin == 0,
         format!("the restarted daemon refused reports as no_origin: {no_origin}"),
     )?;
+    let up = format!("CAS: px4-cas up, passive: not in mission ({failsafe})");
     check(
-        restart_log.contains("CAS: px4-cas up, passive: not in mission (POSCTL)"),
+        restart_log.contains(&up),
         "the restarted daemon did not announce itself as passive",
     )?;
+    let landed = f.finished.vehicle["landed_s"].is_number();
+    check(
+        landed == (action == 0),
+        format!("landed: {landed} with COM_OBL_RC_ACT {action}"),
+    )?;
+    let px4 = if action == 0 {
+        "PX4's failsafe: POSCTL, which cannot run without an RC: it descends at 0.7 m/s, lands and disarms"
+    } else {
+        "PX4's failsafe: AUTO.LOITER, holding position and height"
+    };
     let records = records_intact(&f, k.lines)?;
     Ok(Row {
-        fault: "daemon killed (SIGKILL) mid avoidance, restarted 2.5 s later",
+        fault,
         did: format!(
-            "nothing (killed); the vehicle's offboard-loss failsafe holds in POSCTL; the \
-             restarted daemon says \"CAS: px4-cas up, passive: not in mission (POSCTL)\", stays \
-             passive, sends no setpoint or command, refuses no ADS-B report for want of an \
-             origin; {} lines logged up to the kill, none torn",
+            "nothing (killed); {px4}; the restarted daemon says \"{up}\", stays passive, sends \
+             no setpoint or command, refuses no ADS-B report for want of an origin; {} lines \
+             logged up to the kill, none torn",
             k.lines
         ),
         reaction: format!(
@@ -880,7 +905,7 @@ fn corrupt_policy() -> Result<Row, String> {
 #[test]
 fn faults_end_to_end() {
     type Case = fn() -> Result<Row, String>;
-    let cases: [(&str, Case); 11] = [
+    let cases: [(&str, Case); 12] = [
         ("1 telemetry stops", telemetry_stops),
         ("2 telemetry gap", telemetry_gap),
         ("3 link flaps", link_flaps),
@@ -888,10 +913,11 @@ fn faults_end_to_end() {
         ("5 OFFBOARD denied", offboard_refused),
         ("6 pilot override", pilot_takeover),
         ("7 injector dies", injector_dies),
-        ("8 daemon killed", daemon_killed),
+        ("8 daemon killed", || daemon_killed(0)),
         ("9 corrupt policy", corrupt_policy),
         ("10 disk full", disk_full),
         ("11 daemon stopped", daemon_terminated),
+        ("12 daemon killed, Hold", || daemon_killed(5)),
     ];
     let start = Instant::now();
     let count = cases.len();

@@ -209,7 +209,11 @@ pub fn message(kind: Kind, state: &State) -> MavMessage {
         }
         Kind::ExtendedSysState => MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
             vtol_state: MavVtolState::MAV_VTOL_STATE_MC,
-            landed_state: MavLandedState::MAV_LANDED_STATE_IN_AIR,
+            landed_state: if state.up_m > 0.0 {
+                MavLandedState::MAV_LANDED_STATE_IN_AIR
+            } else {
+                MavLandedState::MAV_LANDED_STATE_ON_GROUND
+            },
         }),
         Kind::HomePosition => MavMessage::HOME_POSITION(HOME_POSITION_DATA {
             latitude: state.home.to_e7().0,

@@ -4,7 +4,9 @@
 //! It behaves like PX4 where the daemon depends on it: PX4's custom-mode HEARTBEAT, the
 //! AUTO.MISSION flight (straight to one waypoint at the mission speed, then loiter there),
 //! DO_SET_MODE with PX4's acceptance rules (OFFBOARD only while valid setpoints stream),
-//! the offboard-loss failsafe (`COM_OF_LOSS_T`, then `COM_OBL_RC_ACT` = Position), and
+//! the offboard-loss failsafe (`COM_OF_LOSS_T`, then `COM_OBL_RC_ACT`: Position, Altitude,
+//! Land or Hold; without an RC, PX4 cannot run Position or Altitude control and descends
+//! at `MPC_LAND_SPEED` to the ground, then disarms, as PX4 SITL did), and
 //! ADSB_VEHICLE re-sent on the other link. The airframe is the simulator's
 //! [`PointMass`] — the same code the simulator's multicopter flies — and the telemetry it
 //! sends is [`super::telemetry`]'s. Where this differs from PX4, docs/bench.md says so.
@@ -122,6 +124,11 @@ pub struct VehicleParams {
     pub point_mass: PointMassParams,
     /// Physics rate, Hz.
     pub physics_hz: f64,
+    /// `COM_OBL_RC_ACT`: what the offboard-loss failsafe switches to.
+    pub offboard_loss_action: OffboardLossAction,
+    /// An RC transmitter is connected (its sticks centred): POSCTL and ALTCTL hold. Without
+    /// one (PX4 SITL, most companion set-ups) they cannot run and the vehicle descends.
+    pub rc: bool,
     pub faults: Faults,
     /// End the run once the mission is complete and the vehicle settled (the demo's cue).
     pub exit_when_done: bool,
@@ -145,11 +152,54 @@ impl Default for VehicleParams {
             offboard_min_stream_s: 0.2,
             point_mass: PointMassParams::default(),
             physics_hz: 100.0,
+            offboard_loss_action: OffboardLossAction::Position,
+            rc: false,
             faults: Faults::default(),
             exit_when_done: false,
         }
     }
 }
+
+/// `COM_OBL_RC_ACT`, the values the bench models (PX4's default is Position).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OffboardLossAction {
+    /// 0: POSCTL (descends without an RC).
+    Position,
+    /// 1: ALTCTL (descends without an RC).
+    Altitude,
+    /// 4: AUTO.LAND.
+    Land,
+    /// 5: AUTO.LOITER, holding position and altitude.
+    Hold,
+}
+
+impl OffboardLossAction {
+    /// From the parameter's value; `None` for the ones the bench does not model (2 Manual,
+    /// 3 Return, 6 Terminate, 7 Disarm).
+    pub fn from_param(value: u8) -> Option<OffboardLossAction> {
+        Some(match value {
+            0 => OffboardLossAction::Position,
+            1 => OffboardLossAction::Altitude,
+            4 => OffboardLossAction::Land,
+            5 => OffboardLossAction::Hold,
+            _ => return None,
+        })
+    }
+
+    fn mode(self) -> Px4Mode {
+        match self {
+            OffboardLossAction::Position => Px4Mode::POSCTL,
+            OffboardLossAction::Altitude => Px4Mode::ALTCTL,
+            OffboardLossAction::Land => Px4Mode::LAND,
+            OffboardLossAction::Hold => Px4Mode::LOITER,
+        }
+    }
+}
+
+/// `MPC_LAND_SPEED`: how fast PX4 descends when it lands, or cannot hold height, m/s.
+pub const LAND_SPEED_MPS: f64 = 0.7;
+/// `COM_DISARM_LAND`: PX4 disarms this long after touching down, s.
+pub const DISARM_AFTER_LANDING_S: f64 = 2.0;
 
 /// PX4's own ids.
 pub const SYSTEM_ID: u8 = 1;
@@ -195,6 +245,10 @@ pub struct Report {
     /// pilot; PX4 would forward them with `MAV_x_FORWARD`): (s since boot, text).
     pub statustexts: Vec<(f64, String)>,
     pub stream: StreamStats,
+    /// When the vehicle touched down (a landing, or a blind descent), s since boot.
+    pub landed_s: Option<f64>,
+    /// Its height above home at the end, m.
+    pub final_up_m: f64,
     /// Where the vehicle is, paper frame (x East, y North) from home.
     pub final_x_m: f64,
     pub final_y_m: f64,
@@ -213,6 +267,8 @@ pub struct BenchVehicle {
     params: VehicleParams,
     mode: Px4Mode,
     armed: bool,
+    /// Height above home, m.
+    up_m: f64,
     body: PointMass,
     /// Where LOITER/POSCTL hold.
     hold: Pose,
@@ -240,12 +296,14 @@ pub type Out = (Link, MavMessage);
 impl BenchVehicle {
     pub fn new(params: VehicleParams) -> BenchVehicle {
         let body = PointMass::cruising(0.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0);
+        let up_m = params.flight_up_m;
         let mut v = BenchVehicle {
             streams: Streams::px4(),
             hold: Pose::new(0.0, 0.0, body.heading_rad),
             params,
             mode: Px4Mode::LOITER,
             armed: true,
+            up_m,
             body,
             physics_s: 0.0,
             mission_started: false,
@@ -265,6 +323,7 @@ impl BenchVehicle {
 
     pub fn report(&self) -> Report {
         Report {
+            final_up_m: self.up_m,
             final_x_m: self.body.x_m,
             final_y_m: self.body.y_m,
             ..self.report.clone()
@@ -501,7 +560,7 @@ impl BenchVehicle {
             mode: self.mode,
             armed: self.armed,
             body: self.body,
-            up_m: self.params.flight_up_m,
+            up_m: self.up_m,
             home: self.params.home,
             home_alt_m: self.params.home_alt_m,
             mission_item: u16::from(self.report.reached_s.is_some()),
@@ -588,7 +647,17 @@ impl BenchVehicle {
                 .stream
                 .is_some_and(|s| t_s - s.last_s <= self.params.offboard_loss_s);
             if !fresh {
-                self.set_mode(t_s, Px4Mode::POSCTL, "offboard loss", out);
+                let mode = self.params.offboard_loss_action.mode();
+                self.set_mode(t_s, mode, "offboard loss", out);
+                if self.descends() {
+                    // What PX4 SITL said, without an RC, before it came down.
+                    for link in Link::ALL {
+                        let text = "Matching flight task was not able to run, Nav state: 2";
+                        for m in self.texts.encode(MavSeverity::MAV_SEVERITY_ERROR, text) {
+                            out.push((link, m));
+                        }
+                    }
+                }
             } else if self
                 .params
                 .faults
@@ -624,6 +693,29 @@ impl BenchVehicle {
         };
         if let (Some(sp), true) = (setpoint, self.armed) {
             self.body.step(&self.params.point_mass, &sp, dt_s);
+        }
+        self.vertical(t_s, dt_s);
+    }
+
+    /// In a mode it cannot hold height in (POSCTL or ALTCTL without an RC) or landing, the
+    /// vehicle comes down at [`LAND_SPEED_MPS`], and disarms [`DISARM_AFTER_LANDING_S`]
+    /// after touching down.
+    fn descends(&self) -> bool {
+        let rc = self.params.rc || self.params.faults.pilot_takeover_after_s.is_some();
+        self.mode == Px4Mode::LAND
+            || (matches!(self.mode, Px4Mode::POSCTL | Px4Mode::ALTCTL) && !rc)
+    }
+
+    fn vertical(&mut self, t_s: f64, dt_s: f64) {
+        if !self.armed || !self.descends() {
+            return;
+        }
+        self.up_m = (self.up_m - LAND_SPEED_MPS * dt_s).max(0.0);
+        if self.up_m == 0.0 {
+            let landed_s = *self.report.landed_s.get_or_insert(t_s);
+            if t_s - landed_s >= DISARM_AFTER_LANDING_S {
+                self.armed = false;
+            }
         }
     }
 
@@ -808,6 +900,70 @@ mod tests {
             s.intervals_s.iter().all(|i| (i - 0.1).abs() < 1e-6),
             "{s:?}"
         );
+    }
+
+    /// Offboard loss as PX4 reacts to it, by `COM_OBL_RC_ACT` and whether an RC is there:
+    /// the default (Position) without an RC comes down blind and disarms on the ground.
+    #[test]
+    fn offboard_loss_follows_com_obl_rc_act_and_descends_without_rc() {
+        let lose_offboard = |action, rc| {
+            let mut v = BenchVehicle::new(VehicleParams {
+                offboard_loss_action: action,
+                rc,
+                ..VehicleParams::default()
+            });
+            run(&mut v, 0.0, 5.0, Some((3.0, 0.0)));
+            assert_eq!(
+                set_mode(&mut v, 5.0, Px4Mode::OFFBOARD),
+                MavResult::MAV_RESULT_ACCEPTED
+            );
+            let out = run(&mut v, 5.0, 7.0, None);
+            (v, out)
+        };
+        let (mut v, out) = lose_offboard(OffboardLossAction::Position, false);
+        assert_eq!(v.mode, Px4Mode::POSCTL);
+        let said = out.iter().any(|(_, m)| {
+            matches!(m, MavMessage::STATUSTEXT(t) if t.text.to_str().unwrap().starts_with("Matching flight task"))
+        });
+        assert!(said, "PX4's complaint");
+        let loss_s = v.report().modes.last().unwrap().t_s;
+        let up_m = v.report().final_up_m;
+        assert!(
+            (up_m - (10.0 - LAND_SPEED_MPS * (7.0 - loss_s))).abs() < 0.02,
+            "{up_m}"
+        );
+        // 10 m at 0.7 m/s: down 14.3 s after the loss, disarmed 2 s later.
+        let down_s = loss_s + 10.0 / LAND_SPEED_MPS;
+        run(&mut v, 7.0, down_s - 0.1, None);
+        assert!(v.armed && v.report().landed_s.is_none());
+        run(&mut v, down_s - 0.1, down_s + 1.0, None);
+        let landed_s = v.report().landed_s.expect("landed");
+        assert!((landed_s - down_s).abs() < 0.02, "{landed_s} vs {down_s}");
+        assert!(v.armed, "not yet disarmed");
+        run(&mut v, down_s + 1.0, down_s + 2.1, None);
+        assert!(
+            !v.armed,
+            "disarmed {DISARM_AFTER_LANDING_S} s after touching down"
+        );
+        assert_eq!(v.report().final_up_m, 0.0);
+
+        for (action, rc, mode) in [
+            (OffboardLossAction::Hold, false, Px4Mode::LOITER),
+            (OffboardLossAction::Position, true, Px4Mode::POSCTL),
+        ] {
+            let (mut v, _) = lose_offboard(action, rc);
+            run(&mut v, 7.0, 25.0, None);
+            assert_eq!(v.mode, mode);
+            assert!(
+                v.armed && v.report().landed_s.is_none(),
+                "{action:?}, rc {rc}"
+            );
+            assert_eq!(v.report().final_up_m, 10.0, "holds its height");
+        }
+        let (mut v, _) = lose_offboard(OffboardLossAction::Land, true);
+        assert_eq!(v.mode, Px4Mode::LAND);
+        run(&mut v, 7.0, 25.0, None);
+        assert!(v.report().landed_s.is_some(), "lands even with an RC");
     }
 
     #[test]

@@ -11,7 +11,7 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use px4_cas::bench::udp::{self, LinkSpec};
 use px4_cas::bench::vehicle::{
-    BenchVehicle, Faults, LinkFlap, VehicleParams, COMPONENT_ID, SYSTEM_ID,
+    BenchVehicle, Faults, LinkFlap, OffboardLossAction, VehicleParams, COMPONENT_ID, SYSTEM_ID,
 };
 use px4_cas::daemon::Sender;
 
@@ -41,6 +41,13 @@ pub struct Args {
     /// Start the mission this long after boot, s.
     #[arg(long, default_value_t = 3.0)]
     start_after_s: f64,
+    /// PX4's COM_OBL_RC_ACT, what the offboard-loss failsafe does: 0 Position (PX4's
+    /// default; without an RC it descends and lands), 1 Altitude (likewise), 4 Land, 5 Hold.
+    #[arg(long, default_value_t = 0)]
+    com_obl_rc_act: u8,
+    /// An RC transmitter is connected (POSCTL and ALTCTL then hold instead of descending).
+    #[arg(long)]
+    rc: bool,
     /// Fault: answer every OFFBOARD request with TEMPORARILY_REJECTED.
     #[arg(long)]
     refuse_offboard: bool,
@@ -136,6 +143,12 @@ pub fn run(args: Args) -> Result<()> {
             })
         })
         .transpose()?;
+    let offboard_loss_action = OffboardLossAction::from_param(args.com_obl_rc_act).ok_or_else(|| {
+        anyhow::anyhow!(
+            "--com-obl-rc-act {}: the bench models 0 (Position), 1 (Altitude), 4 (Land) and 5 (Hold); 2 (Manual), 3 (Return), 6 (Terminate) and 7 (Disarm) it does not",
+            args.com_obl_rc_act
+        )
+    })?;
     let mut point_mass = VehicleParams::default().point_mass;
     // Room to catch up with a moving setpoint, as in config/sim.toml (3 m/s at 1 m/s).
     point_mass.max_speed_mps = point_mass.max_speed_mps.max(3.0 * args.speed_mps);
@@ -144,6 +157,8 @@ pub fn run(args: Args) -> Result<()> {
         speed_mps: args.speed_mps,
         mission_start_s: Some(args.start_after_s),
         point_mass,
+        offboard_loss_action,
+        rc: args.rc,
         faults: Faults {
             refuse_offboard: args.refuse_offboard,
             pilot_takeover_after_s: args.pilot_takeover_after_s,

@@ -123,6 +123,8 @@ impl Px4Mode {
     pub const LOITER: Px4Mode = Px4Mode { main: 4, sub: 3 };
     pub const RTL: Px4Mode = Px4Mode { main: 4, sub: 5 };
     pub const POSCTL: Px4Mode = Px4Mode { main: 3, sub: 0 };
+    pub const ALTCTL: Px4Mode = Px4Mode { main: 2, sub: 0 };
+    pub const LAND: Px4Mode = Px4Mode { main: 4, sub: 6 };
 
     /// HEARTBEAT.custom_mode, the inverse of [`Px4Mode::from_custom_mode`] (the bench's
     /// vehicle sends it).

@@ -1023,6 +1023,14 @@ fn the_daemon_announces_itself_and_every_change_of_passivity() {
             "CAS: monitoring"
         ]
     );
+    // The recorder notes them on the line of the tick that said them.
+    let recorded: Vec<&str> = sim
+        .records
+        .iter()
+        .flat_map(|r| r.notices.iter().map(String::as_str))
+        .filter(|n| n.contains("px4-cas up") || *n == "CAS: monitoring")
+        .collect();
+    assert_eq!(recorded, said);
     // The first text is longer than one STATUSTEXT: it goes out in chunks.
     let chunks: Vec<(u16, u8)> = sim
         .sent

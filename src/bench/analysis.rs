@@ -36,6 +36,8 @@ struct Line {
     late_s: Option<f64>,
     #[serde(default)]
     rejected: Option<Rejections>,
+    #[serde(default)]
+    notices: Vec<String>,
 }
 
 #[derive(Deserialize)]
@@ -54,7 +56,8 @@ struct WatchdogLine {
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Event {
     pub t_s: f64,
-    /// "mode" (PX4's), "control" (the daemon's) or "watchdog".
+    /// "mode" (PX4's), "control" (the daemon's), "watchdog", or "said" (a STATUSTEXT the
+    /// daemon sent).
     pub what: &'static str,
     pub value: String,
 }
@@ -161,6 +164,13 @@ pub fn analyze(text: &str, params: &ModelParams) -> Result<Analysis, String> {
                 });
             }
         }
+        analysis
+            .timeline
+            .extend(line.notices.iter().map(|text| Event {
+                t_s: line.t_s,
+                what: "said",
+                value: text.clone(),
+            }));
         last = (
             line.mode.clone(),
             line.control.clone(),
@@ -292,6 +302,29 @@ mod tests {
             .collect();
         assert_eq!(controls, ["idle", "avoiding", "idle"]);
         assert!(a.plot("t").starts_with("<svg"));
+    }
+
+    #[test]
+    fn what_the_daemon_said_is_in_the_timeline() {
+        let said = line(0.0, 0.0, 30.0, "release", "idle").replace(
+            "}\n",
+            ",\"notices\":[\"CAS: px4-cas up, monitoring\",\"CAS: monitoring\"]}\n",
+        );
+        let log = said + &line(1.0, 1.0, 29.0, "release", "idle");
+        let a = analyze(&log, &ModelParams::default()).unwrap();
+        let texts: Vec<(f64, &str)> = a
+            .timeline
+            .iter()
+            .filter(|e| e.what == "said")
+            .map(|e| (e.t_s, e.value.as_str()))
+            .collect();
+        assert_eq!(
+            texts,
+            [
+                (0.0, "CAS: px4-cas up, monitoring"),
+                (0.0, "CAS: monitoring")
+            ]
+        );
     }
 
     #[test]

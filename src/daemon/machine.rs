@@ -195,6 +195,8 @@ pub struct Daemon {
     finish_by_s: Option<f64>,
     /// Numbers our chunked STATUSTEXTs.
     texts: StatusTexts,
+    /// What we told the ground station since the last recorder line, for the next one.
+    unrecorded: Vec<String>,
     /// Why we were passive when we last said so (`None` inside: monitoring); `None` until
     /// the first announcement, made once the autopilot is heard.
     announced: Option<Option<String>>,
@@ -246,6 +248,7 @@ impl Daemon {
             shutting_down: false,
             finish_by_s: None,
             texts: StatusTexts::default(),
+            unrecorded: Vec::new(),
             announced: None,
         }
     }
@@ -493,6 +496,7 @@ impl Daemon {
         for message in self.texts.encode(severity, &text) {
             self.send(Dest::All, message, out);
         }
+        self.unrecorded.push(text.clone());
         out.notices.push(Notice { severity, text });
     }
 
@@ -960,6 +964,7 @@ impl Daemon {
                 tripped: self.trip(now_s).map(Trip::name),
             },
             rejected: self.traffic.rejected(),
+            notices: std::mem::take(&mut self.unrecorded),
         });
     }
 

@@ -72,4 +72,8 @@ pub struct TickRecord {
     pub watchdog: WatchdogRecord,
     /// ADS-B reports refused since start, by reason (cumulative).
     pub rejected: Rejections,
+    /// What the daemon told the ground station (STATUSTEXT) since the previous line, in
+    /// order; absent when nothing.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub notices: Vec<String>,
 }

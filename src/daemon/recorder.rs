@@ -279,6 +279,7 @@ mod tests {
                 tripped: None,
             },
             rejected: Default::default(),
+            notices: vec![],
         }
     }
 

@@ -750,6 +750,9 @@ mod tests {
         assert_eq!(e.line, Some(2), "{e}");
         let e = parse("[traffic]\nstale = 3\n").unwrap_err();
         assert!(e.message.contains("unknown field `stale`"), "{e}");
+        let e = parse("[offboard]\nshutdown_finish_s = 301.0\n").unwrap_err();
+        assert_eq!(e.line, Some(2), "{e}");
+        assert!(e.message.contains("must be between 0 and 300"), "{e}");
     }
 
     #[test]

@@ -386,32 +386,30 @@ impl Daemon {
                 self.finish_by_s = Some(now_s + within_s);
                 Shutdown::Finish { within_s }
             }
-            Some(d) if d <= self.range_m => {
-                self.hold_for_shutdown(now_s, d, out);
-                Shutdown::HandBack
-            }
-            _ => {
-                self.notify(
-                    out,
-                    MavSeverity::MAV_SEVERITY_WARNING,
-                    "CAS: shutting down, back to mission",
-                );
-                self.release(now_s, Px4Mode::MISSION, true);
+            nearest => {
+                self.hand_back_for_shutdown(now_s, nearest, out);
                 Shutdown::HandBack
             }
         }
     }
 
-    /// Shutting down with an intruder `distance_m` away and no time left to avoid it: hold.
-    fn hold_for_shutdown(&mut self, now_s: f64, distance_m: f64, out: &mut Outputs) {
-        self.notify(
-            out,
-            MavSeverity::MAV_SEVERITY_WARNING,
-            format!("CAS: stopping, intruder {distance_m:.0} m: holding (LOITER)"),
-        );
+    /// Shutting down with no time left to avoid: hold (AUTO.LOITER) if the nearest intruder
+    /// is within the detection range, else back to the mission.
+    fn hand_back_for_shutdown(&mut self, now_s: f64, nearest_m: Option<f64>, out: &mut Outputs) {
+        let (target, text) = match nearest_m {
+            Some(d) if d <= self.range_m => (
+                Px4Mode::LOITER,
+                format!("CAS: stopping, intruder {d:.0} m: holding (LOITER)"),
+            ),
+            _ => (
+                Px4Mode::MISSION,
+                "CAS: shutting down, back to mission".to_string(),
+            ),
+        };
+        self.notify(out, MavSeverity::MAV_SEVERITY_WARNING, text);
         self.finish_by_s = None;
         self.executor.reset();
-        self.release(now_s, Px4Mode::LOITER, true);
+        self.release(now_s, target, true);
     }
 
     /// Shutting down mid-avoidance: once the manoeuvre is over the plan is done; at its
@@ -423,19 +421,8 @@ impl Daemon {
         if !matches!(self.control, Control::Engaging | Control::Avoiding) {
             self.finish_by_s = None;
         } else if now_s >= by_s {
-            match self.nearest_intruder_m(now_s) {
-                Some(d) if d <= self.range_m => self.hold_for_shutdown(now_s, d, out),
-                _ => {
-                    self.notify(
-                        out,
-                        MavSeverity::MAV_SEVERITY_WARNING,
-                        "CAS: shutting down, back to mission",
-                    );
-                    self.finish_by_s = None;
-                    self.executor.reset();
-                    self.release(now_s, Px4Mode::MISSION, true);
-                }
-            }
+            let nearest = self.nearest_intruder_m(now_s);
+            self.hand_back_for_shutdown(now_s, nearest, out);
         }
     }
 

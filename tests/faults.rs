@@ -2,7 +2,7 @@
 //! (`px4-cas run`) against the bench vehicle and the injector, each its own process, in
 //! real time, with one fault per flight — and the daemon refusing a corrupt policy.
 //!
-//! The flights run at once in threads (≈ 40 s each, the suite ≈ 45 s alone); each child is
+//! The flights run in threads, six at a time (≈ 40–75 s each, the suite ≈ 116 s); each child is
 //! reaped by the rig's guards whatever happens, every wait has a deadline, ports are free
 //! ones on 127.0.0.1, the encounter is the opposite flight with seed 2026 at a fixed phase.
 //! For each fault the test asserts what the daemon must do, and prints one row of the
@@ -32,6 +32,8 @@ use px4_cas::bench::vehicle::REBOOT_DOWNTIME_S;
 use px4_cas::sim::scenario::Scenario;
 use serde_json::Value;
 
+/// Flights flown at once.
+const WAVE: usize = 6;
 /// The vehicle's faults fire this long after it first enters OFFBOARD, s.
 const INTO_OFFBOARD_S: f64 = 1.0;
 /// PX4's `COM_OF_LOSS_T` as the bench vehicle has it, s.
@@ -921,21 +923,25 @@ fn faults_end_to_end() {
     ];
     let start = Instant::now();
     let count = cases.len();
-    let handles: Vec<_> = cases
-        .into_iter()
-        .map(|(name, case)| (name, std::thread::spawn(case)))
-        .collect();
     let mut failures = vec![];
     println!("| fault | what the daemon did | reaction (ms from the fault) | vehicle ended in | recorded data |");
     println!("|---|---|---|---|---|");
-    for (name, h) in handles {
-        match h.join() {
-            Ok(Ok(r)) => println!(
-                "| {} | {} | {} | {} | {} |",
-                r.fault, r.did, r.reaction, r.ended, r.records
-            ),
-            Ok(Err(e)) => failures.push(format!("{name}: {e}")),
-            Err(_) => failures.push(format!("{name}: panicked")),
+    // Six real-time flights at once (18 processes on 2 cores) leave the daemons their
+    // timing; twelve at once starved one into never engaging.
+    for wave in cases.chunks(WAVE) {
+        let handles: Vec<_> = wave
+            .iter()
+            .map(|&(name, case)| (name, std::thread::spawn(case)))
+            .collect();
+        for (name, h) in handles {
+            match h.join() {
+                Ok(Ok(r)) => println!(
+                    "| {} | {} | {} | {} | {} |",
+                    r.fault, r.did, r.reaction, r.ended, r.records
+                ),
+                Ok(Err(e)) => failures.push(format!("{name}: {e}")),
+                Err(_) => failures.push(format!("{name}: panicked")),
+            }
         }
     }
     println!("{count} faults in {:.1} s", start.elapsed().as_secs_f64());

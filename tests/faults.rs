@@ -637,12 +637,13 @@ fn daemon_killed(action: u8) -> Result<Row, String> {
         !restart_log.contains("CAS: intruder"),
         "the restarted daemon engaged",
     )?;
-    // Restarted beside the intruder: its reference point comes with the first telemetry,
-    // so no report is refused for want of one.
-    let no_origin = &f.finished.daemon["rejected"]["no_origin"];
+    // Restarted beside the intruder: its reference point comes with the first position
+    // telemetry (≤ 33 ms after start at 30 Hz), so at most a report that beats it (ADS-B
+    // comes at 2 Hz) is refused for want of one, instead of every report for 1–4 s.
+    let no_origin = f.finished.daemon["rejected"]["no_origin"].as_u64();
     check(
-        no_origin == 0,
-        format!("the restarted daemon refused reports as no_origin: {no_origin}"),
+        no_origin.is_some_and(|n| n <= 1),
+        format!("the restarted daemon refused reports as no_origin: {no_origin:?}"),
     )?;
     let up = format!("CAS: px4-cas up, passive: not in mission ({failsafe})");
     check(
@@ -664,7 +665,7 @@ fn daemon_killed(action: u8) -> Result<Row, String> {
         fault,
         did: format!(
             "nothing (killed); {px4}; the restarted daemon says \"{up}\", stays passive, sends \
-             no setpoint or command, refuses no ADS-B report for want of an origin; {} lines \
+             no setpoint or command, refuses at most one ADS-B report for want of an origin; {} lines \
              logged up to the kill, none torn",
             k.lines
         ),

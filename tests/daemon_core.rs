@@ -4,7 +4,9 @@
 //! The scripted vehicle answers as MAVLINK.md says PX4 does: telemetry at 50 Hz, HEARTBEAT
 //! at 1 Hz (mode changes show in the next one), DO_SET_MODE ACKed and OFFBOARD entered only
 //! after a setpoint stream, AUTO.MISSION flying North at 1 m/s, OFFBOARD flying to the
-//! setpoint, and POSCTL after 1 s without setpoints.
+//! setpoint, and POSCTL after 1 s without setpoints. It answers PARAM_REQUEST_READ for the
+//! failsafe settings the daemon checks (integers bytewise, as PX4 does: the recommended
+//! COM_OBL_RC_ACT 5 unless a test sets another) and sends SYS_STATUS with its HEARTBEAT.
 
 use std::path::Path;
 use std::sync::Arc;
@@ -77,6 +79,11 @@ struct Sim {
     setpoints_seen: usize,
     next_heartbeat_s: f64,
     next_adsb_s: f64,
+    /// COM_OBL_RC_ACT, COM_OF_LOSS_T, NAV_TRAFF_AVOID as PX4 answers them; `None`: it
+    /// does not answer PARAM_REQUEST_READ.
+    px4_params: Option<[f64; 3]>,
+    /// SYS_STATUS says an RC is connected.
+    rc: bool,
     sent: Vec<Sent>,
     records: Vec<TickRecord>,
     notices: Vec<(f64, String)>,
@@ -116,6 +123,8 @@ impl Sim {
             setpoints_seen: 0,
             next_heartbeat_s: 0.0,
             next_adsb_s: 0.0,
+            px4_params: Some([5.0, 1.0, 1.0]),
+            rc: false,
             sent: vec![],
             records: vec![],
             notices: vec![],
@@ -166,9 +175,61 @@ impl Sim {
         })
     }
 
+    /// PARAM_VALUE of the parameter `name` as PX4 sends it, if PX4 has it.
+    fn param_value(&self, name: &str) -> Option<MavMessage> {
+        let names = ["COM_OBL_RC_ACT", "COM_OF_LOSS_T", "NAV_TRAFF_AVOID"];
+        let index = names.iter().position(|n| *n == name)?;
+        let value = self.px4_params?[index];
+        let (param_value, param_type) = if name == "COM_OF_LOSS_T" {
+            (value as f32, MavParamType::MAV_PARAM_TYPE_REAL32)
+        } else {
+            (
+                f32::from_bits(value as i32 as u32),
+                MavParamType::MAV_PARAM_TYPE_INT32,
+            )
+        };
+        Some(MavMessage::PARAM_VALUE(PARAM_VALUE_DATA {
+            param_value,
+            param_count: 3,
+            param_index: index as u16,
+            param_id: name.into(),
+            param_type,
+        }))
+    }
+
+    /// A ground station sets one of PX4's parameters: PX4 broadcasts the new value.
+    fn set_param(&mut self, name: &str, value: f64) {
+        let index = ["COM_OBL_RC_ACT", "COM_OF_LOSS_T", "NAV_TRAFF_AVOID"]
+            .iter()
+            .position(|n| *n == name)
+            .unwrap();
+        self.px4_params.as_mut().unwrap()[index] = value;
+        let broadcast = self.param_value(name).unwrap();
+        self.feed(broadcast);
+    }
+
+    fn sys_status(&self) -> MavMessage {
+        let receiver = if self.rc {
+            MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_RC_RECEIVER
+        } else {
+            MavSysStatusSensor::empty()
+        };
+        MavMessage::SYS_STATUS(SYS_STATUS_DATA {
+            onboard_control_sensors_present: receiver,
+            onboard_control_sensors_enabled: MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_RC_RECEIVER,
+            onboard_control_sensors_health: receiver,
+            ..Default::default()
+        })
+    }
+
     /// What PX4 does with a message from the daemon.
     fn react(&mut self, message: MavMessage) {
         match message {
+            MavMessage::PARAM_REQUEST_READ(r) => {
+                if let Some(value) = self.param_value(r.param_id.to_str().unwrap()) {
+                    self.feed(value);
+                }
+            }
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(s) => {
                 self.last_setpoint = Some((
                     self.t_s,
@@ -271,6 +332,7 @@ impl Sim {
         if self.t_s >= self.next_heartbeat_s && self.heartbeats {
             self.next_heartbeat_s += 1.0;
             self.feed(self.heartbeat());
+            self.feed(self.sys_status());
             let (latitude, longitude) = Sim::geodetic(0.0, 0.0);
             self.feed(MavMessage::HOME_POSITION(HOME_POSITION_DATA {
                 latitude,
@@ -1047,4 +1109,103 @@ fn the_daemon_announces_itself_and_every_change_of_passivity() {
         out.notices[0].text,
         "CAS: px4-cas stopped (SIGTERM), PX4 in AUTO.MISSION: no collision avoidance until it is restarted"
     );
+}
+
+fn requests_of(sim: &Sim, name: &str) -> usize {
+    sim.sent
+        .iter()
+        .filter(|s| {
+            matches!(&s.message, MavMessage::PARAM_REQUEST_READ(r)
+                if r.param_id.to_str().unwrap() == name && r.param_index == -1
+                    && r.target_system == 1 && r.target_component == 1)
+        })
+        .count()
+}
+
+#[test]
+fn px4s_default_failsafe_without_an_rc_keeps_the_daemon_passive_until_it_is_fixed() {
+    let mut sim = Sim::new(Mode::Active);
+    sim.px4_params = Some([0.0, 1.0, 1.0]);
+    sim.run_until(12.0);
+    assert_eq!(requests_of(&sim, "COM_OBL_RC_ACT"), 1, "answered at once");
+    assert!(sim.noticed(
+        "CAS: PX4 COM_OBL_RC_ACT=0 (Position) without RC: losing px4-cas, PX4 descends blind and lands; set 5 (Hold); passive until then"
+    ), "{:?}", sim.notices);
+    assert!(sim.noticed("CAS: px4-cas up, passive: PX4 settings: COM_OBL_RC_ACT"));
+    // The intruder came within range: nothing streamed, nothing commanded.
+    assert!(sim
+        .records
+        .iter()
+        .any(|r| r.observation.is_some_and(|o| o.is_detection())));
+    assert_eq!(sim.commands_sent(), 0);
+    assert!(sim.records.iter().all(|r| r.control == "idle"));
+    // The ground station sets 5: PX4 broadcasts it and the daemon monitors again.
+    let mut again = Sim::new(Mode::Active);
+    again.px4_params = Some([0.0, 1.0, 1.0]);
+    again.run_until(1.5);
+    assert!(again.noticed("CAS: px4-cas up, passive: PX4 settings: COM_OBL_RC_ACT"));
+    again.set_param("COM_OBL_RC_ACT", 5.0);
+    again.run_until(2.5);
+    assert!(again.noticed("CAS: monitoring"), "{:?}", again.notices);
+    again.run_until_that(20.0, avoiding);
+}
+
+#[test]
+fn with_an_rc_position_is_safe_and_losing_the_rc_is_said() {
+    let mut sim = Sim::new(Mode::Active);
+    sim.px4_params = Some([0.0, 1.0, 1.0]);
+    sim.rc = true;
+    sim.run_until(3.0);
+    assert!(!sim.noticed("COM_OBL_RC_ACT"), "{:?}", sim.notices);
+    sim.rc = false;
+    sim.run_until(4.1);
+    assert!(sim.noticed("COM_OBL_RC_ACT=0 (Position) without RC"));
+    assert!(sim.noticed("CAS: passive: PX4 settings: COM_OBL_RC_ACT"));
+}
+
+#[test]
+fn an_accepted_hazard_is_said_at_start_and_flown() {
+    let mut config = DaemonConfig::default();
+    config.px4.accept = vec!["COM_OBL_RC_ACT".into()];
+    let mut sim = Sim::with(config);
+    sim.px4_params = Some([0.0, 1.0, 1.0]);
+    sim.run_until_that(20.0, avoiding);
+    assert!(sim.noticed("descends blind and lands; set 5 (Hold) (accepted in px4.accept)"));
+    assert!(sim.noticed("CAS: px4-cas up, monitoring"));
+}
+
+#[test]
+fn an_autopilot_that_does_not_answer_is_asked_three_times_and_blocks_nothing() {
+    let mut sim = Sim::new(Mode::Active);
+    sim.px4_params = None;
+    let engaged_s = sim.run_until_that(20.0, avoiding);
+    for name in ["COM_OBL_RC_ACT", "COM_OF_LOSS_T", "NAV_TRAFF_AVOID"] {
+        assert_eq!(requests_of(&sim, name), 3, "{name}");
+        assert!(sim.noticed(&format!(
+            "CAS: PX4 did not give {name} (3 requests): cannot tell what it does if px4-cas stops"
+        )));
+    }
+    let up = sim
+        .notices
+        .iter()
+        .find(|(_, n)| n.contains("px4-cas up"))
+        .unwrap();
+    // Said at the first decision tick after the last request's 0.5 s.
+    assert!(up.0 <= 2.1, "said at {} s", up.0);
+    assert!(engaged_s > up.0);
+}
+
+#[test]
+fn the_settings_are_read_in_advisory_mode_too_and_after_a_reboot_again() {
+    let mut sim = Sim::new(Mode::Advisory);
+    sim.px4_params = Some([3.0, 1.0, 2.0]);
+    sim.run_until(2.0);
+    assert_eq!(sim.commands_sent(), 0);
+    assert!(sim.noticed("COM_OBL_RC_ACT=3 (Return): losing px4-cas, PX4 flies home"));
+    assert!(
+        sim.noticed("NAV_TRAFF_AVOID=2 (Return): PX4's own traffic avoidance takes the vehicle")
+    );
+    sim.boot_s = sim.t_s;
+    sim.run_until(4.0);
+    assert_eq!(requests_of(&sim, "COM_OBL_RC_ACT"), 2);
 }

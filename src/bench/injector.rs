@@ -342,6 +342,7 @@ mod tests {
             },
             home_alt_m: 489.109,
             mission_item: 0,
+            rc: false,
         }
     }
 

@@ -8,10 +8,10 @@
 //! vehicle's metres.
 
 use mavlink::dialects::common::{
-    MavAutopilot, MavFrame, MavLandedState, MavMessage, MavModeFlag, MavState, MavType,
-    MavVtolState, MissionState, ATTITUDE_DATA, EXTENDED_SYS_STATE_DATA, GLOBAL_POSITION_INT_DATA,
-    HEARTBEAT_DATA, HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA, MISSION_CURRENT_DATA,
-    ODOMETRY_DATA,
+    MavAutopilot, MavFrame, MavLandedState, MavMessage, MavModeFlag, MavState, MavSysStatusSensor,
+    MavType, MavVtolState, MissionState, ATTITUDE_DATA, EXTENDED_SYS_STATE_DATA,
+    GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA, HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA,
+    MISSION_CURRENT_DATA, ODOMETRY_DATA, SYS_STATUS_DATA,
 };
 
 use super::vehicle::{Link, Out};
@@ -29,6 +29,8 @@ pub struct State {
     pub home: LatLon,
     pub home_alt_m: f64,
     pub mission_item: u16,
+    /// An RC transmitter is connected.
+    pub rc: bool,
 }
 
 /// The messages the vehicle streams.
@@ -42,6 +44,7 @@ pub enum Kind {
     ExtendedSysState,
     HomePosition,
     MissionCurrent,
+    SysStatus,
 }
 
 impl Kind {
@@ -66,8 +69,8 @@ pub struct Streams(Vec<Stream>);
 
 impl Streams {
     /// PX4 SITL's rates: the onboard link as recorded (ATTITUDE 99 Hz, GLOBAL_POSITION_INT
-    /// 49.5 Hz, LOCAL_POSITION_NED and ODOMETRY 29.7 Hz, EXTENDED_SYS_STATE 4.9 Hz,
-    /// HEARTBEAT and MISSION_CURRENT 1 Hz, HOME_POSITION 0.5 Hz); the GCS link at PX4's
+    /// 49.5 Hz, LOCAL_POSITION_NED and ODOMETRY 29.7 Hz, EXTENDED_SYS_STATE and SYS_STATUS
+    /// 4.9 Hz, HEARTBEAT and MISSION_CURRENT 1 Hz, HOME_POSITION 0.5 Hz); the GCS link at PX4's
     /// `normal` mode defaults for what a ground station needs.
     pub fn px4() -> Streams {
         use Kind::*;
@@ -78,6 +81,7 @@ impl Streams {
             (LocalPosition, 30.0),
             (Odometry, 30.0),
             (ExtendedSysState, 5.0),
+            (SysStatus, 5.0),
             (HomePosition, 0.5),
             (MissionCurrent, 1.0),
         ];
@@ -86,6 +90,7 @@ impl Streams {
             (Attitude, 20.0),
             (GlobalPosition, 5.0),
             (ExtendedSysState, 1.0),
+            (SysStatus, 1.0),
             (HomePosition, 0.5),
             (MissionCurrent, 1.0),
         ];
@@ -147,6 +152,22 @@ pub fn message(kind: Kind, state: &State) -> MavMessage {
                     MavState::MAV_STATE_STANDBY
                 },
                 mavlink_version: 3,
+            })
+        }
+        Kind::SysStatus => {
+            // The sensor words PX4 SITL sent (../shared/fixtures: its RC receiver enabled,
+            // neither present nor healthy); with an RC, present and healthy too.
+            let rc = if state.rc {
+                MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_RC_RECEIVER.bits()
+            } else {
+                0
+            };
+            let word = |bits: u32| MavSysStatusSensor::from_bits_retain(bits | rc);
+            MavMessage::SYS_STATUS(SYS_STATUS_DATA {
+                onboard_control_sensors_present: word(0x0300_402f),
+                onboard_control_sensors_enabled: word(0x0301_402f),
+                onboard_control_sensors_health: word(0x0320_883f),
+                ..SYS_STATUS_DATA::default()
             })
         }
         Kind::Attitude => MavMessage::ATTITUDE(ATTITUDE_DATA {

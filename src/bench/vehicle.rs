@@ -7,7 +7,8 @@
 //! the offboard-loss failsafe (`COM_OF_LOSS_T`, then `COM_OBL_RC_ACT`: Position, Altitude,
 //! Land or Hold; without an RC, PX4 cannot run Position or Altitude control and descends
 //! at `MPC_LAND_SPEED` to the ground, then disarms, as PX4 SITL did), and
-//! ADSB_VEHICLE re-sent on the other link. The airframe is the simulator's
+//! ADSB_VEHICLE re-sent on the other link, and the parameters and SYS_STATUS px4-cas's
+//! start-up check reads. The airframe is the simulator's
 //! [`PointMass`] — the same code the simulator's multicopter flies — and the telemetry it
 //! sends is [`super::telemetry`]'s. Where this differs from PX4, docs/bench.md says so.
 //!
@@ -19,9 +20,9 @@
 use std::time::Duration;
 
 use mavlink::dialects::common::{
-    AdsbFlags, MavCmd, MavFrame, MavMessage, MavModeFlag, MavResult, MavSeverity,
+    AdsbFlags, MavCmd, MavFrame, MavMessage, MavModeFlag, MavParamType, MavResult, MavSeverity,
     PositionTargetTypemask, COMMAND_ACK_DATA, COMMAND_LONG_DATA, MISSION_ITEM_REACHED_DATA,
-    SET_POSITION_TARGET_LOCAL_NED_DATA,
+    PARAM_REQUEST_READ_DATA, PARAM_VALUE_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
 use serde::Serialize;
 
@@ -152,7 +153,7 @@ impl Default for VehicleParams {
             offboard_min_stream_s: 0.2,
             point_mass: PointMassParams::default(),
             physics_hz: 100.0,
-            offboard_loss_action: OffboardLossAction::Position,
+            offboard_loss_action: OffboardLossAction::Hold,
             rc: false,
             faults: Faults::default(),
             exit_when_done: false,
@@ -160,7 +161,8 @@ impl Default for VehicleParams {
     }
 }
 
-/// `COM_OBL_RC_ACT`, the values the bench models (PX4's default is Position).
+/// `COM_OBL_RC_ACT`, the values the bench models (PX4's default is Position; the bench's is
+/// Hold, the setting docs/operations.md asks for).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum OffboardLossAction {
     /// 0: POSCTL (descends without an RC).
@@ -184,6 +186,16 @@ impl OffboardLossAction {
             5 => OffboardLossAction::Hold,
             _ => return None,
         })
+    }
+
+    /// The parameter's value.
+    pub fn param(self) -> u8 {
+        match self {
+            OffboardLossAction::Position => 0,
+            OffboardLossAction::Altitude => 1,
+            OffboardLossAction::Land => 4,
+            OffboardLossAction::Hold => 5,
+        }
     }
 
     fn mode(self) -> Px4Mode {
@@ -418,6 +430,11 @@ impl BenchVehicle {
                     }),
                 ));
             }
+            MavMessage::PARAM_REQUEST_READ(r) if for_us(r.target_system, r.target_component) => {
+                if let Some(value) = self.param_value(r) {
+                    out.push((link, value));
+                }
+            }
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(s) => self.setpoint(now_s, s),
             MavMessage::STATUSTEXT(t) if link == Link::Onboard => {
                 let sender = (from.system_id, from.component_id);
@@ -437,6 +454,41 @@ impl BenchVehicle {
             }
             _ => {}
         }
+    }
+
+    /// PX4's answer to a PARAM_REQUEST_READ of one of the parameters the bench has (what
+    /// px4-cas checks at start), integers encoded bytewise as PX4 does; by name or by index.
+    /// `NAV_TRAFF_AVOID` is 1 (warn only): the bench has no traffic avoidance of its own.
+    /// Anything else goes unanswered, as PX4 does for a name it does not know.
+    fn param_value(&self, r: &PARAM_REQUEST_READ_DATA) -> Option<MavMessage> {
+        let int = |v: i32| (f32::from_bits(v as u32), MavParamType::MAV_PARAM_TYPE_INT32);
+        let params = [
+            (
+                "COM_OBL_RC_ACT",
+                int(self.params.offboard_loss_action.param().into()),
+            ),
+            (
+                "COM_OF_LOSS_T",
+                (
+                    self.params.offboard_loss_s as f32,
+                    MavParamType::MAV_PARAM_TYPE_REAL32,
+                ),
+            ),
+            ("NAV_TRAFF_AVOID", int(1)),
+        ];
+        let asked = r.param_id.to_str().unwrap_or_default();
+        let index = match usize::try_from(r.param_index) {
+            Ok(i) => i,
+            Err(_) => params.iter().position(|(name, _)| *name == asked)?,
+        };
+        let (name, (param_value, param_type)) = params.get(index)?;
+        Some(MavMessage::PARAM_VALUE(PARAM_VALUE_DATA {
+            param_value: *param_value,
+            param_count: params.len() as u16,
+            param_index: index as u16,
+            param_id: (*name).into(),
+            param_type: *param_type,
+        }))
     }
 
     fn command(&mut self, now_s: f64, c: &COMMAND_LONG_DATA, out: &mut Vec<Out>) -> MavResult {
@@ -564,6 +616,7 @@ impl BenchVehicle {
             home: self.params.home,
             home_alt_m: self.params.home_alt_m,
             mission_item: u16::from(self.report.reached_s.is_some()),
+            rc: self.params.rc,
         };
         let position_lost = self.telemetry_lost(now_s);
         self.streams.due(now_s, &telemetry, position_lost, out);
@@ -885,15 +938,16 @@ mod tests {
             (b.y_m - 3.0).abs() < 0.1 && (b.x_m - 1.0).abs() < 0.1,
             "{b:?}"
         );
-        // The last setpoint came at 9.9 s: COM_OF_LOSS_T later, POSCTL (COM_OBL_RC_ACT 0).
+        // The last setpoint came at 9.9 s: COM_OF_LOSS_T later, AUTO.LOITER (the bench's
+        // COM_OBL_RC_ACT 5).
         run(&mut v, 10.0, 10.85, None);
         assert_eq!(v.mode, Px4Mode::OFFBOARD);
         run(&mut v, 10.85, 11.0, None);
-        assert_eq!(v.mode, Px4Mode::POSCTL);
+        assert_eq!(v.mode, Px4Mode::LOITER);
         let last = v.report().modes.last().cloned().unwrap();
         assert_eq!(
             (last.mode.as_str(), last.cause),
-            ("POSCTL", "offboard loss")
+            ("AUTO.LOITER", "offboard loss")
         );
         let s = v.report().stream;
         assert!(
@@ -904,6 +958,69 @@ mod tests {
 
     /// Offboard loss as PX4 reacts to it, by `COM_OBL_RC_ACT` and whether an RC is there:
     /// the default (Position) without an RC comes down blind and disarms on the ground.
+    #[test]
+    fn it_answers_the_daemons_settings_check_as_px4_does() {
+        use crate::daemon::px4_settings::{Param, Px4Settings};
+        for (action, rc) in [
+            (OffboardLossAction::Position, false),
+            (OffboardLossAction::Hold, false),
+            (OffboardLossAction::Position, true),
+        ] {
+            let mut v = BenchVehicle::new(VehicleParams {
+                offboard_loss_action: action,
+                rc,
+                ..VehicleParams::default()
+            });
+            let mut settings = Px4Settings::new(0.35);
+            let mut out = vec![];
+            for request in settings.requests(0.0, (SYSTEM_ID, COMPONENT_ID)) {
+                v.handle(at(0.0), Link::Onboard, DAEMON, &request, &mut out);
+            }
+            out.extend(run(&mut v, 0.0, 0.5, None));
+            assert_eq!(
+                onboard(&out, |m| matches!(m, MavMessage::PARAM_VALUE(_))),
+                3
+            );
+            for (_, m) in &out {
+                settings.update(m);
+            }
+            assert!(!settings.pending(0.5));
+            assert_eq!(
+                settings.value(Param::ComOblRcAct),
+                Some(f64::from(action.param()))
+            );
+            assert_eq!(settings.value(Param::ComOfLossT), Some(1.0));
+            assert_eq!(settings.value(Param::NavTraffAvoid), Some(1.0));
+            assert_eq!(settings.rc(), Some(rc));
+            let blind = action == OffboardLossAction::Position && !rc;
+            assert_eq!(!settings.hazards().is_empty(), blind, "{action:?}, rc {rc}");
+        }
+        // An unknown name goes unanswered; an index is answered.
+        let mut v = BenchVehicle::new(VehicleParams::default());
+        let mut out = vec![];
+        let read = |param_id: &str, param_index: i16| {
+            MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+                param_index,
+                target_system: 1,
+                target_component: 1,
+                param_id: param_id.into(),
+            })
+        };
+        v.handle(
+            at(0.0),
+            Link::Onboard,
+            DAEMON,
+            &read("SYS_AUTOSTART", -1),
+            &mut out,
+        );
+        assert!(out.is_empty());
+        v.handle(at(0.0), Link::Onboard, DAEMON, &read("", 1), &mut out);
+        assert!(
+            matches!(&out[..], [(Link::Onboard, MavMessage::PARAM_VALUE(p))]
+            if p.param_id.to_str().unwrap() == "COM_OF_LOSS_T" && p.param_index == 1)
+        );
+    }
+
     #[test]
     fn offboard_loss_follows_com_obl_rc_act_and_descends_without_rc() {
         let lose_offboard = |action, rc| {
@@ -1059,7 +1176,7 @@ mod tests {
         });
         run(&mut v, 5.0, 5.5, Some((3.0, 0.0)));
         // Down 5.5–7.5 s: nothing out on the onboard link, setpoints lost, so COM_OF_LOSS_T
-        // after the last one that got through (5.4 s) PX4's failsafe holds in POSCTL.
+        // after the last one that got through (5.4 s) PX4's failsafe holds in AUTO.LOITER.
         let down = run(&mut v, 5.5, 7.5, Some((3.0, 0.0)));
         assert_eq!(onboard(&down, |_| true), 0);
         assert!(down.iter().any(|(l, _)| *l == Link::Gcs));
@@ -1067,7 +1184,7 @@ mod tests {
         let last = v.report().modes.last().cloned().unwrap();
         assert_eq!(
             (last.mode.as_str(), last.cause),
-            ("POSCTL", "offboard loss")
+            ("AUTO.LOITER", "offboard loss")
         );
         assert!((last.t_s - 6.4).abs() < 0.02, "{last:?}");
         let up = run(&mut v, 7.5, 8.5, None);

@@ -41,9 +41,11 @@ pub struct Args {
     /// Start the mission this long after boot, s.
     #[arg(long, default_value_t = 3.0)]
     start_after_s: f64,
-    /// PX4's COM_OBL_RC_ACT, what the offboard-loss failsafe does: 0 Position (PX4's
-    /// default; without an RC it descends and lands), 1 Altitude (likewise), 4 Land, 5 Hold.
-    #[arg(long, default_value_t = 0)]
+    /// PX4's COM_OBL_RC_ACT, what the offboard-loss failsafe does: 0 Position (PX4's own
+    /// default; without an RC it descends and lands), 1 Altitude (likewise), 4 Land, 5 Hold
+    /// (the bench's default: the setting docs/operations.md asks for). The vehicle answers
+    /// PARAM_REQUEST_READ with it.
+    #[arg(long, default_value_t = 5)]
     com_obl_rc_act: u8,
     /// An RC transmitter is connected (POSCTL and ALTCTL then hold instead of descending).
     #[arg(long)]

@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use super::frames::Px4Mode;
+use super::px4_settings::Param;
 use super::signing::Key;
 use crate::config::{ConfigError, Source};
 use crate::encounter::params::ModelParams;
@@ -252,6 +253,15 @@ pub struct Offboard {
     pub shutdown_timeout_s: f64,
 }
 
+/// What the start-up check of PX4's failsafe settings lets pass (docs/safety.md).
+#[derive(Clone, Debug, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Px4 {
+    /// PX4 parameters whose hazard the operator accepts (`COM_OBL_RC_ACT`, `COM_OF_LOSS_T`,
+    /// `NAV_TRAFF_AVOID`): the daemon still says it at every start, but takes control.
+    pub accept: Vec<String>,
+}
+
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Watchdog {
@@ -288,6 +298,7 @@ pub struct DaemonConfig {
     pub decision: Decision,
     pub traffic: Traffic,
     pub offboard: Offboard,
+    pub px4: Px4,
     pub watchdog: Watchdog,
     pub recorder: Recorder,
     pub log: Log,
@@ -310,6 +321,7 @@ impl Default for DaemonConfig {
             decision: Decision::default(),
             traffic: Traffic::default(),
             offboard: Offboard::default(),
+            px4: Px4::default(),
             watchdog: Watchdog::default(),
             recorder: Recorder::default(),
             log: Log::default(),
@@ -693,6 +705,22 @@ impl DaemonConfig {
             300.0,
         )?;
         positive("offboard", "shutdown_timeout_s", o.shutdown_timeout_s)?;
+        if let Some(unknown) = self
+            .px4
+            .accept
+            .iter()
+            .find(|name| Param::from_name(name).is_none())
+        {
+            let known: Vec<&str> = Param::ALL.iter().map(|p| p.name()).collect();
+            return Err((
+                "px4".into(),
+                "accept",
+                format!(
+                    "`{unknown}` is not a PX4 parameter the start-up check judges; use {}",
+                    known.join(", ")
+                ),
+            ));
+        }
         let w = &self.watchdog;
         positive("watchdog", "telemetry_stale_s", w.telemetry_stale_s)?;
         positive("watchdog", "link_silent_s", w.link_silent_s)?;
@@ -750,6 +778,18 @@ mod tests {
         assert_eq!(e.line, Some(2), "{e}");
         let e = parse("[traffic]\nstale = 3\n").unwrap_err();
         assert!(e.message.contains("unknown field `stale`"), "{e}");
+        let e = parse("[px4]\naccept = [\"COM_OBL_RC_ACTS\"]\n").unwrap_err();
+        assert_eq!(e.line, Some(2), "{e}");
+        assert!(
+            e.message
+                .contains("`COM_OBL_RC_ACTS` is not a PX4 parameter"),
+            "{e}"
+        );
+        assert!(
+            e.message
+                .contains("COM_OBL_RC_ACT, COM_OF_LOSS_T, NAV_TRAFF_AVOID"),
+            "{e}"
+        );
         let e = parse("[offboard]\nshutdown_finish_s = 301.0\n").unwrap_err();
         assert_eq!(e.line, Some(2), "{e}");
         assert!(e.message.contains("must be between 0 and 300"), "{e}");

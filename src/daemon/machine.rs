@@ -24,6 +24,7 @@ use mavlink::dialects::common::{MavCmd, MavMessage, MavResult, MavSeverity};
 use super::config::{DaemonConfig, Mode};
 use super::frames::{ned_from_paper, yaw_from_heading, Px4Mode};
 use super::messages::{self, Setpoint, StatusTexts, Threat};
+use super::px4_settings::{Hazard, Px4Settings};
 use super::record::{ThreatRecord, TickRecord, TrackRecord, WatchdogRecord};
 use super::reference::StepReference;
 use super::traffic::TrafficTable;
@@ -198,8 +199,12 @@ pub struct Daemon {
     /// What we told the ground station since the last recorder line, for the next one.
     unrecorded: Vec<String>,
     /// Why we were passive when we last said so (`None` inside: monitoring); `None` until
-    /// the first announcement, made once the autopilot is heard.
+    /// the first announcement, made once the autopilot is heard and its settings read.
     announced: Option<Option<String>>,
+    /// PX4's failsafe settings, read at start (docs/safety.md).
+    pub settings: Px4Settings,
+    /// The hazards last said; `None` until the settings check first settled.
+    hazards_said: Option<Vec<Hazard>>,
 }
 
 /// What a shutdown does, so that the shell gives it the time it needs.
@@ -250,6 +255,10 @@ impl Daemon {
             texts: StatusTexts::default(),
             unrecorded: Vec::new(),
             announced: None,
+            settings: Px4Settings::new(
+                config.watchdog.tick_overrun_s + 1.0 / config.offboard.setpoint_rate_hz,
+            ),
+            hazards_said: None,
         }
     }
 
@@ -298,6 +307,7 @@ impl Daemon {
         }
         let mode_before = self.vehicle.mode;
         self.vehicle.update(now_s, message);
+        self.settings.update(message);
         match message {
             MavMessage::HEARTBEAT(_) => self.on_heartbeat(now_s, mode_before, out),
             MavMessage::COMMAND_ACK(ack)
@@ -335,6 +345,7 @@ impl Daemon {
             }
         }
         self.finish_or_hold(now_s, out);
+        self.check_settings(now_s, out);
         self.watchdog(now_s, out);
         self.drive_request(now_s, out);
         let next_decision_s = *self.next_decision_s.get_or_insert(now_s);
@@ -426,11 +437,84 @@ impl Daemon {
         }
     }
 
+    /// Reads PX4's failsafe settings once the autopilot is heard (PARAM_REQUEST_READ goes
+    /// out in advisory mode too: it reads, it commands nothing), and says every hazard and
+    /// unknown once the check settles, then every hazard that appears later (a parameter
+    /// changed, the RC lost).
+    fn check_settings(&mut self, now_s: f64, out: &mut Outputs) {
+        if self.vehicle.heartbeat_s.is_none() {
+            return;
+        }
+        let target = (
+            self.config.vehicle.system_id,
+            self.config.vehicle.component_id,
+        );
+        for message in self.settings.requests(now_s, target) {
+            out.messages.push(Outgoing {
+                to: Dest::Autopilot,
+                message,
+            });
+        }
+        if self.settings.pending(now_s) {
+            return;
+        }
+        let hazards = self.settings.hazards();
+        let first = self.hazards_said.is_none();
+        let said = self.hazards_said.take().unwrap_or_default();
+        for hazard in hazards.iter().filter(|h| !said.contains(h)) {
+            let accepted = self.accepted(hazard);
+            let text = if accepted {
+                format!("CAS: PX4 {} (accepted in px4.accept)", hazard.text)
+            } else {
+                format!("CAS: PX4 {}; passive until then", hazard.text)
+            };
+            tracing::warn!(parameter = hazard.param.name(), accepted, "{}", hazard.text);
+            self.notify(out, MavSeverity::MAV_SEVERITY_WARNING, text);
+        }
+        if first {
+            for unknown in self.settings.unknowns(now_s) {
+                tracing::warn!("{unknown}");
+                self.notify(
+                    out,
+                    MavSeverity::MAV_SEVERITY_WARNING,
+                    format!("CAS: {unknown}"),
+                );
+            }
+        }
+        self.hazards_said = Some(hazards);
+    }
+
+    fn accepted(&self, hazard: &Hazard) -> bool {
+        self.config
+            .px4
+            .accept
+            .iter()
+            .any(|a| a == hazard.param.name())
+    }
+
+    /// Why PX4's settings keep us from taking control, if they do: still being read (for at
+    /// most the requests' retries), or a hazard the configuration does not accept.
+    fn settings_refusal(&self, now_s: f64) -> Option<String> {
+        if self.vehicle.heartbeat_s.is_some() && self.settings.pending(now_s) {
+            return Some("reading PX4 settings".into());
+        }
+        let refused: Vec<&str> = self
+            .settings
+            .hazards()
+            .iter()
+            .filter(|h| !self.accepted(h))
+            .map(|h| h.param.name())
+            .collect();
+        (!refused.is_empty()).then(|| format!("PX4 settings: {}", refused.join(", ")))
+    }
+
     /// Tells the ground station that we are up, and every change between passive (with
-    /// why) and monitoring, from the first tick at which the autopilot has been heard (before,
-    /// a text would go nowhere: links learn their peer from what it sends).
-    fn announce(&mut self, passive: &Option<String>, out: &mut Outputs) {
-        if self.vehicle.mode.is_none() || self.announced.as_ref() == Some(passive) {
+    /// why) and monitoring, from the first tick at which the autopilot has been heard and
+    /// its settings read (before, a text would go nowhere: links learn their peer from what
+    /// it sends).
+    fn announce(&mut self, now_s: f64, passive: &Option<String>, out: &mut Outputs) {
+        let checking = self.announced.is_none() && self.settings.pending(now_s);
+        if self.vehicle.mode.is_none() || checking || self.announced.as_ref() == Some(passive) {
             return;
         }
         let state = passive
@@ -540,6 +624,8 @@ impl Daemon {
         }
         self.vehicle = Vehicle::default();
         self.traffic = TrafficTable::new(&self.config.traffic);
+        self.settings.restart();
+        self.hazards_said = None;
     }
 
     fn on_heartbeat(&mut self, now_s: f64, mode_before: Option<Px4Mode>, out: &mut Outputs) {
@@ -776,6 +862,9 @@ impl Daemon {
         if let Some(trip) = self.trip(now_s) {
             return Some(format!("watchdog: {}", trip.name()));
         }
+        if let (Control::Idle, Some(why)) = (self.control, self.settings_refusal(now_s)) {
+            return Some(why);
+        }
         if self.vehicle.pose().is_none() || self.vehicle.local.is_none() {
             return Some("no telemetry".into());
         }
@@ -889,7 +978,7 @@ impl Daemon {
         let intruders = self.traffic.intruders(now_s, self.vehicle.up_m());
         let classification = own.map(|p| classify(&p, &intruders, self.range_m));
         let passive = self.passive_reason(now_s);
-        self.announce(&passive, out);
+        self.announce(now_s, &passive, out);
         let may_decide = passive.is_none() || self.advisory();
         let command = match classification {
             Some(c) if may_decide => self.executor.decide(c.observation),

@@ -352,16 +352,17 @@ fn link_flaps() -> Result<Row, String> {
         75.0,
     )?;
     let down_s = first_offboard_s(&f)? + INTO_OFFBOARD_S;
-    // PX4's side: the setpoints stop reaching it, COM_OF_LOSS_T later it holds (POSCTL).
-    let (failsafe_s, _) = offboard_loss_failsafe(&f, down_s, "POSCTL")?;
+    // PX4's side: the setpoints stop reaching it, COM_OF_LOSS_T later it holds (AUTO.LOITER,
+    // the bench's COM_OBL_RC_ACT 5).
+    let (failsafe_s, _) = offboard_loss_failsafe(&f, down_s, "AUTO.LOITER")?;
     let noticed_s = logged(&f, &f.daemon_log, "watchdog: telemetry stale", down_s - 0.1)
         .ok_or("no watchdog notice")?;
-    // Back up, PX4 shows its failsafe's POSCTL, a mode the daemon did not command: it
+    // Back up, PX4 shows its failsafe's AUTO.LOITER, a mode the daemon did not command: it
     // yields. Its fallback request went into the dead link and is not re-sent before a
     // HEARTBEAT has shown the mode, so it cannot land on top of PX4's failsafe.
     let up_s = down_s + 2.0;
     let yielded_s =
-        logged(&f, &f.daemon_log, "pilot took over (POSCTL)", up_s - 0.1).ok_or(format!(
+        logged(&f, &f.daemon_log, "pilot took over (AUTO.LOITER)", up_s - 0.1).ok_or(format!(
             "the daemon did not yield to PX4's failsafe: {:?}",
             modes(&f)
         ))?;
@@ -384,7 +385,7 @@ fn link_flaps() -> Result<Row, String> {
         "onboard link flaps: down both ways 2 s every 4 s, 3 times",
         format!(
             "watchdog: telemetry stale → AUTO.MISSION, lost on the dead link and not re-sent \
-             unheard; link back, PX4 in its failsafe POSCTL: \"pilot took over (POSCTL)\", hands \
+             unheard; link back, PX4 in its failsafe AUTO.LOITER: \"pilot took over (AUTO.LOITER)\", hands \
              off; {} messages lost to the outages",
             f.finished.vehicle["dropped_by_faults"]
         ),
@@ -566,6 +567,16 @@ fn daemon_killed(action: u8) -> Result<Row, String> {
     };
     let dir = tempfile::tempdir().unwrap();
     let mut s = opposite(dir.path(), &format!("--com-obl-rc-act {action}"));
+    if action == 0 {
+        // The shipped configuration refuses to take control on PX4's default without an RC
+        // (daemon_core, the pymavlink peer); to fly what PX4 then does, this one accepts it.
+        let shipped = std::fs::read_to_string(&s.config).unwrap();
+        assert!(shipped.contains("\naccept = []\n"));
+        let accepting = dir.path().join("accepting.toml");
+        let text = shipped.replace("\naccept = []\n", "\naccept = [\"COM_OBL_RC_ACT\"]\n");
+        std::fs::write(&accepting, text).unwrap();
+        s.config = accepting;
+    }
     // Room for the blind descent (10 m at 0.7 m/s) and the disarm after it.
     s.max_s = 40.0;
     let mut kill: Option<AtKill> = None;
@@ -638,11 +649,11 @@ fn daemon_killed(action: u8) -> Result<Row, String> {
         "the restarted daemon engaged",
     )?;
     // Restarted beside the intruder: its reference point comes with the first position
-    // telemetry (≤ 33 ms after start at 30 Hz), so at most a report that beats it (ADS-B
-    // comes at 2 Hz) is refused for want of one, instead of every report for 1–4 s.
+    // telemetry (≤ 33 ms after start at 30 Hz), and a report that beats it waits for it, so
+    // none is refused for want of one (on real PX4 every report was, for 1–4 s).
     let no_origin = f.finished.daemon["rejected"]["no_origin"].as_u64();
     check(
-        no_origin.is_some_and(|n| n <= 1),
+        no_origin == Some(0),
         format!("the restarted daemon refused reports as no_origin: {no_origin:?}"),
     )?;
     let up = format!("CAS: px4-cas up, passive: not in mission ({failsafe})");
@@ -650,6 +661,25 @@ fn daemon_killed(action: u8) -> Result<Row, String> {
         restart_log.contains(&up),
         "the restarted daemon did not announce itself as passive",
     )?;
+    // Both starts said what losing the daemon does with COM_OBL_RC_ACT 0, and the vehicle
+    // (the ground station's side of the link) heard it; with 5, nothing was said of it.
+    let warning = "CAS: PX4 COM_OBL_RC_ACT=0 (Position) without RC: losing px4-cas, PX4 descends blind and lands; set 5 (Hold) (accepted in px4.accept)";
+    let heard = f.finished.vehicle["statustexts"]
+        .as_array()
+        .map_or(0, |t| t.iter().filter(|t| t[1] == warning).count());
+    let said = [&f.daemon_log, &restart_log]
+        .iter()
+        .filter(|log| log.contains("COM_OBL_RC_ACT=0"))
+        .count();
+    check(
+        (heard, said) == if action == 0 { (2, 2) } else { (0, 0) },
+        format!("COM_OBL_RC_ACT {action}: the warning heard {heard} times, logged at {said} starts"),
+    )?;
+    let warned = if action == 0 {
+        format!("at each start \"{warning}\"; ")
+    } else {
+        String::new()
+    };
     let landed = f.finished.vehicle["landed_s"].is_number();
     check(
         landed == (action == 0),
@@ -664,8 +694,8 @@ fn daemon_killed(action: u8) -> Result<Row, String> {
     Ok(Row {
         fault,
         did: format!(
-            "nothing (killed); {px4}; the restarted daemon says \"{up}\", stays passive, sends \
-             no setpoint or command, refuses at most one ADS-B report for want of an origin; {} lines \
+            "{warned}nothing (killed); {px4}; the restarted daemon says \"{up}\", stays passive, sends \
+             no setpoint or command, refuses no ADS-B report for want of an origin; {} lines \
              logged up to the kill, none torn",
             k.lines
         ),

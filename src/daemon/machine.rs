@@ -308,6 +308,10 @@ impl Daemon {
         let mode_before = self.vehicle.mode;
         self.vehicle.update(now_s, message);
         self.settings.update(message);
+        if let (Some((origin, _)), true) = (self.vehicle.origin, self.traffic.held() > 0) {
+            let own = self.vehicle.pose().map(|p| (p.x_m, p.y_m));
+            self.traffic.take_held(now_s, origin, own);
+        }
         match message {
             MavMessage::HEARTBEAT(_) => self.on_heartbeat(now_s, mode_before, out),
             MavMessage::COMMAND_ACK(ack)

@@ -19,6 +19,11 @@
 //!   been reported twice (the real intruder). The one-off tracks are indexed by their
 //!   distance when seen, so a flood costs O(log n) per report at any `max_tracks`.
 //!
+//! A plausible report that arrives before the reference point (just after a start or an
+//! autopilot reboot) is held, the latest per address, and taken when the reference point
+//! comes ([`TrafficTable::take_held`]); only one that waits longer than `stale_s`, or finds
+//! `max_tracks` addresses already waiting, is refused for want of an origin.
+//!
 //! At decision time each threat is propagated to "now" with its reported velocity, so a
 //! 2 Hz report rate does not blur the 1 Hz observation.
 
@@ -76,7 +81,7 @@ pub enum Rejected {
     NoValidCoordinates,
     /// A field is out of its range ([`plausible`]).
     OutOfRange,
-    /// No reference point yet: cannot place it.
+    /// No reference point for `stale_s` after it arrived, or too many waiting for one.
     NoOrigin,
     /// The track jumped faster than `max_speed_mps`.
     Jump,
@@ -148,6 +153,9 @@ pub struct TrafficTable {
     /// The tracks without a history, by distance when seen (the bits of a non-negative
     /// f64 order as the number does) then address: the eviction's first candidates.
     one_off: BTreeSet<(u64, u32)>,
+    /// Plausible reports that came before the reference point, latest per address, with
+    /// their arrival time.
+    held: BTreeMap<u32, (f64, ADSB_VEHICLE_DATA)>,
     rejected: Rejections,
 }
 
@@ -165,6 +173,7 @@ impl TrafficTable {
             settings: settings.clone(),
             tracks: BTreeMap::new(),
             one_off: BTreeSet::new(),
+            held: BTreeMap::new(),
             rejected: Rejections::default(),
         }
     }
@@ -186,7 +195,28 @@ impl TrafficTable {
         self.rejected
     }
 
+    /// Reports waiting for the reference point.
+    pub fn held(&self) -> usize {
+        self.held.len()
+    }
+
+    /// Now that the reference point is known: takes the held reports in the order they
+    /// arrived, each at its arrival time; one older than `stale_s` is refused (NoOrigin).
+    pub fn take_held(&mut self, now_s: f64, origin: Geodetic, own: Option<(f64, f64)>) {
+        let mut held: Vec<(f64, ADSB_VEHICLE_DATA)> =
+            std::mem::take(&mut self.held).into_values().collect();
+        held.sort_by(|a, b| a.0.total_cmp(&b.0));
+        for (at_s, report) in held {
+            if now_s - at_s > self.settings.stale_s {
+                self.rejected.count(Rejected::NoOrigin);
+            } else {
+                let _ = self.update(at_s, Some(origin), own, &report);
+            }
+        }
+    }
+
     /// Takes in one report; `own` (paper frame) judges first sightings and evictions.
+    /// Without a reference point (`origin` None) a plausible report is held instead.
     pub fn update(
         &mut self,
         now_s: f64,
@@ -212,7 +242,16 @@ impl TrafficTable {
             return Err(Rejected::NoValidCoordinates);
         }
         let at = plausible(report, &self.settings).ok_or(Rejected::OutOfRange)?;
-        let origin = origin.ok_or(Rejected::NoOrigin)?;
+        let Some(origin) = origin else {
+            let full = self.held.len() >= self.settings.max_tracks
+                && !self.held.contains_key(&report.ICAO_address);
+            if full {
+                return Err(Rejected::NoOrigin);
+            }
+            self.held
+                .insert(report.ICAO_address, (now_s, report.clone()));
+            return Ok(());
+        };
         let raw = (report.lat, report.lon, report.altitude);
         if let Some(t) = self.tracks.get(&report.ICAO_address) {
             if t.raw == raw && now_s - t.seen_s < 1.0 {
@@ -437,15 +476,37 @@ mod tests {
         t.update(0.0, origin(), OWN, &r).unwrap();
         let track = t.get(3).unwrap();
         assert_eq!((track.up_m, track.velocity_mps), (None, None));
-        assert_eq!(
-            t.update(0.0, None, OWN, &report(4, 20.0, all())),
-            Err(Rejected::NoOrigin)
-        );
         let counts = t.rejected();
         assert_eq!(
             (counts.no_coordinates, counts.out_of_range, counts.no_origin),
-            (1, 9, 1)
+            (1, 9, 0)
         );
+    }
+
+    #[test]
+    fn reports_before_the_origin_wait_for_it_and_only_stale_ones_are_refused() {
+        let mut t = TrafficTable::new(&Settings {
+            max_tracks: 2,
+            ..Settings::default()
+        });
+        t.update(0.0, None, OWN, &report(1, 20.0, all())).unwrap();
+        t.update(0.5, None, OWN, &report(1, 19.5, all())).unwrap();
+        t.update(0.5, None, OWN, &report(2, 30.0, all())).unwrap();
+        // A third address finds the waiting room full.
+        assert_eq!(
+            t.update(0.6, None, OWN, &report(3, 40.0, all())),
+            Err(Rejected::NoOrigin)
+        );
+        assert_eq!((t.held(), t.len()), (2, 0));
+        t.take_held(0.7, origin().unwrap(), OWN);
+        assert_eq!((t.held(), t.len()), (0, 2));
+        let first = t.get(1).unwrap();
+        assert_eq!((first.seen_s, first.reports), (0.5, 1), "the latest report, at its time");
+        // One that waited longer than stale_s (3 s) is refused.
+        t.update(10.0, None, OWN, &report(4, 20.0, all())).unwrap();
+        t.take_held(13.5, origin().unwrap(), OWN);
+        assert!(t.get(4).is_none());
+        assert_eq!(t.rejected().no_origin, 2);
     }
 
     #[test]

@@ -16,7 +16,13 @@ two head-on intruders as ADSB_VEHICLE, and checks:
   6. MAVLink 2 signing both ways: the link runs with `signing = "require"` and a shared key,
      pymavlink signs everything it sends and accepts only validly signed frames, every
      HEARTBEAT of the daemon verified, and the daemon's `run --json` counters show every
-     pymavlink frame accepted (none unsigned, badly signed or replayed).
+     pymavlink frame accepted (none unsigned, badly signed or replayed);
+  7. the start-up check of PX4's failsafe settings: the daemon reads COM_OBL_RC_ACT,
+     COM_OF_LOSS_T and NAV_TRAFF_AVOID (PARAM_REQUEST_READ, answered as PX4 does, integers
+     bytewise) and SYS_STATUS (no RC, as on SITL); on 5 (Hold) it says nothing of them and
+     flies; restarted on PX4's default 0 it announces itself as passive, warns in a text of
+     more than 120 characters that arrives whole (MAVLink 2 chunks), and commands nothing
+     with an intruder in range.
 
 Usage: px4_peer.py PX4_CAS_BINARY REPO_ROOT. Prints "N passed, M failed"; exit 1 on failure.
 """
@@ -25,6 +31,7 @@ import json
 import math
 import os
 import socket
+import struct
 import subprocess
 import sys
 import tempfile
@@ -73,6 +80,9 @@ class Peer:
         self.texts = []  # (t, whole text), chunked STATUSTEXTs put back together here
         self.chunks = {}  # (sysid, compid, id) -> [next chunk_seq, text so far]
         self.modes = [(0.0, MISSION)]
+        # PX4's failsafe settings as it answers PARAM_REQUEST_READ; (name, t) of each request.
+        self.params = {"COM_OBL_RC_ACT": 5, "COM_OF_LOSS_T": 1.0, "NAV_TRAFF_AVOID": 1}
+        self.param_requests = []
 
     def send(self, msg):
         try:
@@ -106,6 +116,11 @@ class Peer:
                         m.get_srcComponent(),
                     )
                 )
+            elif kind == "PARAM_REQUEST_READ":
+                name = m.param_id if isinstance(m.param_id, str) else m.param_id.decode()
+                self.param_requests.append((name, now, m.target_system, m.target_component, m.param_index))
+                if name in self.params:
+                    self.send(self.param_value(name))
             elif kind == "HEARTBEAT":
                 self.heartbeats.append((m.get_srcSystem(), m.get_srcComponent(), m))
             elif kind == "STATUSTEXT":
@@ -127,6 +142,27 @@ class Peer:
             self.texts.append((now, text))
         else:
             self.chunks[key] = [seq + 1, text]
+
+    def param_value(self, name):
+        """PARAM_VALUE as PX4 sends it: an integer's bytes in the float's place (PX4 declares
+        MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE), COM_OF_LOSS_T a real float."""
+        names = sorted(self.params)
+        value = self.params[name]
+        if isinstance(value, int):
+            encoded = struct.unpack("<f", struct.pack("<i", value))[0]
+            kind = mav.MAV_PARAM_TYPE_INT32
+        else:
+            encoded, kind = value, mav.MAV_PARAM_TYPE_REAL32
+        return self.link.mav.param_value_encode(
+            name.encode(), encoded, kind, len(names), names.index(name)
+        )
+
+    def sys_status(self):
+        """SYS_STATUS with the sensor words PX4 SITL sent (../shared/fixtures): the RC
+        receiver enabled, neither present nor healthy: no RC."""
+        return self.link.mav.sys_status_encode(
+            0x0300402F, 0x0301402F, 0x0320883F, 0, 12000, -1, -1, 0, 0, 0, 0, 0, 0
+        )
 
     def fly(self, dt):
         if self.mode == MISSION:
@@ -190,6 +226,37 @@ def config(root, port, recorder, key_file):
     return text
 
 
+def session(binary, root, path, log, peer, fly):
+    """Runs `px4-cas run` against `peer` while `fly(peer)` runs, then SIGTERM; returns its
+    `--json` summary (None if it did not exit 0). The daemon is reaped on every path."""
+    stderr = open(log, "w")
+    daemon = subprocess.Popen(
+        [binary, "run", "--json", "--config", path],
+        cwd=root,
+        stdout=subprocess.PIPE,
+        stderr=stderr,
+    )
+    summary = None
+    try:
+        fly(peer)
+    finally:
+        daemon.terminate()
+        # Hear its last words while it hands back and exits (bounded).
+        until = time.monotonic() + 5.0
+        while daemon.poll() is None and time.monotonic() < until:
+            peer.receive(time.monotonic())
+            time.sleep(0.02)
+        peer.receive(time.monotonic())
+        try:
+            out, _ = daemon.communicate(timeout=5)
+            summary = json.loads(out) if daemon.returncode == 0 else None
+        except subprocess.TimeoutExpired:
+            daemon.kill()
+            daemon.wait()
+        stderr.close()
+    return summary
+
+
 def main():
     binary, root = sys.argv[1], sys.argv[2]
     results = []
@@ -206,39 +273,82 @@ def main():
             f.write(KEY)
         with open(path, "w") as f:
             f.write(config(root, port, os.path.join(tmp, "flight.jsonl"), key_file))
-        stderr = open(os.path.join(tmp, "daemon.log"), "w")
-        daemon = subprocess.Popen(
-            [binary, "run", "--json", "--config", path],
-            cwd=root,
-            stdout=subprocess.PIPE,
-            stderr=stderr,
-        )
-        summary = None
-        try:
-            peer = Peer(port)
-            run(peer, check)
-        finally:
-            daemon.terminate()
-            # Hear its last words while it hands back and exits (bounded).
-            until = time.monotonic() + 5.0
-            while daemon.poll() is None and time.monotonic() < until:
-                peer.receive(time.monotonic())
-                time.sleep(0.02)
-            peer.receive(time.monotonic())
-            try:
-                out, _ = daemon.communicate(timeout=5)
-                summary = json.loads(out) if daemon.returncode == 0 else None
-            except subprocess.TimeoutExpired:
-                daemon.kill()
-                daemon.wait()
-            stderr.close()
+        logs = [os.path.join(tmp, "daemon.log"), os.path.join(tmp, "daemon.restarted.log")]
+        peer = Peer(port)
+        summary = session(binary, root, path, logs[0], peer, lambda p: run(p, check))
         check_signing(peer, summary, check)
         check_texts(peer, check)
+        check_settings_read(peer, check)
+        # Restarted (same configuration and port) on a PX4 left at its default
+        # COM_OBL_RC_ACT = 0 without an RC, an intruder 8 m ahead.
+        again = Peer(port)
+        again.params["COM_OBL_RC_ACT"] = 0
+        session(binary, root, path, logs[1], again, passive_beside_an_intruder)
+        check_refusal(again, check)
         if not all(results):
-            print(open(os.path.join(tmp, "daemon.log")).read()[-3000:])
+            for log in logs:
+                print(open(log).read()[-3000:])
     passed = sum(results)
     print("%d passed, %d failed" % (passed, len(results) - passed))
     sys.exit(0 if all(results) else 1)
+
+
+def check_settings_read(peer, check):
+    asked = {name for name, _, ts, tc, index in peer.param_requests if (ts, tc, index) == (1, 1, -1)}
+    check(
+        "the three failsafe settings read by name from 1/1 (PARAM_REQUEST_READ)",
+        asked == set(peer.params),
+        str(peer.param_requests),
+    )
+    said = [t for _, t in peer.texts if "COM_OBL_RC_ACT" in t or "PX4 did not give" in t]
+    check("COM_OBL_RC_ACT = 5 without RC: nothing said of the settings", not said, str(said))
+
+
+def passive_beside_an_intruder(peer):
+    """Five seconds in AUTO.MISSION, an intruder 8 m ahead flying at us, PX4 answering."""
+    start = last = time.monotonic()
+    next_beat = next_adsb = start
+    intruder = [8.0, 1.0]
+    while time.monotonic() - start < 5.0:
+        now = time.monotonic()
+        peer.fly(now - last)
+        intruder[0] -= 0.5 * (now - last)
+        last = now
+        for m in peer.position(int((now - start) * 1000)):
+            peer.send(m)
+        if now >= next_beat:
+            next_beat += 1.0
+            peer.send(peer.heartbeat())
+            peer.send(peer.sys_status())
+        if now >= next_adsb:
+            next_adsb += 0.5
+            peer.send(adsb(peer, 0x4840D8, *intruder))
+        peer.receive(now - start)
+        time.sleep(0.02)
+
+
+def check_refusal(peer, check):
+    texts = [t for _, t in peer.texts]
+    up = [t for t in texts if t.startswith("CAS: px4-cas up, ")]
+    check(
+        "restarted, the daemon announces itself as passive for PX4's settings",
+        up == ["CAS: px4-cas up, passive: PX4 settings: COM_OBL_RC_ACT"],
+        str(texts),
+    )
+    warning = (
+        "CAS: PX4 COM_OBL_RC_ACT=0 (Position) without RC: losing px4-cas, PX4 descends blind "
+        "and lands; set 5 (Hold); passive until then"
+    )
+    check(
+        "COM_OBL_RC_ACT = 0 without RC: the %d-character warning arrives whole" % len(warning),
+        len(warning) > 120 and texts.count(warning) == 1,
+        str(texts),
+    )
+    check(
+        "and nothing is commanded with the intruder in range",
+        not peer.setpoints and not peer.commands,
+        "%d setpoints, %d commands" % (len(peer.setpoints), len(peer.commands)),
+    )
 
 
 def run(peer, check):
@@ -261,6 +371,7 @@ def run(peer, check):
         if now >= next_beat:
             next_beat += 1.0
             peer.send(peer.heartbeat())
+            peer.send(peer.sys_status())
             lat, lon = geodetic(0.0, 0.0)
             peer.send(
                 peer.link.mav.home_position_encode(

@@ -361,11 +361,16 @@ fn link_flaps() -> Result<Row, String> {
     // yields. Its fallback request went into the dead link and is not re-sent before a
     // HEARTBEAT has shown the mode, so it cannot land on top of PX4's failsafe.
     let up_s = down_s + 2.0;
-    let yielded_s =
-        logged(&f, &f.daemon_log, "pilot took over (AUTO.LOITER)", up_s - 0.1).ok_or(format!(
-            "the daemon did not yield to PX4's failsafe: {:?}",
-            modes(&f)
-        ))?;
+    let yielded_s = logged(
+        &f,
+        &f.daemon_log,
+        "pilot took over (AUTO.LOITER)",
+        up_s - 0.1,
+    )
+    .ok_or(format!(
+        "the daemon did not yield to PX4's failsafe: {:?}",
+        modes(&f)
+    ))?;
     check(
         ms(up_s, yielded_s) <= 1500.0,
         format!(
@@ -673,7 +678,9 @@ fn daemon_killed(action: u8) -> Result<Row, String> {
         .count();
     check(
         (heard, said) == if action == 0 { (2, 2) } else { (0, 0) },
-        format!("COM_OBL_RC_ACT {action}: the warning heard {heard} times, logged at {said} starts"),
+        format!(
+            "COM_OBL_RC_ACT {action}: the warning heard {heard} times, logged at {said} starts"
+        ),
     )?;
     let warned = if action == 0 {
         format!("at each start \"{warning}\"; ")

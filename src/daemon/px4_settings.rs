@@ -64,6 +64,20 @@ pub struct Hazard {
     pub text: String,
 }
 
+/// What the check found, for `run --json`: each value as PX4 gave it (`null`: not given).
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct SettingsReport {
+    #[serde(rename = "COM_OBL_RC_ACT")]
+    pub com_obl_rc_act: Option<f64>,
+    #[serde(rename = "COM_OF_LOSS_T")]
+    pub com_of_loss_t: Option<f64>,
+    #[serde(rename = "NAV_TRAFF_AVOID")]
+    pub nav_traff_avoid: Option<f64>,
+    pub rc: Option<bool>,
+    /// The parameters with a hazard.
+    pub hazards: Vec<&'static str>,
+}
+
 /// One parameter's read state.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 struct Read {
@@ -166,6 +180,16 @@ impl Px4Settings {
 
     pub fn rc(&self) -> Option<bool> {
         self.rc
+    }
+
+    pub fn report(&self) -> SettingsReport {
+        SettingsReport {
+            com_obl_rc_act: self.value(Param::ComOblRcAct),
+            com_of_loss_t: self.value(Param::ComOfLossT),
+            nav_traff_avoid: self.value(Param::NavTraffAvoid),
+            rc: self.rc,
+            hazards: self.hazards().iter().map(|h| h.param.name()).collect(),
+        }
     }
 
     /// The settings under which losing the daemon mid-avoidance would make PX4 descend

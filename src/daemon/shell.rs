@@ -31,6 +31,7 @@ use super::config::DaemonConfig;
 use super::gate::{Gate, LinkCounters};
 use super::machine::{Daemon, Dest, Outputs};
 use super::messages::StatusTexts;
+use super::px4_settings::SettingsReport;
 use super::recorder::{Health, Recorder, RecorderStats, BACKLOG_RECORDS};
 use super::traffic::Rejections;
 use crate::encounter::policy::EncounterPolicy;
@@ -61,6 +62,8 @@ pub struct Summary {
     pub traffic_shed: u64,
     /// What the traffic table refused, by reason.
     pub rejected: Rejections,
+    /// PX4's failsafe settings as last read, and their hazards.
+    pub px4_settings: SettingsReport,
     pub ticks: u64,
     pub notices: u64,
     pub settled_on_exit: bool,
@@ -385,6 +388,7 @@ pub async fn run(config: DaemonConfig, policy: Arc<EncounterPolicy>) -> Result<S
     } = dispatch;
     summary.traffic_shed = shed.load(Ordering::Relaxed);
     summary.rejected = daemon.traffic.rejected();
+    summary.px4_settings = daemon.settings.report();
     summary.links = gate.counters();
     drop(writers);
     summary.records = recorder.finish();

@@ -501,7 +501,11 @@ mod tests {
         t.take_held(0.7, origin().unwrap(), OWN);
         assert_eq!((t.held(), t.len()), (0, 2));
         let first = t.get(1).unwrap();
-        assert_eq!((first.seen_s, first.reports), (0.5, 1), "the latest report, at its time");
+        assert_eq!(
+            (first.seen_s, first.reports),
+            (0.5, 1),
+            "the latest report, at its time"
+        );
         // One that waited longer than stale_s (3 s) is refused.
         t.update(10.0, None, OWN, &report(4, 20.0, all())).unwrap();
         t.take_held(13.5, origin().unwrap(), OWN);

@@ -283,8 +283,15 @@ def main():
         # COM_OBL_RC_ACT = 0 without an RC, an intruder 8 m ahead.
         again = Peer(port)
         again.params["COM_OBL_RC_ACT"] = 0
-        session(binary, root, path, logs[1], again, passive_beside_an_intruder)
+        restarted = session(binary, root, path, logs[1], again, passive_beside_an_intruder)
         check_refusal(again, check)
+        found = (restarted or {}).get("px4_settings")
+        check(
+            "run --json reports the settings read and the hazard",
+            found == {"COM_OBL_RC_ACT": 0.0, "COM_OF_LOSS_T": 1.0, "NAV_TRAFF_AVOID": 1.0,
+                      "rc": False, "hazards": ["COM_OBL_RC_ACT"]},
+            str(found),
+        )
         if not all(results):
             for log in logs:
                 print(open(log).read()[-3000:])

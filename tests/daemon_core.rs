@@ -7,6 +7,7 @@
 //! setpoint, and POSCTL after 1 s without setpoints. It answers PARAM_REQUEST_READ for the
 //! failsafe settings the daemon checks (integers bytewise, as PX4 does: the recommended
 //! COM_OBL_RC_ACT 5 unless a test sets another) and sends SYS_STATUS with its HEARTBEAT.
+//! Asked with MAV_CMD_SET_MESSAGE_INTERVAL, it streams CURRENT_MODE at that rate.
 
 use std::path::Path;
 use std::sync::Arc;
@@ -84,6 +85,8 @@ struct Sim {
     px4_params: Option<[f64; 3]>,
     /// SYS_STATUS says an RC is connected.
     rc: bool,
+    /// CURRENT_MODE's period once the daemon asked for one, and when the next is due.
+    current_mode: Option<(f64, f64)>,
     sent: Vec<Sent>,
     records: Vec<TickRecord>,
     notices: Vec<(f64, String)>,
@@ -125,6 +128,7 @@ impl Sim {
             next_adsb_s: 0.0,
             px4_params: Some([5.0, 1.0, 1.0]),
             rc: false,
+            current_mode: None,
             sent: vec![],
             records: vec![],
             notices: vec![],
@@ -245,6 +249,18 @@ impl Sim {
                 self.setpoints_seen += 1;
             }
             MavMessage::COMMAND_LONG(_) if self.answer == Answer::Nothing => {}
+            MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
+                assert_eq!(c.param1, 436.0, "only CURRENT_MODE is asked for");
+                self.current_mode = Some((f64::from(c.param2) / 1e6, self.t_s));
+                self.feed(MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+                    command: c.command,
+                    result: MavResult::MAV_RESULT_ACCEPTED,
+                    progress: 0,
+                    result_param2: 0,
+                    target_system: 1,
+                    target_component: 191,
+                }));
+            }
             MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_DO_SET_MODE => {
                 let target = Px4Mode {
                     main: c.param2 as u8,
@@ -328,6 +344,18 @@ impl Sim {
                 yaw: self.yaw_rad as f32,
                 ..Default::default()
             }));
+        }
+        if let Some((period_s, due_s)) = self.current_mode.filter(|_| self.heartbeats) {
+            if self.t_s >= due_s {
+                self.current_mode = Some((period_s, due_s + period_s));
+                let custom_mode =
+                    (u32::from(self.mode.sub) << 24) | (u32::from(self.mode.main) << 16);
+                self.feed(MavMessage::CURRENT_MODE(CURRENT_MODE_DATA {
+                    custom_mode,
+                    intended_custom_mode: custom_mode,
+                    ..Default::default()
+                }));
+            }
         }
         if self.t_s >= self.next_heartbeat_s && self.heartbeats {
             self.next_heartbeat_s += 1.0;
@@ -416,14 +444,13 @@ impl Sim {
             .collect()
     }
 
+    /// Mode commands and setpoints: what flies the vehicle (not the CURRENT_MODE rate).
     fn commands_sent(&self) -> usize {
         self.sent
             .iter()
-            .filter(|s| {
-                matches!(
-                    s.message,
-                    MavMessage::COMMAND_LONG(_) | MavMessage::SET_POSITION_TARGET_LOCAL_NED(_)
-                )
+            .filter(|s| match &s.message {
+                MavMessage::COMMAND_LONG(c) => c.command == MavCmd::MAV_CMD_DO_SET_MODE,
+                m => matches!(m, MavMessage::SET_POSITION_TARGET_LOCAL_NED(_)),
             })
             .count()
     }
@@ -515,11 +542,115 @@ fn release_hands_back_to_auto_mission() {
     assert_eq!(commands.last().unwrap().1, Px4Mode::MISSION);
     assert_eq!(sim.mode, Px4Mode::MISSION);
     assert!(sim.noticed("back to mission"));
-    // The stream went on until PX4 confirmed, then stopped.
+    // The step streamed until PX4 confirmed; then, while the intruder is within
+    // offboard.warm_range_m (15 m), "hold here" setpoints (no velocity) keep the stream
+    // warm for a new engagement, and none once it is farther.
+    let handed_back_s = commands.last().unwrap().0;
+    assert!(sim
+        .setpoint_times()
+        .iter()
+        .any(|t| (handed_back_s - 0.1..=handed_back_s).contains(t)));
+    let warm_from = sim.sent.len();
+    let apart_s = sim.run_until_that(30.0, |s| {
+        let (n, e, _, _) = s.intruder.unwrap();
+        (n - s.north_m).hypot(e - s.east_m) > 16.0
+    });
+    let warm: Vec<&SET_POSITION_TARGET_LOCAL_NED_DATA> = sim.sent[warm_from..]
+        .iter()
+        .filter_map(|s| match &s.message {
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(p) => Some(p),
+            _ => None,
+        })
+        .collect();
+    assert!(!warm.is_empty());
+    assert!(warm.iter().all(|p| (p.vx, p.vy) == (0.0, 0.0)));
     let last_setpoint = *sim.setpoint_times().last().unwrap();
-    assert!(last_setpoint >= commands.last().unwrap().0);
-    sim.run_until(released_s + 3.0);
+    sim.run_until(apart_s + 3.0);
     assert_eq!(*sim.setpoint_times().last().unwrap(), last_setpoint);
+    assert!(
+        last_setpoint < apart_s,
+        "no setpoint with the intruder beyond 15 m"
+    );
+    assert!(released_s < last_setpoint);
+}
+
+#[test]
+fn a_warm_stream_lets_an_engagement_ask_for_offboard_at_once() {
+    // The intruder comes within 15 m 4.5 s before it is detected at 10 m (it closes at
+    // 1 m/s relative to a vehicle flying the mission North at 1 m/s: 2 m/s).
+    let mut sim = Sim::new(Mode::Active);
+    let first_setpoint_s = sim.run_until_that(20.0, |s| !s.setpoint_times().is_empty());
+    let detected_s = sim.run_until_that(20.0, |s| s.daemon.control() == Control::Engaging);
+    assert!(
+        detected_s - first_setpoint_s >= 2.0,
+        "warm {first_setpoint_s}, detected {detected_s}"
+    );
+    let request_s = sim.run_until_that(1.0, |s| !s.set_mode_commands().is_empty());
+    assert!(
+        request_s - detected_s <= 0.021,
+        "OFFBOARD asked {:.2} s after the detection: no pre-stream",
+        request_s - detected_s
+    );
+    // Without the warm stream, the pre-stream comes first.
+    let mut config = DaemonConfig::default();
+    config.offboard.warm_range_m = 0.0;
+    let mut cold = Sim::with(config);
+    let detected_s = cold.run_until_that(20.0, |s| s.daemon.control() == Control::Engaging);
+    let request_s = cold.run_until_that(1.0, |s| !s.set_mode_commands().is_empty());
+    assert!((request_s - detected_s - 0.5).abs() <= 0.021);
+}
+
+#[test]
+fn mode_changes_are_known_from_current_mode_within_a_tenth_of_a_second() {
+    let mut sim = Sim::new(Mode::Active);
+    sim.run_until_that(20.0, |s| !s.set_mode_commands().is_empty());
+    let asked_s = sim.set_mode_commands()[0].0;
+    let confirmed_s = sim.run_until_that(2.0, avoiding);
+    assert!(
+        confirmed_s - asked_s <= 0.12,
+        "confirmed after {:.2} s",
+        confirmed_s - asked_s
+    );
+    // An autopilot that streams no CURRENT_MODE: the HEARTBEAT, up to a second.
+    let mut config = DaemonConfig::default();
+    config.offboard.mode_rate_hz = 0.0;
+    let mut slow = Sim::with(config);
+    slow.run_until_that(20.0, |s| !s.set_mode_commands().is_empty());
+    assert!(slow.current_mode.is_none(), "not asked");
+    slow.run_until_that(1.1, avoiding);
+}
+
+#[test]
+fn no_flip_back_to_offboard_within_the_holdoff_unless_a_threat_is_nearer() {
+    let mut sim = Sim::new(Mode::Active);
+    sim.run_until_that(20.0, avoiding);
+    let released_s = sim.run_until_that(30.0, |s| s.daemon.control() == Control::Idle);
+    let offboards = |s: &Sim| {
+        s.set_mode_commands()
+            .iter()
+            .filter(|c| c.1 == Px4Mode::OFFBOARD)
+            .count()
+    };
+    let before = offboards(&sim);
+    // The same intruder, put back in front at 9 m: a first detection, but no nearer than
+    // the intruder was at the hand-back.
+    let d = {
+        let (n, e, _, _) = sim.intruder.unwrap();
+        (n - sim.north_m).hypot(e - sim.east_m)
+    };
+    assert!(d < 9.0, "released with the intruder {d:.1} m away");
+    // It flies North with us at 1 m/s: as far as it is.
+    sim.intruder = Some((sim.north_m + d + 0.5, sim.east_m + 1.0, 1.0, 0.0));
+    sim.run_until(released_s + 1.9);
+    assert_eq!(offboards(&sim), before, "{:?}", sim.notices);
+    assert!(
+        sim.noticed("after the hand-back, not nearer than"),
+        "{:?}",
+        sim.notices
+    );
+    // Nearer than at the hand-back: at once.
+    sim.intruder = Some((sim.north_m + d - 1.0, sim.east_m + 1.0, 1.0, 0.0));
+    sim.run_until_that(1.1, |s| offboards(s) > before);
 }
 
 #[test]
@@ -1208,4 +1339,39 @@ fn the_settings_are_read_in_advisory_mode_too_and_after_a_reboot_again() {
     sim.boot_s = sim.t_s;
     sim.run_until(4.0);
     assert_eq!(requests_of(&sim, "COM_OBL_RC_ACT"), 2);
+}
+
+#[test]
+fn the_hand_back_waits_until_no_intruder_near_is_closing_in() {
+    let mut sim = Sim::new(Mode::Active);
+    sim.run_until_that(20.0, avoiding);
+    sim.run_until_that(30.0, |s| s.daemon.control() == Control::Idle);
+    assert!(sim.noticed("away and closing in: holding until it is past"));
+    // One engagement, one hand-back: no MISSION/OFFBOARD flapping in between.
+    let modes: Vec<Px4Mode> = sim.set_mode_commands().iter().map(|c| c.1).collect();
+    assert_eq!(
+        modes,
+        [Px4Mode::OFFBOARD, Px4Mode::MISSION],
+        "{:?}",
+        sim.notices
+    );
+    // At the hand-back the intruder was past: farther than 10 m, or drawing away.
+    let (n, e, vn, ve) = sim.intruder.unwrap();
+    let (pn, pe) = (n - sim.north_m, e - sim.east_m);
+    let closing_mps = -(pn * vn + pe * ve) / pn.hypot(pe);
+    assert!(
+        pn.hypot(pe) > 10.0 || closing_mps <= 0.1,
+        "{pn:.1}, {pe:.1}"
+    );
+    // Without the wait (release_clear_m = 0) the same encounter flips back and forth.
+    let mut config = DaemonConfig::default();
+    config.offboard.release_clear_m = 0.0;
+    config.offboard.reengage_holdoff_s = 0.0;
+    let mut flapping = Sim::with(config);
+    flapping.run_until(30.0);
+    assert!(
+        flapping.set_mode_commands().len() > 2,
+        "{:?}",
+        flapping.notices
+    );
 }

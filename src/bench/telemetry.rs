@@ -8,10 +8,10 @@
 //! vehicle's metres.
 
 use mavlink::dialects::common::{
-    MavAutopilot, MavFrame, MavLandedState, MavMessage, MavModeFlag, MavState, MavSysStatusSensor,
-    MavType, MavVtolState, MissionState, ATTITUDE_DATA, EXTENDED_SYS_STATE_DATA,
-    GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA, HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA,
-    MISSION_CURRENT_DATA, ODOMETRY_DATA, SYS_STATUS_DATA,
+    MavAutopilot, MavFrame, MavLandedState, MavMessage, MavModeFlag, MavStandardMode, MavState,
+    MavSysStatusSensor, MavType, MavVtolState, MissionState, ATTITUDE_DATA, CURRENT_MODE_DATA,
+    EXTENDED_SYS_STATE_DATA, GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA, HOME_POSITION_DATA,
+    LOCAL_POSITION_NED_DATA, MISSION_CURRENT_DATA, ODOMETRY_DATA, SYS_STATUS_DATA,
 };
 
 use super::vehicle::{Link, Out};
@@ -45,7 +45,11 @@ pub enum Kind {
     HomePosition,
     MissionCurrent,
     SysStatus,
+    CurrentMode,
 }
+
+/// PX4 SITL sent CURRENT_MODE every 2 s on both links (../shared/fixtures), not on a change.
+pub const CURRENT_MODE_DEFAULT_S: f64 = 2.0;
 
 impl Kind {
     /// Position and attitude: what stops when the telemetry-loss fault fires.
@@ -84,6 +88,7 @@ impl Streams {
             (SysStatus, 5.0),
             (HomePosition, 0.5),
             (MissionCurrent, 1.0),
+            (CurrentMode, 1.0 / CURRENT_MODE_DEFAULT_S),
         ];
         let gcs = [
             (Heartbeat, 1.0),
@@ -91,6 +96,7 @@ impl Streams {
             (GlobalPosition, 5.0),
             (ExtendedSysState, 1.0),
             (SysStatus, 1.0),
+            (CurrentMode, 1.0 / CURRENT_MODE_DEFAULT_S),
             (HomePosition, 0.5),
             (MissionCurrent, 1.0),
         ];
@@ -106,6 +112,23 @@ impl Streams {
             })
             .collect();
         Streams(streams)
+    }
+
+    /// MAV_CMD_SET_MESSAGE_INTERVAL for `kind` on `link`: every `period_s` from `now_s`,
+    /// or never (`None`).
+    pub fn set_period(&mut self, kind: Kind, link: Link, period_s: Option<f64>, now_s: f64) {
+        for s in self
+            .0
+            .iter_mut()
+            .filter(|s| s.kind == kind && s.link == link)
+        {
+            s.period_s = period_s.unwrap_or(f64::INFINITY);
+            s.next_s = if period_s.is_some() {
+                now_s
+            } else {
+                f64::INFINITY
+            };
+        }
     }
 
     /// Appends the messages due at `now_s`; a late poll sends each due stream once.
@@ -154,6 +177,11 @@ pub fn message(kind: Kind, state: &State) -> MavMessage {
                 mavlink_version: 3,
             })
         }
+        Kind::CurrentMode => MavMessage::CURRENT_MODE(CURRENT_MODE_DATA {
+            custom_mode: state.mode.custom_mode(),
+            intended_custom_mode: state.mode.custom_mode(),
+            standard_mode: MavStandardMode::MAV_STANDARD_MODE_NON_STANDARD,
+        }),
         Kind::SysStatus => {
             // The sensor words PX4 SITL sent (../shared/fixtures: its RC receiver enabled,
             // neither present nor healthy); with an RC, present and healthy too.

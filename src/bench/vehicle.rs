@@ -26,9 +26,10 @@ use mavlink::dialects::common::{
 };
 use serde::Serialize;
 
-use super::telemetry::{self, Streams};
+use super::telemetry::{self, Kind, Streams};
 use crate::daemon::frames::{heading_from_yaw, LatLon, Px4Mode};
 use crate::daemon::messages::{Reassembly, StatusTexts};
+use crate::daemon::mode_rate::CURRENT_MODE_ID;
 use crate::daemon::Sender;
 use crate::encounter::geometry::Pose;
 use crate::sim::vehicle::{PointMass, PointMassParams, Setpoint};
@@ -417,7 +418,7 @@ impl BenchVehicle {
     ) {
         match message {
             MavMessage::COMMAND_LONG(c) if for_us(c.target_system, c.target_component) => {
-                let result = self.command(now_s, c, out);
+                let result = self.command(now_s, link, c, out);
                 out.push((
                     link,
                     MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
@@ -491,8 +492,25 @@ impl BenchVehicle {
         }))
     }
 
-    fn command(&mut self, now_s: f64, c: &COMMAND_LONG_DATA, out: &mut Vec<Out>) -> MavResult {
+    fn command(
+        &mut self,
+        now_s: f64,
+        link: Link,
+        c: &COMMAND_LONG_DATA,
+        out: &mut Vec<Out>,
+    ) -> MavResult {
         match c.command {
+            // PX4 takes any stream it has; the bench, CURRENT_MODE (what px4-cas asks for).
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL if c.param1 == CURRENT_MODE_ID as f32 => {
+                let period_s = match c.param2 {
+                    0.0 => Some(telemetry::CURRENT_MODE_DEFAULT_S),
+                    us if us < 0.0 => None,
+                    us => Some(f64::from(us) / 1e6),
+                };
+                self.streams
+                    .set_period(Kind::CurrentMode, link, period_s, now_s);
+                MavResult::MAV_RESULT_ACCEPTED
+            }
             MavCmd::MAV_CMD_DO_SET_MODE => {
                 let custom = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.bits() as f32;
                 if c.param1 != custom {
@@ -958,6 +976,35 @@ mod tests {
 
     /// Offboard loss as PX4 reacts to it, by `COM_OBL_RC_ACT` and whether an RC is there:
     /// the default (Position) without an RC comes down blind and disarms on the ground.
+    #[test]
+    fn current_mode_comes_every_2_s_or_as_often_as_asked() {
+        let is_mode = |m: &MavMessage| matches!(m, MavMessage::CURRENT_MODE(_));
+        let mut v = BenchVehicle::new(VehicleParams::default());
+        let out = run(&mut v, 0.0, 4.0, None);
+        assert_eq!(onboard(&out, is_mode), 2);
+        let ask = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            command: MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            param1: 436.0,
+            param2: 100_000.0,
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        });
+        let mut acks = vec![];
+        v.handle(at(4.0), Link::Onboard, DAEMON, &ask, &mut acks);
+        assert!(
+            matches!(&acks[..], [(Link::Onboard, MavMessage::COMMAND_ACK(a))]
+            if a.result == MavResult::MAV_RESULT_ACCEPTED)
+        );
+        let out = run(&mut v, 4.0, 5.0, None);
+        assert_eq!(onboard(&out, is_mode), 10);
+        let gcs = out
+            .iter()
+            .filter(|(l, m)| *l == Link::Gcs && is_mode(m))
+            .count();
+        assert!(gcs <= 1, "the other link keeps its rate");
+    }
+
     #[test]
     fn it_answers_the_daemons_settings_check_as_px4_does() {
         use crate::daemon::px4_settings::{Param, Px4Settings};

@@ -251,6 +251,17 @@ pub struct Offboard {
     /// else hold (AUTO.LOITER) where the manoeuvre brought us. 0: hold at once.
     pub shutdown_finish_s: f64,
     pub shutdown_timeout_s: f64,
+    /// Ask PX4 to stream CURRENT_MODE this often, Hz (0: rely on the 1 Hz HEARTBEAT).
+    pub mode_rate_hz: f64,
+    /// The policy's release hands back only once no intruder within this range is closing
+    /// in; until then the vehicle holds the end of its last step, m (0: hand back at once).
+    pub release_clear_m: f64,
+    /// After handing back, do not take control again for this long unless a threat is
+    /// nearer than the nearest intruder was at the hand-back, s.
+    pub reengage_holdoff_s: f64,
+    /// Stream "hold here" setpoints (ignored by PX4 outside OFFBOARD) while an intruder is
+    /// this near, so that an engagement needs no pre-stream, m (0: never).
+    pub warm_range_m: f64,
 }
 
 /// What the start-up check of PX4's failsafe settings lets pass (docs/safety.md).
@@ -384,6 +395,10 @@ impl Default for Offboard {
             pilot_holdoff_s: 30.0,
             shutdown_finish_s: 20.0,
             shutdown_timeout_s: 3.0,
+            mode_rate_hz: 10.0,
+            release_clear_m: 10.0,
+            reengage_holdoff_s: 2.0,
+            warm_range_m: 15.0,
         }
     }
 }
@@ -705,6 +720,22 @@ impl DaemonConfig {
             300.0,
         )?;
         positive("offboard", "shutdown_timeout_s", o.shutdown_timeout_s)?;
+        within("offboard", "mode_rate_hz", o.mode_rate_hz, 0.0, 50.0)?;
+        within(
+            "offboard",
+            "release_clear_m",
+            o.release_clear_m,
+            0.0,
+            1000.0,
+        )?;
+        within(
+            "offboard",
+            "reengage_holdoff_s",
+            o.reengage_holdoff_s,
+            0.0,
+            60.0,
+        )?;
+        within("offboard", "warm_range_m", o.warm_range_m, 0.0, 1000.0)?;
         if let Some(unknown) = self
             .px4
             .accept

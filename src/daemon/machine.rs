@@ -24,6 +24,7 @@ use mavlink::dialects::common::{MavCmd, MavMessage, MavResult, MavSeverity};
 use super::config::{DaemonConfig, Mode};
 use super::frames::{ned_from_paper, yaw_from_heading, Px4Mode};
 use super::messages::{self, Setpoint, StatusTexts, Threat};
+use super::mode_rate::ModeRate;
 use super::px4_settings::{Hazard, Px4Settings};
 use super::record::{ThreatRecord, TickRecord, TrackRecord, WatchdogRecord};
 use super::reference::StepReference;
@@ -205,6 +206,15 @@ pub struct Daemon {
     pub settings: Px4Settings,
     /// The hazards last said; `None` until the settings check first settled.
     hazards_said: Option<Vec<Hazard>>,
+    /// The request for CURRENT_MODE at `offboard.mode_rate_hz`.
+    mode_rate: ModeRate,
+    /// Since when setpoints (an engagement's, or the warm "hold here" stream) have gone out
+    /// without a break.
+    stream_since_s: Option<f64>,
+    /// The last hand-back to the mission: when, and how near the nearest intruder was, m.
+    released: Option<(f64, f64)>,
+    /// The intruder a release waits for (closing in within `offboard.release_clear_m`).
+    waiting_for: Option<u32>,
 }
 
 /// What a shutdown does, so that the shell gives it the time it needs.
@@ -259,6 +269,10 @@ impl Daemon {
                 config.watchdog.tick_overrun_s + 1.0 / config.offboard.setpoint_rate_hz,
             ),
             hazards_said: None,
+            mode_rate: ModeRate::new(config.offboard.mode_rate_hz),
+            stream_since_s: None,
+            released: None,
+            waiting_for: None,
         }
     }
 
@@ -312,15 +326,26 @@ impl Daemon {
             let own = self.vehicle.pose().map(|p| (p.x_m, p.y_m));
             self.traffic.take_held(now_s, origin, own);
         }
+        let to_us = |ack: &mavlink::dialects::common::COMMAND_ACK_DATA| {
+            ack.target_system == 0
+                || (ack.target_system == ours.system_id
+                    && ack.target_component == ours.component_id)
+        };
         match message {
-            MavMessage::HEARTBEAT(_) => self.on_heartbeat(now_s, mode_before, out),
+            MavMessage::HEARTBEAT(_) | MavMessage::CURRENT_MODE(_) => {
+                self.on_mode_report(now_s, mode_before, out)
+            }
             MavMessage::COMMAND_ACK(ack)
-                if ack.command == MavCmd::MAV_CMD_DO_SET_MODE
-                    && (ack.target_system == 0
-                        || (ack.target_system == ours.system_id
-                            && ack.target_component == ours.component_id)) =>
+                if ack.command == MavCmd::MAV_CMD_DO_SET_MODE && to_us(ack) =>
             {
                 self.on_ack(now_s, ack.result, out)
+            }
+            MavMessage::COMMAND_ACK(ack)
+                if ack.command == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL && to_us(ack) =>
+            {
+                if let Some(text) = self.mode_rate.on_ack(ack.result) {
+                    self.notify(out, MavSeverity::MAV_SEVERITY_WARNING, text);
+                }
             }
             _ => {}
         }
@@ -350,6 +375,7 @@ impl Daemon {
         }
         self.finish_or_hold(now_s, out);
         self.check_settings(now_s, out);
+        self.ask_mode_rate(now_s, out);
         self.watchdog(now_s, out);
         self.drive_request(now_s, out);
         let next_decision_s = *self.next_decision_s.get_or_insert(now_s);
@@ -488,6 +514,20 @@ impl Daemon {
         self.hazards_said = Some(hazards);
     }
 
+    /// Asks PX4 once per boot for CURRENT_MODE at `offboard.mode_rate_hz` (`mode_rate`),
+    /// once the autopilot is heard.
+    fn ask_mode_rate(&mut self, now_s: f64, out: &mut Outputs) {
+        if self.vehicle.heartbeat_s.is_none() {
+            return;
+        }
+        if let Some(request) = self.mode_rate.due(now_s, self.config.vehicle) {
+            self.send(Dest::Autopilot, request, out);
+        }
+        if let Some(text) = self.mode_rate.unanswered(now_s) {
+            self.notify(out, MavSeverity::MAV_SEVERITY_WARNING, text);
+        }
+    }
+
     fn accepted(&self, hazard: &Hazard) -> bool {
         self.config
             .px4
@@ -548,13 +588,20 @@ impl Daemon {
         );
     }
 
-    /// The distance to the nearest intruder we know of (a fresh track), all around, m.
-    fn nearest_intruder_m(&mut self, now_s: f64) -> Option<f64> {
-        self.traffic.expire(now_s);
+    /// The distance to the nearest intruder we know of (a confirmed track reported within
+    /// `traffic.stale_s`), all around, m. It leaves the table as it is (tracks expire at
+    /// the decision ticks), so it may be asked at every poll.
+    fn nearest_intruder_m(&self, now_s: f64) -> Option<f64> {
         let own = self.fresh_pose(now_s)?;
+        let stale_s = self.config.traffic.stale_s;
         self.traffic
             .intruders(now_s, self.vehicle.up_m())
             .iter()
+            .filter(|i| {
+                self.traffic
+                    .get(i.id)
+                    .is_some_and(|t| now_s - t.seen_s <= stale_s)
+            })
             .map(|i| own.distance_to(i.x_m, i.y_m))
             .min_by(f64::total_cmp)
     }
@@ -630,9 +677,12 @@ impl Daemon {
         self.traffic = TrafficTable::new(&self.config.traffic);
         self.settings.restart();
         self.hazards_said = None;
+        self.mode_rate.restart();
+        self.released = None;
     }
 
-    fn on_heartbeat(&mut self, now_s: f64, mode_before: Option<Px4Mode>, out: &mut Outputs) {
+    /// A HEARTBEAT or CURRENT_MODE from the autopilot: what its mode means for control.
+    fn on_mode_report(&mut self, now_s: f64, mode_before: Option<Px4Mode>, out: &mut Outputs) {
         let Some(mode) = self.vehicle.mode else {
             return;
         };
@@ -735,15 +785,12 @@ impl Daemon {
         if now_s < request.due_s {
             return;
         }
-        // An attempt that timed out is retried (or given up) only once a HEARTBEAT since
+        // An attempt that timed out is retried (or given up) only once a mode report since
         // it shows the mode unchanged: while the link is dead nothing goes into the void,
         // and when it comes back PX4's own failsafe mode is seen before a stale request can
         // land on top of it. A rejection was heard: its retry needs no HEARTBEAT.
         let timed_out = request.sent > request.rejected;
-        let heard_since = self
-            .vehicle
-            .heartbeat_s
-            .is_some_and(|t| t >= request.sent_s);
+        let heard_since = self.vehicle.mode_s.is_some_and(|t| t >= request.sent_s);
         if timed_out && !heard_since {
             return;
         }
@@ -768,11 +815,23 @@ impl Daemon {
         self.request = Some(request);
     }
 
+    /// Streams the engagement's step, or while idle with an intruder within
+    /// `offboard.warm_range_m` a "hold here" setpoint (PX4 ignores setpoints outside
+    /// OFFBOARD; should anyone else switch it to OFFBOARD, it hovers), so that an
+    /// engagement finds the stream already up and asks for OFFBOARD at once.
     fn stream_setpoint(&mut self, now_s: f64, out: &mut Outputs) {
-        let Some(step) = self.stream else {
+        let sp = match self.stream {
+            Some(step) => Some(step.at(now_s)),
+            None => self.warm_setpoint(now_s),
+        };
+        let Some(sp) = sp else {
+            self.stream_since_s = None;
             return;
         };
-        let sp = step.at(now_s);
+        if self.stream_since_s.is_none() {
+            self.stream_since_s = Some(now_s);
+            self.next_setpoint_s = now_s;
+        }
         if now_s < self.next_setpoint_s {
             return;
         }
@@ -784,6 +843,67 @@ impl Daemon {
         );
         self.next_setpoint_s =
             (self.next_setpoint_s + 1.0 / self.config.offboard.setpoint_rate_hz).max(now_s);
+    }
+
+    /// Where we are, held, if the warm stream should run now: idle, eligible, active mode,
+    /// and a confirmed intruder within `offboard.warm_range_m`.
+    fn warm_setpoint(&self, now_s: f64) -> Option<Setpoint> {
+        let range_m = self.config.offboard.warm_range_m;
+        if range_m <= 0.0 || self.advisory() || self.control != Control::Idle {
+            return None;
+        }
+        if self.passive_reason(now_s).is_some()
+            || self.nearest_intruder_m(now_s).is_none_or(|d| d > range_m)
+        {
+            return None;
+        }
+        let here = self.vehicle.local?.value;
+        let yaw = self.vehicle.yaw?.value;
+        Some(Setpoint {
+            north_m: here.north_m,
+            east_m: here.east_m,
+            down_m: here.down_m,
+            yaw_rad: yaw,
+            north_mps: 0.0,
+            east_mps: 0.0,
+        })
+    }
+
+    /// The nearest intruder within `offboard.release_clear_m` that is closing in (its
+    /// distance shrinking faster than 0.1 m/s), with its distance, m.
+    fn closing_in(&self, now_s: f64) -> Option<(u32, f64)> {
+        let clear_m = self.config.offboard.release_clear_m;
+        let own = self.fresh_pose(now_s)?;
+        let (ovx, ovy) = self.vehicle.velocity_mps.unwrap_or((0.0, 0.0));
+        let stale_s = self.config.traffic.stale_s;
+        self.traffic
+            .intruders(now_s, self.vehicle.up_m())
+            .iter()
+            .filter_map(|i| {
+                let track = self.traffic.get(i.id)?;
+                if now_s - track.seen_s > stale_s {
+                    return None;
+                }
+                let (ivx, ivy) = track.velocity_mps.unwrap_or((0.0, 0.0));
+                let (px, py) = (i.x_m - own.x_m, i.y_m - own.y_m);
+                let d = px.hypot(py);
+                let closing_mps = -(px * (ivx - ovx) + py * (ivy - ovy)) / d.max(1e-6);
+                (d <= clear_m && closing_mps > 0.1).then_some((i.id, d))
+            })
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+    }
+
+    /// True when a threat may not start an engagement yet: within
+    /// `offboard.reengage_holdoff_s` of a hand-back, unless it is nearer than the nearest
+    /// intruder was then.
+    fn reengage_held(&self, now_s: f64, classification: Option<&Classification>) -> bool {
+        let Some((at_s, distance_m)) = self.released else {
+            return false;
+        };
+        let nearer = classification
+            .and_then(|c| c.distance_m)
+            .is_some_and(|d| d < distance_m);
+        now_s - at_s < self.config.offboard.reengage_holdoff_s && !nearer
     }
 
     fn trip(&self, now_s: f64) -> Option<Trip> {
@@ -1104,15 +1224,39 @@ impl Daemon {
             }
             return;
         }
+        let taking = matches!(self.control, Control::Idle | Control::Releasing { .. });
+        if taking && setpoint.is_some() && self.reengage_held(now_s, classification) {
+            // Just handed back, and this threat is no nearer than the nearest was then: no
+            // flip back to OFFBOARD (on real PX4 one came 120 ms after a hand-back).
+            if changed {
+                if let (Some((i, o)), Some((at_s, d))) = (seen, self.released) {
+                    self.notify(
+                        out,
+                        MavSeverity::MAV_SEVERITY_INFO,
+                        format!(
+                            "CAS: ICAO {} on {} {:.1} s after the hand-back, not nearer than {d:.1} m: not re-engaging",
+                            icao(i),
+                            side(o),
+                            now_s - at_s
+                        ),
+                    );
+                }
+            }
+            self.executor.reset();
+            return;
+        }
+        let closing = self.closing_in(now_s);
         match (self.control, setpoint) {
             (Control::Idle, Some((_, sp))) => {
                 self.stream = Some(sp);
                 self.next_setpoint_s = now_s;
                 self.control = Control::Engaging;
-                self.request = Some(ModeRequest::new(
-                    Px4Mode::OFFBOARD,
-                    now_s + self.config.offboard.prestream_s,
-                ));
+                // A stream already up (the warm one) needs no pre-stream of its own.
+                let prestream_s = self.config.offboard.prestream_s;
+                let due_s = self.stream_since_s.map_or(now_s + prestream_s, |since| {
+                    (since + prestream_s).max(now_s)
+                });
+                self.request = Some(ModeRequest::new(Px4Mode::OFFBOARD, due_s));
                 if let Some((i, o)) = seen {
                     self.notify(
                         out,
@@ -1123,6 +1267,7 @@ impl Daemon {
             }
             (Control::Engaging | Control::Avoiding, Some((_, sp))) => {
                 self.stream = Some(sp);
+                self.waiting_for = None;
                 match (changed, seen, previous) {
                     (true, Some((i, o)), _) => self.notify(
                         out,
@@ -1164,13 +1309,35 @@ impl Daemon {
                 );
                 self.stop();
             }
+            (Control::Engaging | Control::Avoiding, None) if closing.is_some() => {
+                // Handing back now would let the mission turn back towards an intruder that
+                // is still closing in (on real PX4: released at 7–9 m, re-engaged 120 ms
+                // later): hold the end of the last step until it is past.
+                let Some((i, d)) = closing else {
+                    return;
+                };
+                if self.waiting_for != Some(i) {
+                    self.waiting_for = Some(i);
+                    self.notify(
+                        out,
+                        MavSeverity::MAV_SEVERITY_INFO,
+                        format!(
+                            "CAS: ICAO {} {d:.1} m away and closing in: holding until it is past",
+                            icao(i)
+                        ),
+                    );
+                }
+            }
             (Control::Engaging | Control::Avoiding, None) => {
+                self.waiting_for = None;
                 let of = previous.map_or("traffic".into(), |(i, _)| format!("ICAO {}", icao(i)));
                 self.notify(
                     out,
                     MavSeverity::MAV_SEVERITY_INFO,
                     format!("CAS: clear of {of}, back to mission"),
                 );
+                let nearest_m = self.nearest_intruder_m(now_s).unwrap_or(f64::INFINITY);
+                self.released = Some((now_s, nearest_m));
                 self.release(now_s, Px4Mode::MISSION, true);
             }
             _ => {}

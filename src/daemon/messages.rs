@@ -61,6 +61,28 @@ pub fn set_mode(vehicle: Ids, mode: Px4Mode, confirmation: u8) -> MavMessage {
     })
 }
 
+/// MAV_CMD_SET_MESSAGE_INTERVAL: PX4 streams `message_id` every `interval_us` on this link.
+pub fn message_interval(
+    vehicle: Ids,
+    message_id: u32,
+    interval_us: f32,
+    confirmation: u8,
+) -> MavMessage {
+    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1: message_id as f32,
+        param2: interval_us,
+        param3: 0.0,
+        param4: 0.0,
+        param5: 0.0,
+        param6: 0.0,
+        param7: 0.0,
+        command: MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+        target_system: vehicle.system_id,
+        target_component: vehicle.component_id,
+        confirmation,
+    })
+}
+
 /// A position + velocity + yaw setpoint in MAV_FRAME_LOCAL_NED.
 pub fn setpoint(vehicle: Ids, time_boot_ms: u32, sp: &Setpoint) -> MavMessage {
     MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {

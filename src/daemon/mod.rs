@@ -16,6 +16,7 @@ pub mod frames;
 pub mod gate;
 pub mod machine;
 pub mod messages;
+pub mod mode_rate;
 pub mod px4_settings;
 pub mod record;
 pub mod recorder;

@@ -72,6 +72,8 @@ pub struct Vehicle {
     pub heartbeat_s: Option<f64>,
     pub armed: bool,
     pub mode: Option<Px4Mode>,
+    /// When the mode was last reported (HEARTBEAT or CURRENT_MODE).
+    pub mode_s: Option<f64>,
     /// From EXTENDED_SYS_STATE, when PX4 sends it.
     pub on_ground: Option<bool>,
     pub local: Option<Stamped<Ned>>,
@@ -129,6 +131,13 @@ impl Vehicle {
                     .base_mode
                     .contains(MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
                     .then(|| Px4Mode::from_custom_mode(h.custom_mode));
+                self.mode_s = Some(now_s);
+            }
+            // The same custom-mode word as the HEARTBEAT's (docs/daemon.md: the daemon asks
+            // for it at 10 Hz); 0 is "unknown".
+            MavMessage::CURRENT_MODE(m) if m.custom_mode != 0 => {
+                self.mode = Some(Px4Mode::from_custom_mode(m.custom_mode));
+                self.mode_s = Some(now_s);
             }
             MavMessage::ODOMETRY(o) => {
                 if finite(&[o.x, o.y, o.z]) {

@@ -41,7 +41,7 @@ enum Command {
     Inject(cmd::inject::Args),
     /// Fly the whole system end to end: daemon, bench vehicle and intruder, in real time.
     Demo(cmd::demo::Args),
-    /// The paper's metrics, a mode timeline and an SVG from a flight recorder log.
+    /// The paper's metrics, a mode timeline and an SVG from a flight recorder log or PX4's ULog.
     Analyze(cmd::analyze::Args),
 }
 

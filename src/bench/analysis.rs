@@ -57,7 +57,8 @@ struct WatchdogLine {
 pub struct Event {
     pub t_s: f64,
     /// "mode" (PX4's), "control" (the daemon's), "watchdog", or "said" (a STATUSTEXT the
-    /// daemon sent).
+    /// daemon sent); from a ULog also "command" (a mode command PX4 received, with its
+    /// answer) and "log" (a text PX4 logged).
     pub what: &'static str,
     pub value: String,
 }
@@ -106,6 +107,14 @@ pub struct Analysis {
     pub intruders: BTreeMap<u32, Vec<Point>>,
 }
 
+/// "analysed lines 1–n", or that nothing was.
+fn analysed(lines: usize) -> String {
+    match lines {
+        0 => "nothing analysed".into(),
+        n => format!("analysed lines 1–{n}"),
+    }
+}
+
 /// Analyses the text of a recorder log for the mission and NMAC radius of `params`.
 pub fn analyze(text: &str, params: &ModelParams) -> Result<Analysis, String> {
     let model = EncounterModel::new(params.clone()).map_err(|e| e.to_string())?;
@@ -134,16 +143,15 @@ pub fn analyze(text: &str, params: &ModelParams) -> Result<Analysis, String> {
             Ok(l) => l,
             Err(e) if !raw.ends_with('\n') => {
                 analysis.truncated = Some(format!(
-                    "line {number} is incomplete ({e}): the log was cut mid-line; analysed \
-                     lines 1–{}",
-                    number - 1
+                    "line {number} is incomplete ({e}): the log was cut mid-line; {}",
+                    analysed(number - 1)
                 ));
                 break;
             }
             Err(e) => {
                 analysis.truncated = Some(format!(
-                    "line {number} is not a recorder line ({e}); analysed lines 1–{}",
-                    number - 1
+                    "line {number} is not a recorder line ({e}); {}",
+                    analysed(number - 1)
                 ));
                 break;
             }
@@ -225,36 +233,53 @@ pub fn analyze(text: &str, params: &ModelParams) -> Result<Analysis, String> {
 impl Analysis {
     /// The flown trajectories: own, each intruder, where the daemon was in control.
     pub fn plot(&self, title: &str) -> String {
-        let mut series = vec![Series {
-            label: "own (daemon ticks)".into(),
-            color: svg::BLUE,
-            style: Style::LineDots,
-            points: self.own.clone(),
-        }];
-        for (icao, track) in &self.intruders {
-            series.push(Series {
-                label: format!("intruder {icao:06X}"),
-                color: svg::ORANGE,
-                style: Style::Dashed,
-                points: track.clone(),
-            });
-        }
-        series.push(Series {
-            label: "daemon in control".into(),
-            color: svg::RED,
-            style: Style::Dots,
-            points: self.controlled.clone(),
-        });
-        Plot {
-            title: title.into(),
-            x_label: "East (m)".into(),
-            y_label: "North (m)".into(),
-            equal_aspect: true,
-            margin: 2.0,
-            series,
-        }
-        .render()
+        flight_plot(
+            title,
+            ("own (daemon ticks)", &self.own),
+            &self.intruders,
+            ("daemon in control", &self.controlled),
+        )
     }
+}
+
+/// The plot of a flight in the paper frame: own track (`own`: label, points), each
+/// intruder's (by ICAO address), and the points of own track under collision avoidance
+/// (`controlled`). Shared by the recorder's and the ULog's analyses.
+pub fn flight_plot(
+    title: &str,
+    own: (&str, &[Point]),
+    intruders: &BTreeMap<u32, Vec<Point>>,
+    controlled: (&str, &[Point]),
+) -> String {
+    let mut series = vec![Series {
+        label: own.0.into(),
+        color: svg::BLUE,
+        style: Style::LineDots,
+        points: own.1.to_vec(),
+    }];
+    for (icao, track) in intruders {
+        series.push(Series {
+            label: format!("intruder {icao:06X}"),
+            color: svg::ORANGE,
+            style: Style::Dashed,
+            points: track.clone(),
+        });
+    }
+    series.push(Series {
+        label: controlled.0.into(),
+        color: svg::RED,
+        style: Style::Dots,
+        points: controlled.1.to_vec(),
+    });
+    Plot {
+        title: title.into(),
+        x_label: "East (m)".into(),
+        y_label: "North (m)".into(),
+        equal_aspect: true,
+        margin: 2.0,
+        series,
+    }
+    .render()
 }
 
 #[cfg(test)]

@@ -9,6 +9,7 @@ use anyhow::{bail, Context, Result};
 use px4_cas::bench::analysis::{analyze, Analysis};
 use px4_cas::bench::ulog;
 use px4_cas::bench::ulog_analysis::{analyze_ulog, UlogAnalysis};
+use px4_cas::sim::metrics::Metrics;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -72,21 +73,28 @@ fn load(path: &Path) -> Result<Log> {
     Ok(Log::Recorder(String::from_utf8_lossy(&bytes).into_owned()))
 }
 
-/// Prints the metrics and the timeline on stderr.
-pub fn print_human(a: &Analysis, svg: &Path) {
-    let m = &a.metrics;
+/// The paper's metrics on one line of stderr, then where the destination stands.
+fn print_metrics(m: &Metrics, destination: String) {
     eprintln!(
         "actNum {}  minDis {:.2} m  maxDvtDis {:.2} m  incFltDis {:.2} m  NMAC {}  \
-         destination {}",
+         destination {destination}",
         m.act_num,
         m.min_dis_m,
         m.max_dvt_dis_m,
         m.inc_flt_dis_m,
         if m.nmac { "YES" } else { "no" },
+    );
+}
+
+/// Prints the metrics and the timeline on stderr.
+pub fn print_human(a: &Analysis, svg: &Path) {
+    let m = &a.metrics;
+    print_metrics(
+        m,
         match m.time_s {
             Some(t) => format!("reached {t:.0} s after the mission started"),
             None => "NOT reached".into(),
-        }
+        },
     );
     for e in &a.timeline {
         eprintln!("  {:7.2} s  {:<8} {}", e.t_s, e.what, e.value);
@@ -122,20 +130,15 @@ pub fn print_human(a: &Analysis, svg: &Path) {
 /// Prints the ULog's metrics, encounters, OFFBOARD spans and timeline on stderr.
 pub fn print_ulog_human(a: &UlogAnalysis, svg: &Path) {
     let m = &a.metrics;
-    eprintln!(
-        "actNum {}  minDis {:.2} m  maxDvtDis {:.2} m  incFltDis {:.2} m  NMAC {}  \
-         destination {}",
-        m.act_num,
-        m.min_dis_m,
-        m.max_dvt_dis_m,
-        m.inc_flt_dis_m,
-        if m.nmac { "YES" } else { "no" },
+    print_metrics(
+        m,
         match (m.time_s, a.mission_start_t_s) {
-            (Some(t), Some(start)) =>
-                format!("reached {t:.1} s after AUTO.MISSION began ({start:.2} s)"),
+            (Some(t), Some(start)) => {
+                format!("reached {t:.1} s after AUTO.MISSION began ({start:.2} s)")
+            }
             (Some(t), None) => format!("reached {t:.1} s after the log began"),
             (None, _) => "NOT reached".into(),
-        }
+        },
     );
     let at = |d: Option<f64>, t: Option<f64>| match (d, t) {
         (Some(d), Some(t)) => format!("{d:.2} m at {t:.2} s"),

@@ -45,6 +45,8 @@ fn policy() -> Arc<EncounterPolicy> {
 enum Answer {
     Px4,
     Deny,
+    /// Every OFFBOARD request TEMPORARILY_REJECTED, other modes as PX4.
+    DenyOffboard,
     /// The link is down: commands do not arrive.
     Nothing,
 }
@@ -87,6 +89,8 @@ struct Sim {
     rc: bool,
     /// CURRENT_MODE's period once the daemon asked for one, and when the next is due.
     current_mode: Option<(f64, f64)>,
+    /// Where a DO_REPOSITION sent the vehicle (north, east): AUTO.LOITER flies there.
+    reposition: Option<(f64, f64)>,
     sent: Vec<Sent>,
     records: Vec<TickRecord>,
     notices: Vec<(f64, String)>,
@@ -129,6 +133,7 @@ impl Sim {
             px4_params: Some([5.0, 1.0, 1.0]),
             rc: false,
             current_mode: None,
+            reposition: None,
             sent: vec![],
             records: vec![],
             notices: vec![],
@@ -229,6 +234,23 @@ impl Sim {
     /// What PX4 does with a message from the daemon.
     fn react(&mut self, message: MavMessage) {
         match message {
+            MavMessage::COMMAND_INT(c) if c.command == MavCmd::MAV_CMD_DO_REPOSITION => {
+                let lat = f64::from(c.x) / 1e7;
+                let lon = f64::from(c.y) / 1e7;
+                let north_m = (lat - LAT0_DEG).to_radians() * EARTH_RADIUS_M;
+                let east_m =
+                    (lon - LON0_DEG).to_radians() * EARTH_RADIUS_M * LAT0_DEG.to_radians().cos();
+                self.reposition = Some((north_m, east_m));
+                self.mode = Px4Mode::LOITER;
+                self.feed(MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+                    command: c.command,
+                    result: MavResult::MAV_RESULT_ACCEPTED,
+                    progress: 0,
+                    result_param2: 0,
+                    target_system: 1,
+                    target_component: 191,
+                }));
+            }
             MavMessage::PARAM_REQUEST_READ(r) => {
                 if let Some(value) = self.param_value(r.param_id.to_str().unwrap()) {
                     self.feed(value);
@@ -271,7 +293,10 @@ impl Sim {
                     .is_some_and(|(t, _)| self.t_s - t < 0.5 && self.setpoints_seen >= 3);
                 let result = match self.answer {
                     Answer::Deny | Answer::Nothing => MavResult::MAV_RESULT_DENIED,
-                    Answer::Px4 => {
+                    Answer::DenyOffboard if target == Px4Mode::OFFBOARD => {
+                        MavResult::MAV_RESULT_TEMPORARILY_REJECTED
+                    }
+                    Answer::Px4 | Answer::DenyOffboard => {
                         // As seen on SITL: OFFBOARD without a stream is ACCEPTED and ignored.
                         if target != Px4Mode::OFFBOARD || streaming {
                             self.mode = target;
@@ -302,6 +327,14 @@ impl Sim {
         if self.mode == Px4Mode::MISSION {
             self.north_m += speed_mps * DT_S;
             self.yaw_rad = 0.0;
+        } else if let (Px4Mode::LOITER, Some((n, e))) = (self.mode, self.reposition) {
+            let (dn, de) = (n - self.north_m, e - self.east_m);
+            let d = dn.hypot(de);
+            let step = (speed_mps * DT_S).min(d);
+            if d > 1e-9 {
+                self.north_m += dn / d * step;
+                self.east_m += de / d * step;
+            }
         } else if self.mode == Px4Mode::OFFBOARD {
             match self.last_setpoint {
                 Some((t, sp)) if self.t_s - t <= 1.0 => {
@@ -785,8 +818,57 @@ fn a_rebooted_autopilot_is_forgotten_and_not_streamed_to() {
 }
 
 #[test]
-fn offboard_denied_stays_in_mission_and_reports() {
+fn offboard_denied_holds_aside_and_resumes_the_mission_when_clear() {
     let mut sim = Sim::new(Mode::Active);
+    sim.answer = Answer::DenyOffboard;
+    let refused_s = sim.run_until_that(20.0, |s| s.noticed("OFFBOARD refused"));
+    let (north_m, east_m) = (sim.north_m, sim.east_m);
+    assert!(
+        sim.noticed("CAS: OFFBOARD refused: holding in AUTO.LOITER, 5 m "),
+        "{:?}",
+        sim.notices
+    );
+    assert_eq!(sim.daemon.control(), Control::Holding);
+    sim.run_until_that(0.5, |s| s.mode == Px4Mode::LOITER);
+    // Once PX4 holds, DO_REPOSITION 5 m to the side (heading North: East or West).
+    sim.run_until_that(0.5, |s| s.reposition.is_some());
+    let (to_n, to_e) = sim.reposition.unwrap();
+    assert!((to_n - north_m).abs() < 0.5, "{to_n} vs {north_m}");
+    assert!(
+        ((to_e - east_m).abs() - 5.0).abs() < 0.5,
+        "{to_e} vs {east_m}"
+    );
+    // Clear: back to the mission, once.
+    sim.run_until_that(30.0, |s| {
+        s.mode == Px4Mode::MISSION && s.daemon.control() == Control::Idle
+    });
+    assert!(sim.noticed("back to mission"));
+    let modes: Vec<Px4Mode> = sim.set_mode_commands().iter().map(|c| c.1).collect();
+    assert_eq!(
+        modes,
+        [
+            Px4Mode::OFFBOARD,
+            Px4Mode::OFFBOARD,
+            Px4Mode::OFFBOARD,
+            Px4Mode::LOITER,
+            Px4Mode::MISSION
+        ]
+    );
+    // The intruder never came within 2 m.
+    let closest_m = sim
+        .records
+        .iter()
+        .filter(|r| r.t_s >= refused_s)
+        .filter_map(|r| r.threat.as_ref().map(|t| t.distance_m))
+        .fold(f64::INFINITY, f64::min);
+    assert!(closest_m > 2.0, "{closest_m}");
+}
+
+#[test]
+fn offboard_denied_stays_in_mission_when_configured_so_and_reports() {
+    let mut config = DaemonConfig::default();
+    config.offboard.denied_mode = Fallback::Mission;
+    let mut sim = Sim::with(config);
     sim.answer = Answer::Deny;
     sim.run_until_that(20.0, |s| s.noticed("OFFBOARD refused"));
     let commands = sim.set_mode_commands();

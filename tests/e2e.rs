@@ -18,7 +18,10 @@ mod flight;
 use std::process::Command;
 use std::time::Instant;
 
-use flight::{check, fly, offboard_entered_and_left, reached, root, spec, Flight, EXE};
+use flight::{
+    check, engagements, fly, no_flip_back, offboard_entered_and_left, reached, root, spec, Flight,
+    EXE,
+};
 use std::sync::Arc;
 
 use px4_cas::bench::rig::quantile;
@@ -139,6 +142,11 @@ fn normal(scenario: Scenario, seed: u64) -> Result<(), String> {
         format!("NMAC: {}", f.analysis["metrics"]),
     )?;
     offboard_entered_and_left(&f)?;
+    no_flip_back(&f)?;
+    eprintln!(
+        "{scenario:?} seed {seed}: {} engagement(s)",
+        engagements(&f)
+    );
     check(
         f.daemon_log.contains("back to mission"),
         "the release was not reported",

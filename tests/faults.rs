@@ -26,7 +26,10 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-use flight::{check, fly, modes, offboard_entered_and_left, reached, root, spec, Flight, EXE};
+use flight::{
+    check, engagements, fly, modes, no_flip_back, offboard_entered_and_left, reached, root, spec,
+    told_at, Flight, EXE,
+};
 use px4_cas::bench::rig::{Rig, RigSpec};
 use px4_cas::bench::vehicle::REBOOT_DOWNTIME_S;
 use px4_cas::sim::scenario::Scenario;
@@ -110,19 +113,6 @@ fn log_lines(f: &Flight, log: &str) -> Vec<(f64, String)> {
         .collect()
 }
 
-/// When the STATUSTEXTs containing `needle` reached the vehicle.
-fn told_at(f: &Flight, needle: &str) -> Vec<f64> {
-    f.finished.vehicle["statustexts"]
-        .as_array()
-        .map(|a| {
-            a.iter()
-                .filter(|t| t[1].as_str().is_some_and(|t| t.contains(needle)))
-                .filter_map(|t| t[0].as_f64())
-                .collect()
-        })
-        .unwrap_or_default()
-}
-
 /// When the first log line containing `needle` at or after `after_s` was written.
 fn logged(f: &Flight, log: &str, needle: &str, after_s: f64) -> Option<f64> {
     log_lines(f, log)
@@ -201,7 +191,10 @@ fn ended(f: &Flight) -> String {
     } else {
         ""
     };
-    format!("{last}{landed}, {reached}{nmac}")
+    format!(
+        "{last}{landed}, {reached}{nmac}, {} engagement(s)",
+        engagements(f)
+    )
 }
 
 /// The recorder log parses completely with `analyze` and has one line per tick the
@@ -240,6 +233,7 @@ fn fly_opposite(vehicle_args: &str, max_s: f64) -> Result<(Flight, tempfile::Tem
 /// command, such as PX4's failsafe or the pilot's).
 fn flown(spec: &RigSpec, during: impl FnMut(&mut Rig)) -> Result<Flight, String> {
     let f = fly(spec, during)?;
+    no_flip_back(&f)?;
     let m = modes(&f);
     let grabbed = m
         .windows(2)
@@ -471,22 +465,32 @@ fn offboard_refused() -> Result<Row, String> {
     check(refused >= 1, format!("no refusal: {}", f.finished.vehicle))?;
     let engaged_s =
         logged(&f, &f.daemon_log, "avoiding", f64::NEG_INFINITY).ok_or("never engaged")?;
-    let gave_up_s = logged(
-        &f,
-        &f.daemon_log,
-        "OFFBOARD refused, staying in mission",
-        engaged_s,
-    )
-    .ok_or("the daemon did not give up loudly")?;
+    let said = "OFFBOARD refused: holding in AUTO.LOITER, 5 m";
+    let gave_up_s = logged(&f, &f.daemon_log, said, engaged_s)
+        .ok_or("the daemon did not give up loudly, holding")?;
+    // PX4 holds (commanded), moved aside by DO_REPOSITION, then the mission again.
+    let loiter_s = mode_after(&f, gave_up_s - 0.1, "AUTO.LOITER", Some("command"))
+        .ok_or(format!("no AUTO.LOITER: {:?}", modes(&f)))?;
+    let back_s = mode_after(&f, loiter_s, "AUTO.MISSION", Some("command"))
+        .ok_or(format!("not back to the mission: {:?}", modes(&f)))?;
+    check(
+        f.analysis["metrics"]["nmac"] == false,
+        format!("an NMAC: {}", f.analysis["metrics"]),
+    )?;
     reached(&f)?;
     Row::of(
         &f,
         "OFFBOARD denied (TEMPORARILY_REJECTED, every time)",
         format!(
-            "{refused} requests with backoff, then \"OFFBOARD refused, staying in mission\" \
-             (CRITICAL), stream stopped, hold-off 30 s"
+            "{refused} requests with backoff, then \"CAS: {said} …, back to mission when \
+             clear\" (CRITICAL): AUTO.LOITER, DO_REPOSITION 5 m aside; clear → AUTO.MISSION"
         ),
-        format!("gave up {:.0} after engaging", ms(engaged_s, gave_up_s)),
+        format!(
+            "gave up {:.0} after engaging; AUTO.LOITER {:.0} after that; mission again {:.1} s later",
+            ms(engaged_s, gave_up_s),
+            ms(gave_up_s, loiter_s),
+            back_s - loiter_s
+        ),
     )
 }
 

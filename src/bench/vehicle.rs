@@ -20,14 +20,15 @@
 use std::time::Duration;
 
 use mavlink::dialects::common::{
-    AdsbFlags, MavCmd, MavFrame, MavMessage, MavModeFlag, MavParamType, MavResult, MavSeverity,
-    PositionTargetTypemask, COMMAND_ACK_DATA, COMMAND_LONG_DATA, MISSION_ITEM_REACHED_DATA,
-    PARAM_REQUEST_READ_DATA, PARAM_VALUE_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
+    AdsbFlags, MavCmd, MavDoRepositionFlags, MavFrame, MavMessage, MavModeFlag, MavParamType,
+    MavResult, MavSeverity, PositionTargetTypemask, COMMAND_ACK_DATA, COMMAND_INT_DATA,
+    COMMAND_LONG_DATA, MISSION_ITEM_REACHED_DATA, PARAM_REQUEST_READ_DATA, PARAM_VALUE_DATA,
+    SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
 use serde::Serialize;
 
 use super::telemetry::{self, Kind, Streams};
-use crate::daemon::frames::{heading_from_yaw, LatLon, Px4Mode};
+use crate::daemon::frames::{heading_from_yaw, project, LatLon, Px4Mode};
 use crate::daemon::messages::{Reassembly, StatusTexts};
 use crate::daemon::mode_rate::CURRENT_MODE_ID;
 use crate::daemon::Sender;
@@ -285,6 +286,9 @@ pub struct BenchVehicle {
     body: PointMass,
     /// Where LOITER/POSCTL hold.
     hold: Pose,
+    /// LOITER goes to `hold` at the mission speed (a DO_REPOSITION), rather than holding
+    /// where it was.
+    repositioned: bool,
     physics_s: f64,
     mission_started: bool,
     stream: Option<Stream>,
@@ -313,6 +317,7 @@ impl BenchVehicle {
         let mut v = BenchVehicle {
             streams: Streams::px4(),
             hold: Pose::new(0.0, 0.0, body.heading_rad),
+            repositioned: false,
             params,
             mode: Px4Mode::LOITER,
             armed: true,
@@ -363,6 +368,7 @@ impl BenchVehicle {
         if matches!(mode, Px4Mode::LOITER | Px4Mode::POSCTL) {
             self.hold = Pose::new(self.body.x_m, self.body.y_m, self.body.heading_rad);
         }
+        self.repositioned = false;
         if self
             .report
             .modes
@@ -436,6 +442,20 @@ impl BenchVehicle {
                     out.push((link, value));
                 }
             }
+            MavMessage::COMMAND_INT(c) if for_us(c.target_system, c.target_component) => {
+                let result = self.command_int(now_s, c, out);
+                out.push((
+                    link,
+                    MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+                        command: c.command,
+                        result,
+                        progress: 0,
+                        result_param2: 0,
+                        target_system: from.system_id,
+                        target_component: from.component_id,
+                    }),
+                ));
+            }
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(s) => self.setpoint(now_s, s),
             MavMessage::STATUSTEXT(t) if link == Link::Onboard => {
                 let sender = (from.system_id, from.component_id);
@@ -455,6 +475,28 @@ impl BenchVehicle {
             }
             _ => {}
         }
+    }
+
+    /// COMMAND_INT: MAV_CMD_DO_REPOSITION in MAV_FRAME_GLOBAL, as a ground station's "go
+    /// to" (PX4 Navigator): armed, with MAV_DO_REPOSITION_FLAGS_CHANGE_MODE it switches to
+    /// AUTO.LOITER and flies to the point at the mission speed, facing it; the altitude is
+    /// the vehicle's own (the bench flies a plane). Anything else is unsupported.
+    fn command_int(&mut self, now_s: f64, c: &COMMAND_INT_DATA, out: &mut Vec<Out>) -> MavResult {
+        if c.command != MavCmd::MAV_CMD_DO_REPOSITION || c.frame != MavFrame::MAV_FRAME_GLOBAL {
+            return MavResult::MAV_RESULT_UNSUPPORTED;
+        }
+        let change_mode = MavDoRepositionFlags::MAV_DO_REPOSITION_FLAGS_CHANGE_MODE.bits() as f32;
+        let Some(to) = LatLon::from_e7(c.x, c.y) else {
+            return MavResult::MAV_RESULT_DENIED;
+        };
+        if !self.armed || (self.mode != Px4Mode::LOITER && c.param2 != change_mode) {
+            return MavResult::MAV_RESULT_DENIED;
+        }
+        self.set_mode(now_s, Px4Mode::LOITER, "command", out);
+        let (x_m, y_m) = project(self.params.home, to);
+        self.hold = Pose::new(x_m, y_m, self.body.heading_rad);
+        self.repositioned = true;
+        MavResult::MAV_RESULT_ACCEPTED
     }
 
     /// PX4's answer to a PARAM_REQUEST_READ of one of the parameters the bench has (what
@@ -754,6 +796,9 @@ impl BenchVehicle {
             // After the last waypoint PX4 stays in AUTO.MISSION, holding over it.
             Px4Mode::MISSION => Some(self.towards(dx, dy)),
             Px4Mode::RTL => Some(self.towards(0.0, 0.0)),
+            Px4Mode::LOITER if self.repositioned => {
+                Some(self.towards(self.hold.x_m, self.hold.y_m))
+            }
             _ => Some(Setpoint {
                 x_m: self.hold.x_m,
                 y_m: self.hold.y_m,

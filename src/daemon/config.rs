@@ -253,6 +253,12 @@ pub struct Offboard {
     pub shutdown_timeout_s: f64,
     /// Ask PX4 to stream CURRENT_MODE this often, Hz (0: rely on the 1 Hz HEARTBEAT).
     pub mode_rate_hz: f64,
+    /// When PX4 refuses OFFBOARD (every attempt): hand PX4 to this mode instead of leaving
+    /// the mission to fly on into the intruder; back to the mission when clear.
+    pub denied_mode: Fallback,
+    /// With `denied_mode = "loiter"`, move this far sideways (DO_REPOSITION), to the side
+    /// the policy was turning, m (0: hover where it is).
+    pub denied_sidestep_m: f64,
     /// The policy's release hands back only once no intruder within this range is closing
     /// in; until then the vehicle holds the end of its last step, m (0: hand back at once).
     pub release_clear_m: f64,
@@ -396,6 +402,8 @@ impl Default for Offboard {
             shutdown_finish_s: 20.0,
             shutdown_timeout_s: 3.0,
             mode_rate_hz: 10.0,
+            denied_mode: Fallback::Loiter,
+            denied_sidestep_m: 5.0,
             release_clear_m: 10.0,
             reengage_holdoff_s: 2.0,
             warm_range_m: 15.0,
@@ -736,6 +744,13 @@ impl DaemonConfig {
             60.0,
         )?;
         within("offboard", "warm_range_m", o.warm_range_m, 0.0, 1000.0)?;
+        within(
+            "offboard",
+            "denied_sidestep_m",
+            o.denied_sidestep_m,
+            0.0,
+            50.0,
+        )?;
         if let Some(unknown) = self
             .px4
             .accept

@@ -22,7 +22,7 @@ use std::time::Duration;
 use mavlink::dialects::common::{MavCmd, MavMessage, MavResult, MavSeverity};
 
 use super::config::{DaemonConfig, Mode};
-use super::frames::{ned_from_paper, yaw_from_heading, Px4Mode};
+use super::frames::{ned_from_paper, reproject, yaw_from_heading, Px4Mode};
 use super::messages::{self, Setpoint, StatusTexts, Threat};
 use super::mode_rate::ModeRate;
 use super::px4_settings::{Hazard, Px4Settings};
@@ -96,6 +96,9 @@ pub enum Control {
     Releasing { target: Px4Mode, streaming: bool },
     /// Hands off until `until_s` (pilot override, or a request given up).
     Holdoff { until_s: f64 },
+    /// PX4 refused OFFBOARD: it holds in `offboard.denied_mode` on our request (moved aside
+    /// when that is AUTO.LOITER); back to the mission once clear.
+    Holding,
 }
 
 impl Control {
@@ -106,6 +109,7 @@ impl Control {
             Control::Avoiding => "avoiding",
             Control::Releasing { .. } => "releasing",
             Control::Holdoff { .. } => "holdoff",
+            Control::Holding => "holding",
         }
     }
 }
@@ -215,6 +219,10 @@ pub struct Daemon {
     released: Option<(f64, f64)>,
     /// The intruder a release waits for (closing in within `offboard.release_clear_m`).
     waiting_for: Option<u32>,
+    /// The turn of the last step streamed: the side to move to if OFFBOARD is refused.
+    last_turn: Option<Turn>,
+    /// Holding after a refused OFFBOARD: the DO_REPOSITION to send once PX4 holds.
+    sidestep: Option<MavMessage>,
 }
 
 /// What a shutdown does, so that the shell gives it the time it needs.
@@ -273,6 +281,8 @@ impl Daemon {
             stream_since_s: None,
             released: None,
             waiting_for: None,
+            last_turn: None,
+            sidestep: None,
         }
     }
 
@@ -287,7 +297,10 @@ impl Daemon {
     /// True when the daemon neither holds nor is taking or handing back control: what a
     /// shutdown waits for.
     pub fn settled(&self) -> bool {
-        matches!(self.control, Control::Idle | Control::Holdoff { .. })
+        matches!(
+            self.control,
+            Control::Idle | Control::Holdoff { .. } | Control::Holding
+        )
     }
 
     /// Takes in one message.
@@ -726,6 +739,20 @@ impl Daemon {
                     format!("pilot took over ({})", mode.name()),
                 );
             }
+            Control::Holding if self.request.is_some_and(|r| r.target == mode) => {
+                self.request = None;
+                if let Some(sidestep) = self.sidestep.take() {
+                    self.send(Dest::Autopilot, sidestep, out);
+                }
+            }
+            Control::Holding if self.request.is_none() && changed => {
+                self.hold_off(
+                    now_s,
+                    out,
+                    MavSeverity::MAV_SEVERITY_WARNING,
+                    format!("pilot took over ({})", mode.name()),
+                );
+            }
             Control::Releasing { target, .. } if mode == target => {
                 self.notify(
                     out,
@@ -795,6 +822,11 @@ impl Daemon {
             return;
         }
         if request.sent >= self.config.offboard.max_attempts {
+            let denied_mode = self.config.offboard.denied_mode.mode();
+            if request.target == Px4Mode::OFFBOARD && denied_mode != Px4Mode::MISSION {
+                self.offboard_refused(now_s, denied_mode, out);
+                return;
+            }
             let why = if request.target == Px4Mode::OFFBOARD {
                 "OFFBOARD refused, staying in mission".to_string()
             } else {
@@ -819,6 +851,63 @@ impl Daemon {
     /// `offboard.warm_range_m` a "hold here" setpoint (PX4 ignores setpoints outside
     /// OFFBOARD; should anyone else switch it to OFFBOARD, it hovers), so that an
     /// engagement finds the stream already up and asks for OFFBOARD at once.
+    /// Every OFFBOARD attempt refused, mid-encounter: the mission would fly on into the
+    /// intruder (on the bench: an NMAC at 0.00 m). Ask PX4 for `mode` instead (AUTO.LOITER
+    /// stops the vehicle within a second or two), and once it holds, move
+    /// `offboard.denied_sidestep_m` sideways to the side the policy was turning (away from
+    /// the intruder when it went straight) with DO_REPOSITION, which needs no OFFBOARD.
+    fn offboard_refused(&mut self, now_s: f64, mode: Px4Mode, out: &mut Outputs) {
+        let side = match (self.last_turn, self.reported) {
+            (Some(Turn::Left), _) => 1.0,
+            (Some(Turn::Right), _) => -1.0,
+            (_, Some((_, Observation::Right))) => 1.0,
+            _ => -1.0,
+        };
+        let distance_m = self.config.offboard.denied_sidestep_m;
+        self.sidestep = match (
+            self.fresh_pose(now_s),
+            self.vehicle.origin,
+            self.vehicle.global,
+        ) {
+            (Some(own), Some((origin, _)), Some(global))
+                if mode == Px4Mode::LOITER && distance_m > 0.0 =>
+            {
+                let (s, c) = own.heading_rad.sin_cos();
+                let to = reproject(
+                    origin.at,
+                    own.x_m - side * distance_m * s,
+                    own.y_m + side * distance_m * c,
+                );
+                Some(messages::reposition(
+                    self.config.vehicle,
+                    to,
+                    global.value.alt_m,
+                ))
+            }
+            _ => None,
+        };
+        let aside = if self.sidestep.is_some() {
+            format!(
+                ", {distance_m:.0} m {}",
+                if side > 0.0 { "left" } else { "right" }
+            )
+        } else {
+            String::new()
+        };
+        self.notify(
+            out,
+            MavSeverity::MAV_SEVERITY_CRITICAL,
+            format!(
+                "CAS: OFFBOARD refused: holding in {}{aside}, back to mission when clear",
+                mode.name()
+            ),
+        );
+        self.stream = None;
+        self.executor.reset();
+        self.control = Control::Holding;
+        self.request = Some(ModeRequest::new(mode, now_s));
+    }
+
     fn stream_setpoint(&mut self, now_s: f64, out: &mut Outputs) {
         let sp = match self.stream {
             Some(step) => Some(step.at(now_s)),
@@ -1246,7 +1335,25 @@ impl Daemon {
             return;
         }
         let closing = self.closing_in(now_s);
+        if let Some((turn, _)) = setpoint {
+            self.last_turn = Some(turn);
+        }
         match (self.control, setpoint) {
+            (Control::Holding, _) => {
+                self.executor.reset();
+                if self.request.is_none() && closing.is_none() && seen.is_none() {
+                    let of =
+                        previous.map_or("traffic".into(), |(i, _)| format!("ICAO {}", icao(i)));
+                    self.notify(
+                        out,
+                        MavSeverity::MAV_SEVERITY_INFO,
+                        format!("CAS: clear of {of}, back to mission"),
+                    );
+                    let nearest_m = self.nearest_intruder_m(now_s).unwrap_or(f64::INFINITY);
+                    self.released = Some((now_s, nearest_m));
+                    self.release(now_s, Px4Mode::MISSION, false);
+                }
+            }
             (Control::Idle, Some((_, sp))) => {
                 self.stream = Some(sp);
                 self.next_setpoint_s = now_s;

@@ -3,14 +3,14 @@
 //! are handled once: every frame, mask and flag field is set explicitly.
 
 use mavlink::dialects::common::{
-    MavAutopilot, MavCmd, MavCollisionAction, MavCollisionSrc, MavCollisionThreatLevel, MavFrame,
-    MavMessage, MavModeFlag, MavSeverity, MavState, MavType, PositionTargetTypemask,
-    COLLISION_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
-    STATUSTEXT_DATA,
+    MavAutopilot, MavCmd, MavCollisionAction, MavCollisionSrc, MavCollisionThreatLevel,
+    MavDoRepositionFlags, MavFrame, MavMessage, MavModeFlag, MavSeverity, MavState, MavType,
+    PositionTargetTypemask, COLLISION_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA,
+    SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA,
 };
 
 use super::config::Ids;
-use super::frames::Px4Mode;
+use super::frames::{LatLon, Px4Mode};
 
 /// SET_POSITION_TARGET_LOCAL_NED type_mask for position + velocity feed-forward + yaw
 /// (acceleration and yaw rate ignored): 0x09C0.
@@ -58,6 +58,28 @@ pub fn set_mode(vehicle: Ids, mode: Px4Mode, confirmation: u8) -> MavMessage {
         target_system: vehicle.system_id,
         target_component: vehicle.component_id,
         confirmation,
+    })
+}
+
+/// MAV_CMD_DO_REPOSITION as COMMAND_INT (lat/lon in 1e-7 degrees, altitude AMSL, m): PX4
+/// switches to AUTO.LOITER (MAV_DO_REPOSITION_FLAGS_CHANGE_MODE) and flies there at its
+/// default speed, keeping its yaw.
+pub fn reposition(vehicle: Ids, to: LatLon, alt_m: f64) -> MavMessage {
+    let (x, y) = to.to_e7();
+    MavMessage::COMMAND_INT(COMMAND_INT_DATA {
+        param1: -1.0,
+        param2: MavDoRepositionFlags::MAV_DO_REPOSITION_FLAGS_CHANGE_MODE.bits() as f32,
+        param3: 0.0,
+        param4: f32::NAN,
+        x,
+        y,
+        z: alt_m as f32,
+        command: MavCmd::MAV_CMD_DO_REPOSITION,
+        target_system: vehicle.system_id,
+        target_component: vehicle.component_id,
+        frame: MavFrame::MAV_FRAME_GLOBAL,
+        current: 0,
+        autocontinue: 0,
     })
 }
 

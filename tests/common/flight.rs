@@ -124,3 +124,45 @@ pub fn offboard_entered_and_left(f: &Flight) -> Result<(), String> {
         format!("OFFBOARD not entered and left: {m:?}"),
     )
 }
+
+/// When the STATUSTEXTs containing `needle` reached the vehicle.
+pub fn told_at(f: &Flight, needle: &str) -> Vec<f64> {
+    f.finished.vehicle["statustexts"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .filter(|t| t[1].as_str().is_some_and(|t| t.contains(needle)))
+                .filter_map(|t| t[0].as_f64())
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// How many times the daemon took PX4 into OFFBOARD.
+pub fn engagements(f: &Flight) -> usize {
+    modes(f)
+        .iter()
+        .filter(|(_, m, c)| m == "OFFBOARD" && c == "command")
+        .count()
+}
+
+/// No flip back: after the daemon handed back to the mission ("clear of …"), PX4 is not in
+/// OFFBOARD again within `offboard.reengage_holdoff_s` (2 s).
+pub fn no_flip_back(f: &Flight) -> Result<(), String> {
+    for back_s in told_at(f, "clear of") {
+        let again = modes(f)
+            .into_iter()
+            .find(|(t, m, c)| *t > back_s && m == "OFFBOARD" && c == "command");
+        if let Some((again_s, _, _)) = again {
+            check(
+                again_s - back_s >= 2.0,
+                format!(
+                    "OFFBOARD again {:.2} s after the hand-back at {back_s:.2} s: {:?}",
+                    again_s - back_s,
+                    modes(f)
+                ),
+            )?;
+        }
+    }
+    Ok(())
+}

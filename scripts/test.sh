@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The one test command (README and .ci/run both call it): formatting, lints, every test,
-# the solver's must-show checks, the campaign's Slurm path and the independent pymavlink peer.
-# Installs nothing it does not need: pymavlink (pinned) goes into .venv once, Debian's
-# slurmctld/slurmd/munge packages once; otherwise offline except for those registries.
+# the solver's must-show checks, the campaign's Slurm path, the independent pymavlink peer and
+# the Debian package. Installs nothing it does not need: pymavlink (pinned) goes into .venv
+# once, Debian's slurmctld/slurmd/munge (and dpkg-dev) packages once, cargo-deb (pinned) into
+# target/tools once; otherwise offline except for those registries.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -42,3 +43,6 @@ if ! .venv/bin/python -c "import importlib.metadata as m, sys; sys.exit(m.versio
 fi
 cargo build --release --locked --quiet
 .venv/bin/python tests/peer/px4_peer.py target/release/px4-cas .
+
+echo "== the Debian package: cargo deb, its contents, control fields, config and unit in a scratch root, maintainer scripts with stubs (scripts/deb-test.sh; installs cargo-deb into target/tools once)"
+scripts/deb-test.sh

@@ -76,6 +76,7 @@ fn fly(vehicle_boot_s: f64, mission_start_s: f64) -> Flight {
         duration_s: 60.0,
         report_link: 0,
         flood_per_s: 0.0,
+        broadcast: Default::default(),
     });
     let mut queue: VecDeque<(f64, To, Sender, MavMessage)> = VecDeque::new();
     let mut out = Outputs::default();

@@ -14,6 +14,7 @@ use mavlink::dialects::common::MavMessage;
 use mavlink::{MavlinkVersion, Message};
 use px4_cas::daemon::config::Mode;
 use px4_cas::daemon::record::TickRecord;
+use px4_cas::daemon::traffic::Rejections;
 use px4_cas::daemon::{Daemon, DaemonConfig, Outputs, Sender};
 use px4_cas::encounter::geometry::Observation;
 use px4_cas::encounter::policy::EncounterPolicy;
@@ -163,11 +164,17 @@ fn replay_of_real_px4_output_sees_the_intruder_on_the_right_at_27_7_s() {
     let first_sight_min_m = DaemonConfig::default().traffic.first_sight_min_m;
     assert!(first_m > first_sight_min_m + 5.0, "{first_m} m");
     let rejected = r.records.last().unwrap().rejected;
+    // PX4 SITL sends its own Remote ID (OPEN_DRONE_ID_LOCATION, id_or_mac all 0) at 1 Hz
+    // for a transmitter: counted as ours, not traffic, and nothing else refused.
     assert_eq!(
         rejected,
-        Default::default(),
+        Rejections {
+            own_remote_id: rejected.own_remote_id,
+            ..Default::default()
+        },
         "nothing refused: {rejected:?}"
     );
+    assert!(rejected.own_remote_id >= 70, "{rejected:?}");
 
     // Detected on the right at 27.73 s: at once, since a first detection does not wait for
     // the decision clock (27.63 s here: the track is propagated between 2 Hz reports).

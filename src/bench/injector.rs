@@ -5,10 +5,13 @@
 //! encounter 0 of the simulator's campaign for the scenario and seed
 //! ([`crate::sim::campaign::campaign_encounter`]) relative to home, and flies them with the
 //! simulator's own intruder code ([`Flying`]: one turn decision per decision period from
-//! the same random streams, positions interpolated in between). Each intruder goes out as
-//! ADSB_VEHICLE at `rate_hz`. With `flood_per_s` it adds a [`Flood`] of one-off addresses
-//! spread over [`FLOOD_RADIUS_M`] around the vehicle from the encounter's start, to show
-//! that the real intruder is still avoided under it (docs/safety.md).
+//! the same random streams, positions interpolated in between). Each intruder goes out at
+//! `rate_hz` as ADSB_VEHICLE, or with [`Broadcast::RemoteId`] as OPEN_DRONE_ID_LOCATION
+//! (and its OPEN_DRONE_ID_BASIC_ID once a second), as a Remote ID receiver would report a
+//! drone without ADS-B. With `flood_per_s` it adds a [`Flood`] of one-off addresses (or
+//! Remote ID transmitters) spread over [`FLOOD_RADIUS_M`] around the vehicle from the
+//! encounter's start, to show that the real intruder is still avoided under it
+//! (docs/safety.md).
 //!
 //! The encounter's clock is the vehicle's progress: in the simulator own aircraft is at
 //! home at t = 0 and cruises North at the mission speed, so once the vehicle is seen
@@ -17,10 +20,13 @@
 //! North) / (mission speed). The intruders then meet the vehicle where the simulator's meet
 //! its own aircraft, whatever the telemetry's rate.
 
+use std::str::FromStr;
 use std::time::Duration;
 
 use mavlink::dialects::common::{
-    AdsbAltitudeType, AdsbEmitterType, AdsbFlags, MavMessage, ADSB_VEHICLE_DATA,
+    AdsbAltitudeType, AdsbEmitterType, AdsbFlags, MavMessage, MavOdidHeightRef, MavOdidHorAcc,
+    MavOdidIdType, MavOdidSpeedAcc, MavOdidStatus, MavOdidTimeAcc, MavOdidUaType, MavOdidVerAcc,
+    ADSB_VEHICLE_DATA, OPEN_DRONE_ID_BASIC_ID_DATA, OPEN_DRONE_ID_LOCATION_DATA,
 };
 use serde::Serialize;
 
@@ -69,6 +75,103 @@ pub fn adsb_report(
     }
 }
 
+/// The transmitter id (`id_or_mac`) of bench Remote ID aircraft `n`: a locally
+/// administered MAC 02:58:nn:nn:nn:nn, nulls after it, as a Bluetooth or Wi-Fi receiver
+/// reports the transmitter. The intruders are 0, 1, …; the flood starts at
+/// [`super::flood::FLOOD_MAC_BASE`].
+pub fn remote_id_mac(n: u32) -> [u8; 20] {
+    let mut mac = [0u8; 20];
+    mac[..2].copy_from_slice(&[0x02, 0x58]);
+    mac[2..6].copy_from_slice(&n.to_be_bytes());
+    mac
+}
+
+/// A Remote ID location of an aircraft at `lat_lon_e7`, on `course_cdeg` at `speed_mps`,
+/// level, `timestamp_s` after the full hour, airborne — what the bench's Remote ID
+/// intruders and flood send. The bench has no geoid model: `altitude_geodetic` is
+/// `altitude_m` (AMSL) as it is (the daemon does not use it); barometric altitude and height
+/// are unknown (−1000).
+pub fn remote_id_location(
+    id_or_mac: [u8; 20],
+    (latitude, longitude): (i32, i32),
+    altitude_m: f32,
+    course_cdeg: u16,
+    speed_mps: f64,
+    timestamp_s: f32,
+) -> OPEN_DRONE_ID_LOCATION_DATA {
+    OPEN_DRONE_ID_LOCATION_DATA {
+        latitude,
+        longitude,
+        altitude_barometric: -1000.0,
+        altitude_geodetic: altitude_m,
+        height: -1000.0,
+        timestamp: timestamp_s,
+        direction: course_cdeg % 36_000,
+        speed_horizontal: ((speed_mps * 100.0).round() as u16).min(25_425),
+        speed_vertical: 0,
+        target_system: 0,
+        target_component: 0,
+        id_or_mac,
+        status: MavOdidStatus::MAV_ODID_STATUS_AIRBORNE,
+        height_reference: MavOdidHeightRef::MAV_ODID_HEIGHT_REF_OVER_TAKEOFF,
+        horizontal_accuracy: MavOdidHorAcc::MAV_ODID_HOR_ACC_3_METER,
+        vertical_accuracy: MavOdidVerAcc::MAV_ODID_VER_ACC_UNKNOWN,
+        barometer_accuracy: MavOdidVerAcc::MAV_ODID_VER_ACC_UNKNOWN,
+        speed_accuracy: MavOdidSpeedAcc::MAV_ODID_SPEED_ACC_1_METERS_PER_SECOND,
+        timestamp_accuracy: MavOdidTimeAcc::MAV_ODID_TIME_ACC_0_1_SECOND,
+    }
+}
+
+/// The Basic ID of a bench Remote ID aircraft: serial number `serial` (ASCII, at most 20
+/// characters), a multirotor.
+pub fn remote_id_basic_id(id_or_mac: [u8; 20], serial: &str) -> OPEN_DRONE_ID_BASIC_ID_DATA {
+    let mut uas_id = [0u8; 20];
+    let len = serial.len().min(20);
+    uas_id[..len].copy_from_slice(&serial.as_bytes()[..len]);
+    OPEN_DRONE_ID_BASIC_ID_DATA {
+        target_system: 0,
+        target_component: 0,
+        id_or_mac,
+        id_type: MavOdidIdType::MAV_ODID_ID_TYPE_SERIAL_NUMBER,
+        ua_type: MavOdidUaType::MAV_ODID_UA_TYPE_HELICOPTER_OR_MULTIROTOR,
+        uas_id,
+    }
+}
+
+/// How the injector reports its aircraft (`px4-cas inject --as`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Broadcast {
+    /// ADSB_VEHICLE.
+    #[default]
+    Adsb,
+    /// OPEN_DRONE_ID_LOCATION, and each intruder's OPEN_DRONE_ID_BASIC_ID once a second.
+    RemoteId,
+}
+
+impl Broadcast {
+    pub const ALL: [Broadcast; 2] = [Broadcast::Adsb, Broadcast::RemoteId];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Broadcast::Adsb => "adsb",
+            Broadcast::RemoteId => "remote-id",
+        }
+    }
+}
+
+impl FromStr for Broadcast {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Broadcast, String> {
+        Broadcast::ALL
+            .into_iter()
+            .find(|b| b.name() == s)
+            .ok_or_else(|| format!("unknown broadcast {s:?}: expected adsb or remote-id"))
+    }
+}
+
+/// How often the Remote ID intruders' Basic ID goes out, s.
+pub const BASIC_ID_PERIOD_S: f64 = 1.0;
+
 /// The fraction of the mission speed at which the vehicle counts as cruising.
 const CRUISING: f64 = 0.95;
 
@@ -86,8 +189,11 @@ pub struct InjectorParams {
     /// Which link the reports go out on (0: the vehicle's GCS link; 1: straight to the
     /// daemon).
     pub report_link: usize,
-    /// One-off ADS-B addresses a second added from the encounter's start (0: none).
+    /// One-off ADS-B addresses (or Remote ID transmitters) a second added from the
+    /// encounter's start (0: none).
     pub flood_per_s: f64,
+    /// ADS-B or Remote ID, for the intruders and the flood.
+    pub broadcast: Broadcast,
 }
 
 /// Own vehicle as the ground station sees it.
@@ -103,11 +209,15 @@ struct Own {
 pub struct InjectorReport {
     pub scenario: String,
     pub seed: u64,
+    /// "adsb" or "remote-id".
+    pub broadcast: &'static str,
     /// Injector time at which the encounter clock read 0, s.
     pub encounter_start_s: Option<f64>,
     pub reports: u64,
     /// Flood reports sent (`flood_per_s`).
     pub flood_reports: u64,
+    /// OPEN_DRONE_ID_BASIC_ID sent (Remote ID only).
+    pub basic_ids: u64,
     /// Where each intruder started (paper frame, from home).
     pub starts: Vec<Pose>,
 }
@@ -123,6 +233,7 @@ pub struct Injector {
     clock0_s: Option<f64>,
     decisions: u64,
     next_report_s: f64,
+    next_basic_id_s: f64,
     last_poll_s: f64,
     report: InjectorReport,
 }
@@ -139,6 +250,7 @@ impl Injector {
         let report = InjectorReport {
             scenario: params.scenario.name().into(),
             seed: params.seed,
+            broadcast: params.broadcast.name(),
             starts: encounter.intruders.iter().map(|i| i.pose).collect(),
             ..InjectorReport::default()
         };
@@ -155,6 +267,7 @@ impl Injector {
             clock0_s: None,
             decisions: 0,
             next_report_s: 0.0,
+            next_basic_id_s: 0.0,
             last_poll_s: 0.0,
             report,
         }
@@ -213,6 +326,7 @@ impl Injector {
             self.clock0_s = Some(clock0_s);
             self.report.encounter_start_s = Some(clock0_s);
             self.next_report_s = now_s;
+            self.next_basic_id_s = now_s;
         }
     }
 
@@ -242,29 +356,54 @@ impl Injector {
         if t_s > self.params.duration_s {
             return;
         }
+        if self.params.broadcast == Broadcast::RemoteId && now_s >= self.next_basic_id_s {
+            self.next_basic_id_s = (self.next_basic_id_s + BASIC_ID_PERIOD_S).max(now_s);
+            for j in 0..self.intruders.len() {
+                let basic_id = remote_id_basic_id(remote_id_mac(j as u32), &serial(j));
+                out.push((
+                    self.params.report_link,
+                    MavMessage::OPEN_DRONE_ID_BASIC_ID(basic_id),
+                ));
+                self.report.basic_ids += 1;
+            }
+        }
         if now_s >= self.next_report_s {
             self.next_report_s = (self.next_report_s + 1.0 / self.params.rate_hz).max(now_s);
-            self.report_intruders(t_s, own, home, out);
+            self.report_intruders(now_s, t_s, own, home, out);
         }
         // The flood goes after the intruders' reports: a burst that overflows a socket
         // buffer loses its tail, and the bench is to measure the daemon, not that.
         if let Some(flood) = self.flood.as_mut() {
-            let mut reports = vec![];
             let around = reproject(home, own.pose.x_m, own.pose.y_m);
-            flood.due(now_s, around, own.alt_mm, &mut reports);
             let link = self.params.report_link;
-            out.extend(
-                reports
-                    .into_iter()
-                    .map(|r| (link, MavMessage::ADSB_VEHICLE(r))),
-            );
+            match self.params.broadcast {
+                Broadcast::Adsb => {
+                    let mut reports = vec![];
+                    flood.due(now_s, around, own.alt_mm, &mut reports);
+                    out.extend(
+                        reports
+                            .into_iter()
+                            .map(|r| (link, MavMessage::ADSB_VEHICLE(r))),
+                    );
+                }
+                Broadcast::RemoteId => {
+                    let mut reports = vec![];
+                    flood.due_remote_id(now_s, around, own.alt_mm, &mut reports);
+                    out.extend(
+                        reports
+                            .into_iter()
+                            .map(|r| (link, MavMessage::OPEN_DRONE_ID_LOCATION(r))),
+                    );
+                }
+            }
             self.report.flood_reports = flood.sent();
         }
     }
 
-    /// One ADSB_VEHICLE per intruder, at encounter time `t_s`.
+    /// One ADSB_VEHICLE (or OPEN_DRONE_ID_LOCATION) per intruder, at encounter time `t_s`.
     fn report_intruders(
         &mut self,
+        now_s: f64,
         t_s: f64,
         own: Own,
         home: LatLon,
@@ -278,20 +417,46 @@ impl Injector {
             let course_deg = yaw_from_heading(i.next().heading_rad)
                 .to_degrees()
                 .rem_euclid(360.0);
-            let mut report = adsb_report(
-                ICAO_BASE + j as u32,
-                at.to_e7(),
-                // Same altitude as own vehicle: the paper's encounters are horizontal.
-                own.alt_mm,
-                (course_deg * 100.0).round() as u16,
-                i.speed_mps(),
-            );
-            report.flags |= AdsbFlags::ADSB_FLAGS_VALID_CALLSIGN | AdsbFlags::ADSB_FLAGS_SIMULATED;
-            report.callsign = format!("INTRUDR{}", j + 1).as_str().into();
-            out.push((self.params.report_link, MavMessage::ADSB_VEHICLE(report)));
+            let course_cdeg = (course_deg * 100.0).round() as u16;
+            // Same altitude as own vehicle: the paper's encounters are horizontal.
+            let message = match self.params.broadcast {
+                Broadcast::Adsb => {
+                    let mut report = adsb_report(
+                        ICAO_BASE + j as u32,
+                        at.to_e7(),
+                        own.alt_mm,
+                        course_cdeg,
+                        i.speed_mps(),
+                    );
+                    report.flags |=
+                        AdsbFlags::ADSB_FLAGS_VALID_CALLSIGN | AdsbFlags::ADSB_FLAGS_SIMULATED;
+                    report.callsign = format!("INTRUDR{}", j + 1).as_str().into();
+                    MavMessage::ADSB_VEHICLE(report)
+                }
+                Broadcast::RemoteId => MavMessage::OPEN_DRONE_ID_LOCATION(remote_id_location(
+                    remote_id_mac(j as u32),
+                    at.to_e7(),
+                    own.alt_mm as f32 / 1000.0,
+                    course_cdeg,
+                    i.speed_mps(),
+                    seconds_after_the_hour(now_s),
+                )),
+            };
+            out.push((self.params.report_link, message));
             self.report.reports += 1;
         }
     }
+}
+
+/// The serial number of Remote ID intruder `j` (ANSI/CTA-2063-A form: manufacturer code,
+/// length, serial).
+fn serial(j: usize) -> String {
+    format!("PX4C9BENCH{:04}", j + 1)
+}
+
+/// Remote ID's `timestamp`: seconds after the full hour of `now_s`, to 0.1 s.
+pub fn seconds_after_the_hour(now_s: f64) -> f32 {
+    ((now_s.rem_euclid(3600.0) * 10.0).floor() / 10.0) as f32
 }
 
 impl super::udp::Core for Injector {
@@ -356,6 +521,7 @@ mod tests {
             duration_s: 60.0,
             report_link: 0,
             flood_per_s: 0.0,
+            broadcast: Broadcast::Adsb,
         });
         let home = state(0.0, Px4Mode::MISSION).home;
         let feed = |inj: &mut Injector, t_s: f64, y_m: f64| {
@@ -388,6 +554,64 @@ mod tests {
     }
 
     #[test]
+    fn as_remote_id_the_intruder_goes_out_as_open_drone_id_the_daemon_takes() {
+        let mut inj = Injector::new(InjectorParams {
+            scenario: Scenario::Opposite,
+            seed: 2026,
+            model: ModelParams::default(),
+            rate_hz: 2.0,
+            duration_s: 60.0,
+            report_link: 0,
+            flood_per_s: 100.0,
+            broadcast: Broadcast::RemoteId,
+        });
+        let home = state(0.0, Px4Mode::MISSION).home;
+        let mut out = vec![];
+        for (t_s, y_m) in [(10.0, 2.0), (10.5, 2.5), (11.0, 3.0), (12.5, 4.5)] {
+            let s = state(y_m, Px4Mode::MISSION);
+            for kind in [Kind::Heartbeat, Kind::HomePosition, Kind::GlobalPosition] {
+                inj.handle(Duration::from_secs_f64(t_s), VEHICLE, &message(kind, &s));
+            }
+            inj.poll(Duration::from_secs_f64(t_s), &mut out);
+        }
+        let settings = crate::daemon::config::Traffic::default();
+        let mut basic_ids = 0;
+        let (mut ours, mut flood) = (vec![], 0);
+        for (link, m) in &out {
+            assert_eq!(*link, 0);
+            match m {
+                MavMessage::OPEN_DRONE_ID_BASIC_ID(b) => {
+                    basic_ids += 1;
+                    assert_eq!(b.id_or_mac, remote_id_mac(0));
+                    let (_, _, id) = crate::daemon::remote_id::basic_id(b).unwrap();
+                    assert_eq!(id.text(), "PX4C9BENCH0001");
+                }
+                MavMessage::OPEN_DRONE_ID_LOCATION(l) => {
+                    let report = crate::daemon::remote_id::location(l, &settings).unwrap();
+                    if l.id_or_mac == remote_id_mac(0) {
+                        ours.push((l.clone(), report));
+                    } else {
+                        flood += 1;
+                    }
+                }
+                other => panic!("{other:?}"),
+            }
+        }
+        assert_eq!(basic_ids, 3, "once a second: at 10, 11 and 12.5 s");
+        assert_eq!(ours.len(), 4, "at 2 Hz");
+        assert!(flood > 0 && flood == inj.report().flood_reports as usize);
+        let (l, report) = ours.last().unwrap();
+        let (x_m, y_m) = project(home, report.at);
+        // 4.5 s into the encounter: 30 − 4.5 m North, on the track, South at 1 m/s.
+        assert!(x_m.abs() < 0.02 && (y_m - 25.5).abs() < 0.02, "{x_m} {y_m}");
+        assert_eq!((l.direction, l.speed_horizontal), (18_000, 100));
+        assert_eq!(l.timestamp, 12.5, "seconds after the hour");
+        assert_eq!(inj.report().broadcast, "remote-id");
+        assert_eq!("remote-id".parse::<Broadcast>(), Ok(Broadcast::RemoteId));
+        assert!("adsb-b".parse::<Broadcast>().is_err());
+    }
+
+    #[test]
     fn nothing_is_sent_before_the_mission() {
         let mut inj = Injector::new(InjectorParams {
             scenario: Scenario::Random,
@@ -397,6 +621,7 @@ mod tests {
             duration_s: 60.0,
             report_link: 0,
             flood_per_s: 0.0,
+            broadcast: Broadcast::Adsb,
         });
         let s = state(0.0, Px4Mode::LOITER);
         for kind in [Kind::Heartbeat, Kind::HomePosition, Kind::GlobalPosition] {

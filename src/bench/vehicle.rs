@@ -473,6 +473,17 @@ impl BenchVehicle {
                 self.report.adsb_relayed += 1;
                 self.last_adsb_s = Some(now_s);
             }
+            MavMessage::OPEN_DRONE_ID_LOCATION(_) | MavMessage::OPEN_DRONE_ID_BASIC_ID(_) => {
+                // Remote ID heard from other aircraft: PX4 forwards it between links
+                // (MAV_x_FORWARD), as it is.
+                for other in Link::ALL.into_iter().filter(|l| *l != link) {
+                    out.push((other, message.clone()));
+                }
+                if matches!(message, MavMessage::OPEN_DRONE_ID_LOCATION(_)) {
+                    self.report.adsb_relayed += 1;
+                    self.last_adsb_s = Some(now_s);
+                }
+            }
             _ => {}
         }
     }

@@ -111,14 +111,19 @@ pub fn print_human(a: &Analysis, svg: &Path) {
     }
     if let Some(r) = &a.rejected {
         eprintln!(
-            "ADS-B refused: {} out of range, {} jumps, {} table full, {} without coordinates, \
-             {} before an origin; {} tracks first seen close (held)",
+            "traffic refused (ADS-B and Remote ID): {} out of range, {} jumps, {} table full, \
+             {} without coordinates, {} before an origin, {} Remote ID key collisions, {} \
+             Basic IDs with the identity map full; {} tracks first seen close (held); {} of \
+             our own Remote ID messages (not traffic)",
             r.out_of_range,
             r.jump,
             r.table_full,
             r.no_coordinates,
             r.no_origin,
-            r.first_sight_close
+            r.key_collision,
+            r.identities_full,
+            r.first_sight_close,
+            r.own_remote_id
         );
     }
     if let Some(why) = &a.truncated {

@@ -10,6 +10,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::{Context, Result};
+use px4_cas::bench::injector::Broadcast;
 use px4_cas::bench::rig::{quantile, Ports, Rig, RigSpec};
 use px4_cas::sim::scenario::Scenario;
 
@@ -33,8 +34,12 @@ pub struct Args {
     /// (docs/bench.md, "decision phase").
     #[arg(long, default_value_t = DEFAULT_PHASE_S)]
     phase_s: f64,
-    /// Also flood the daemon with this many ADSB_VEHICLE reports a second, each from a new
-    /// ICAO address spread over 2 km (through the vehicle, as PX4 relays traffic).
+    /// How the injector's intruder is heard: adsb or remote-id (`px4-cas inject --as`).
+    #[arg(long = "as", default_value = "adsb", value_name = "SOURCE")]
+    broadcast: Broadcast,
+    /// Also flood the daemon with this many reports a second (as `--as` says), each from a
+    /// new ICAO address or Remote ID transmitter spread over 2 km (through the vehicle, as
+    /// PX4 relays traffic).
     #[arg(long, default_value_t = 0.0)]
     flood_per_s: f64,
     /// Give up after this long, s.
@@ -76,7 +81,12 @@ pub fn run(args: Args) -> Result<()> {
         ports,
         phase_s: args.phase_s,
         vehicle_args: vec![],
-        injector_args: vec!["--flood-per-s".into(), args.flood_per_s.to_string()],
+        injector_args: vec![
+            "--flood-per-s".into(),
+            args.flood_per_s.to_string(),
+            "--as".into(),
+            args.broadcast.name().into(),
+        ],
         max_s: args.timeout_s,
         recorder: None,
     };
@@ -131,7 +141,7 @@ pub fn run(args: Args) -> Result<()> {
     );
     if let Some(kib) = finished.daemon_peak_rss_kib {
         eprintln!(
-            "daemon: peak RSS {:.1} MiB; {} ADS-B reports shed by the shell",
+            "daemon: peak RSS {:.1} MiB; {} traffic reports shed by the shell",
             kib as f64 / 1024.0,
             finished.daemon["traffic_shed"]
         );

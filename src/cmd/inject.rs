@@ -2,15 +2,16 @@
 //!
 //! It listens where a ground station listens (PX4 SITL's GCS link sends to 14550), follows
 //! the vehicle's telemetry, and flies encounter 0 of the simulator's campaign for the
-//! scenario and seed, reporting each intruder as ADSB_VEHICLE to the vehicle (which re-sends
-//! it to the daemon, as PX4 does) or, with `--direct`, straight to a daemon link.
+//! scenario and seed, reporting each intruder as ADSB_VEHICLE (or, with `--as remote-id`, as
+//! Remote ID: OPEN_DRONE_ID_LOCATION and OPEN_DRONE_ID_BASIC_ID) to the vehicle (which
+//! re-sends it to the daemon, as PX4 does) or, with `--direct`, straight to a daemon link.
 
 use std::net::{IpAddr, SocketAddr};
 use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::{Context, Result};
-use px4_cas::bench::injector::{Injector, InjectorParams};
+use px4_cas::bench::injector::{Broadcast, Injector, InjectorParams};
 use px4_cas::bench::udp::{self, LinkSpec};
 use px4_cas::daemon::Sender;
 use px4_cas::sim::scenario::Scenario;
@@ -36,11 +37,16 @@ pub struct Args {
     /// udpin address) instead of through the vehicle.
     #[arg(long)]
     direct: Option<SocketAddr>,
-    /// ADSB_VEHICLE reports per second and intruder.
+    /// How the intruders are heard: adsb (ADSB_VEHICLE) or remote-id (OPEN_DRONE_ID_LOCATION,
+    /// and each intruder's OPEN_DRONE_ID_BASIC_ID once a second).
+    #[arg(long = "as", default_value = "adsb", value_name = "SOURCE")]
+    broadcast: Broadcast,
+    /// Reports per second and intruder.
     #[arg(long, default_value_t = 2.0)]
     rate_hz: f64,
-    /// Also flood: this many ADSB_VEHICLE reports a second, each from a new ICAO address,
-    /// spread over 2 km around the vehicle (docs/safety.md, "Bounded resources / flood").
+    /// Also flood: this many reports a second (as `--as` says), each from a new ICAO
+    /// address or Remote ID transmitter, spread over 2 km around the vehicle
+    /// (docs/safety.md, "Bounded resources / flood").
     #[arg(long, default_value_t = 0.0)]
     flood_per_s: f64,
     /// Stop this long after the encounter began, s.
@@ -88,14 +94,16 @@ pub fn run(args: Args) -> Result<()> {
         duration_s: args.duration_s,
         report_link: links.len() - 1,
         flood_per_s: args.flood_per_s,
+        broadcast: args.broadcast,
     });
     for (j, i) in injector.encounter().intruders.iter().enumerate() {
         eprintln!(
-            "px4-cas inject: {} seed {}: intruder {} starts at ({:.2}, {:.2}) m from home, \
+            "px4-cas inject: {} seed {}: intruder {} ({}) starts at ({:.2}, {:.2}) m from home, \
              heading {:.1}° (from East, CCW), {:?}",
             args.scenario,
             args.seed,
             j + 1,
+            args.broadcast.name(),
             i.pose.x_m,
             i.pose.y_m,
             i.pose.heading_rad.to_degrees(),
@@ -120,9 +128,10 @@ pub fn run(args: Args) -> Result<()> {
     ))?;
     let report = injector.report();
     eprintln!(
-        "px4-cas inject: {} reports sent ({} of the flood); encounter started at {}",
-        report.reports + report.flood_reports,
+        "px4-cas inject: {} reports sent ({} of the flood, {} Basic IDs); encounter started at {}",
+        report.reports + report.flood_reports + report.basic_ids,
         report.flood_reports,
+        report.basic_ids,
         report.encounter_start_s.map_or(
             "never (no vehicle in AUTO.MISSION seen)".into(),
             |t| format!("{t:.2} s")

@@ -146,7 +146,7 @@ pub struct Link {
     pub telemetry_from: Vec<Allow>,
     /// Senders of COMMAND_ACK, COMMAND_LONG and COMMAND_INT.
     pub commands_from: Vec<Allow>,
-    /// Senders of ADSB_VEHICLE.
+    /// Senders of traffic: ADSB_VEHICLE, OPEN_DRONE_ID_LOCATION, OPEN_DRONE_ID_BASIC_ID.
     pub traffic_from: Vec<Allow>,
     /// The key read from `key_file` by [`DaemonConfig::load`].
     #[serde(skip)]

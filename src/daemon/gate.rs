@@ -10,8 +10,10 @@
 
 use std::time::Duration;
 
-use mavlink::dialects::common::MavMessage;
-use mavlink::{MAVLinkMessageRaw, MavHeader, Message as _};
+use mavlink::dialects::common::{
+    MavMessage, ADSB_VEHICLE_DATA, OPEN_DRONE_ID_BASIC_ID_DATA, OPEN_DRONE_ID_LOCATION_DATA,
+};
+use mavlink::{MAVLinkMessageRaw, MavHeader, Message as _, MessageData as _};
 
 use super::config::{Allow, DaemonConfig, Link, Links, Signing};
 use super::machine::Sender;
@@ -27,9 +29,18 @@ pub enum Class {
     Telemetry,
     /// COMMAND_ACK (the answers to our mode requests), COMMAND_LONG, COMMAND_INT.
     Commands,
-    /// ADSB_VEHICLE.
+    /// ADSB_VEHICLE, and Remote ID heard from other aircraft: OPEN_DRONE_ID_LOCATION and
+    /// OPEN_DRONE_ID_BASIC_ID ([`TRAFFIC_MESSAGE_IDS`]).
     Traffic,
 }
+
+/// The message ids of [`Class::Traffic`], for those who judge a frame before decoding it
+/// (the shell sheds traffic first under a flood).
+pub const TRAFFIC_MESSAGE_IDS: [u32; 3] = [
+    ADSB_VEHICLE_DATA::ID,
+    OPEN_DRONE_ID_LOCATION_DATA::ID,
+    OPEN_DRONE_ID_BASIC_ID_DATA::ID,
+];
 
 impl Class {
     pub fn of(message: &MavMessage) -> Class {
@@ -37,7 +48,9 @@ impl Class {
             MavMessage::COMMAND_ACK(_)
             | MavMessage::COMMAND_LONG(_)
             | MavMessage::COMMAND_INT(_) => Class::Commands,
-            MavMessage::ADSB_VEHICLE(_) => Class::Traffic,
+            MavMessage::ADSB_VEHICLE(_)
+            | MavMessage::OPEN_DRONE_ID_LOCATION(_)
+            | MavMessage::OPEN_DRONE_ID_BASIC_ID(_) => Class::Traffic,
             _ => Class::Telemetry,
         }
     }
@@ -319,7 +332,7 @@ mod tests {
     use super::*;
     use crate::daemon::config::Ids;
     use crate::daemon::signing::Key;
-    use mavlink::dialects::common::{ADSB_VEHICLE_DATA, COMMAND_ACK_DATA, HEARTBEAT_DATA};
+    use mavlink::dialects::common::{COMMAND_ACK_DATA, HEARTBEAT_DATA};
 
     const KEY: [u8; 32] = [9; 32];
     const T0: Duration = Duration::from_secs(1_767_225_600);
@@ -447,6 +460,44 @@ mod tests {
             ),
             (1, 1, 1, 1)
         );
+    }
+
+    #[test]
+    fn remote_id_is_traffic_like_adsb() {
+        let traffic = [
+            MavMessage::ADSB_VEHICLE(ADSB_VEHICLE_DATA::default()),
+            MavMessage::OPEN_DRONE_ID_LOCATION(OPEN_DRONE_ID_LOCATION_DATA::default()),
+            MavMessage::OPEN_DRONE_ID_BASIC_ID(OPEN_DRONE_ID_BASIC_ID_DATA::default()),
+        ];
+        for (message, id) in traffic.iter().zip(TRAFFIC_MESSAGE_IDS) {
+            assert_eq!(Class::of(message), Class::Traffic);
+            assert_eq!(message.message_id(), id);
+        }
+        // Only from the traffic_from senders, counted as ignored_traffic otherwise.
+        let mut config = DaemonConfig::default();
+        config.links.autopilot.traffic_from = vec![Allow::exactly(Ids {
+            system_id: 1,
+            component_id: 1,
+        })];
+        let mut gate = Gate::new(&config).unwrap();
+        for message in &traffic {
+            assert_eq!(
+                gate.admit(0, T0, &from(255, 190, message, None))
+                    .unwrap_err(),
+                Rejection::NotAllowed(Class::Traffic)
+            );
+            assert!(gate.admit(0, T0, &from(1, 1, message, None)).is_ok());
+        }
+        // A status outside MAV_ODID_STATUS (byte 52 of the payload) does not decode: the
+        // gate's `undecodable`, before the traffic table sees it.
+        let mut payload = [0u8; OPEN_DRONE_ID_LOCATION_DATA::ENCODED_LEN];
+        payload[52] = 9;
+        let id = OPEN_DRONE_ID_LOCATION_DATA::ID;
+        assert!(MavMessage::parse(mavlink::MavlinkVersion::V2, id, &payload).is_err());
+        payload[52] = 2; // airborne
+        assert!(MavMessage::parse(mavlink::MavlinkVersion::V2, id, &payload).is_ok());
+        let c = &gate.counters()[0];
+        assert_eq!((c.ignored_traffic, c.accepted), (3, 3));
     }
 
     #[test]

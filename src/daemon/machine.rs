@@ -28,7 +28,7 @@ use super::mode_rate::ModeRate;
 use super::px4_settings::{Hazard, Px4Settings};
 use super::record::{ThreatRecord, TickRecord, TrackRecord, WatchdogRecord};
 use super::reference::StepReference;
-use super::traffic::TrafficTable;
+use super::traffic::{track_name, TrafficTable};
 use super::vehicle::Vehicle;
 use crate::cas::classifier::{classify, Classification};
 use crate::cas::executor::McviExecutor;
@@ -157,11 +157,6 @@ impl Trip {
             Trip::TickOverrun => "tick overrun",
         }
     }
-}
-
-/// ICAO addresses are written as six hex digits, as on a transponder.
-fn icao(id: u32) -> String {
-    format!("{id:06X}")
 }
 
 fn side(o: Observation) -> &'static str {
@@ -324,6 +319,17 @@ impl Daemon {
             // Implausible traffic never trips the watchdog: a spoofer could otherwise force
             // the fallback at will (docs/safety.md).
             let _ = self.traffic.update(now_s, origin, own, report);
+            return;
+        }
+        if let MavMessage::OPEN_DRONE_ID_LOCATION(location) = message {
+            let origin = self.vehicle.origin.map(|(o, _)| o);
+            let own = self.vehicle.pose().map(|p| (p.x_m, p.y_m));
+            // Remote ID heard from another aircraft: the same rules, counted the same way.
+            let _ = self.traffic.update_remote_id(now_s, origin, own, location);
+            return;
+        }
+        if let MavMessage::OPEN_DRONE_ID_BASIC_ID(basic_id) = message {
+            let _ = self.traffic.update_basic_id(now_s, basic_id);
             return;
         }
         if from != autopilot {
@@ -716,7 +722,7 @@ impl Daemon {
                 self.control = Control::Avoiding;
                 let threat = self
                     .reported
-                    .map_or("traffic".into(), |(i, _)| format!("ICAO {}", icao(i)));
+                    .map_or("traffic".into(), |(i, _)| track_name(i));
                 self.notify(
                     out,
                     MavSeverity::MAV_SEVERITY_INFO,
@@ -1276,8 +1282,8 @@ impl Daemon {
                     out,
                     MavSeverity::MAV_SEVERITY_INFO,
                     format!(
-                        "CAS advisory: ICAO {} {}, would turn {}",
-                        icao(i),
+                        "CAS advisory: {} {}, would turn {}",
+                        track_name(i),
                         side(o),
                         turn.name()
                     ),
@@ -1285,7 +1291,7 @@ impl Daemon {
                 (true, Some((i, o)), None) => self.notify(
                     out,
                     MavSeverity::MAV_SEVERITY_INFO,
-                    format!("CAS advisory: ICAO {} {}, would hold", icao(i), side(o)),
+                    format!("CAS advisory: {} {}, would hold", track_name(i), side(o)),
                 ),
                 (true, None, Some((turn, _))) => {
                     if let Some((i, _)) = previous {
@@ -1293,8 +1299,8 @@ impl Daemon {
                             out,
                             MavSeverity::MAV_SEVERITY_INFO,
                             format!(
-                                "CAS advisory: ICAO {} unseen, would turn {}",
-                                icao(i),
+                                "CAS advisory: {} unseen, would turn {}",
+                                track_name(i),
                                 turn.name()
                             ),
                         );
@@ -1305,7 +1311,7 @@ impl Daemon {
                         self.notify(
                             out,
                             MavSeverity::MAV_SEVERITY_INFO,
-                            format!("CAS advisory: clear of ICAO {}", icao(i)),
+                            format!("CAS advisory: clear of {}", track_name(i)),
                         );
                     }
                 }
@@ -1323,8 +1329,8 @@ impl Daemon {
                         out,
                         MavSeverity::MAV_SEVERITY_INFO,
                         format!(
-                            "CAS: ICAO {} on {} {:.1} s after the hand-back, not nearer than {d:.1} m: not re-engaging",
-                            icao(i),
+                            "CAS: {} on {} {:.1} s after the hand-back, not nearer than {d:.1} m: not re-engaging",
+                            track_name(i),
                             side(o),
                             now_s - at_s
                         ),
@@ -1342,8 +1348,7 @@ impl Daemon {
             (Control::Holding, _) => {
                 self.executor.reset();
                 if self.request.is_none() && closing.is_none() && seen.is_none() {
-                    let of =
-                        previous.map_or("traffic".into(), |(i, _)| format!("ICAO {}", icao(i)));
+                    let of = previous.map_or("traffic".into(), |(i, _)| track_name(i));
                     self.notify(
                         out,
                         MavSeverity::MAV_SEVERITY_INFO,
@@ -1368,7 +1373,7 @@ impl Daemon {
                     self.notify(
                         out,
                         MavSeverity::MAV_SEVERITY_INFO,
-                        format!("CAS: intruder ICAO {} on {}, avoiding", icao(i), side(o)),
+                        format!("CAS: intruder {} on {}, avoiding", track_name(i), side(o)),
                     );
                 }
             }
@@ -1379,13 +1384,13 @@ impl Daemon {
                     (true, Some((i, o)), _) => self.notify(
                         out,
                         MavSeverity::MAV_SEVERITY_INFO,
-                        format!("CAS: intruder ICAO {} on {}, avoiding", icao(i), side(o)),
+                        format!("CAS: intruder {} on {}, avoiding", track_name(i), side(o)),
                     ),
                     // The policy follows N: the manoeuvre goes on with the intruder unseen.
                     (true, None, Some((i, _))) => self.notify(
                         out,
                         MavSeverity::MAV_SEVERITY_INFO,
-                        format!("CAS: ICAO {} unseen, manoeuvre goes on", icao(i)),
+                        format!("CAS: {} unseen, manoeuvre goes on", track_name(i)),
                     ),
                     _ => {}
                 }
@@ -1429,15 +1434,15 @@ impl Daemon {
                         out,
                         MavSeverity::MAV_SEVERITY_INFO,
                         format!(
-                            "CAS: ICAO {} {d:.1} m away and closing in: holding until it is past",
-                            icao(i)
+                            "CAS: {} {d:.1} m away and closing in: holding until it is past",
+                            track_name(i)
                         ),
                     );
                 }
             }
             (Control::Engaging | Control::Avoiding, None) => {
                 self.waiting_for = None;
-                let of = previous.map_or("traffic".into(), |(i, _)| format!("ICAO {}", icao(i)));
+                let of = previous.map_or("traffic".into(), |(i, _)| track_name(i));
                 self.notify(
                     out,
                     MavSeverity::MAV_SEVERITY_INFO,

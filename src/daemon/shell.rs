@@ -21,14 +21,14 @@ use std::sync::Arc;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use anyhow::{Context, Result};
-use mavlink::dialects::common::{MavMessage, MavSeverity, ADSB_VEHICLE_DATA};
-use mavlink::{AsyncMavConnection, MAVLinkMessageRaw, MavlinkVersion, MessageData};
+use mavlink::dialects::common::{MavMessage, MavSeverity};
+use mavlink::{AsyncMavConnection, MAVLinkMessageRaw, MavlinkVersion};
 use tokio::signal::unix::{signal, SignalKind};
 use tokio::sync::mpsc;
 use tokio::time::{Instant, MissedTickBehavior};
 
 use super::config::DaemonConfig;
-use super::gate::{Gate, LinkCounters};
+use super::gate::{Gate, LinkCounters, TRAFFIC_MESSAGE_IDS};
 use super::machine::{Daemon, Dest, Outputs};
 use super::messages::StatusTexts;
 use super::px4_settings::SettingsReport;
@@ -58,7 +58,8 @@ pub struct Summary {
     pub received: u64,
     pub sent: u64,
     pub dropped: u64,
-    /// ADSB_VEHICLE messages shed before the main loop because the receive queue was busy.
+    /// Traffic messages (ADSB_VEHICLE, Remote ID) shed before the main loop because the
+    /// receive queue was busy.
     pub traffic_shed: u64,
     /// What the traffic table refused, by reason.
     pub rejected: Rejections,
@@ -99,7 +100,8 @@ async fn connect(address: &str) -> Result<Link> {
 /// Receives raw frames from `link` until the channel closes; errors are logged and skipped.
 ///
 /// Under a flood the main loop falls behind and the channel fills. Traffic is shed first:
-/// an ADSB_VEHICLE never waits and never takes the last [`TELEMETRY_RESERVE`] slots (it is
+/// traffic (ADSB_VEHICLE, OPEN_DRONE_ID_LOCATION, OPEN_DRONE_ID_BASIC_ID:
+/// [`TRAFFIC_MESSAGE_IDS`]) never waits and never takes the last [`TELEMETRY_RESERVE`] slots (it is
 /// dropped and counted in `shed`), so this task keeps draining the socket and the kernel
 /// does not drop the autopilot's telemetry for us; everything else waits for a slot.
 async fn receive(
@@ -127,7 +129,7 @@ async fn receive(
     }
 }
 
-/// Queues an ADSB_VEHICLE frame without waiting, or sheds and counts it when the channel is
+/// Queues a traffic frame ([`TRAFFIC_MESSAGE_IDS`]) without waiting, or sheds and counts it when the channel is
 /// down to its [`TELEMETRY_RESERVE`]; gives back any other frame, which is to wait. (Shed
 /// before the gate: a flood costs no signature checks.)
 fn offer_traffic(
@@ -135,7 +137,7 @@ fn offer_traffic(
     received: Received,
     shed: &AtomicU64,
 ) -> Option<Received> {
-    if received.frame.message_id() != ADSB_VEHICLE_DATA::ID {
+    if !TRAFFIC_MESSAGE_IDS.contains(&received.frame.message_id()) {
         return Some(received);
     }
     if to.capacity() <= TELEMETRY_RESERVE || to.try_send(received).is_err() {
@@ -411,7 +413,9 @@ pub async fn run(config: DaemonConfig, policy: Arc<EncounterPolicy>) -> Result<S
 mod tests {
     use super::*;
     use crate::daemon::signing;
-    use mavlink::dialects::common::ATTITUDE_DATA;
+    use mavlink::dialects::common::{
+        ADSB_VEHICLE_DATA, ATTITUDE_DATA, OPEN_DRONE_ID_BASIC_ID_DATA, OPEN_DRONE_ID_LOCATION_DATA,
+    };
     use mavlink::MavHeader;
 
     fn from_px4(message: MavMessage) -> Received {
@@ -430,9 +434,19 @@ mod tests {
     fn traffic_is_shed_before_it_takes_the_telemetry_reserve() {
         let (to, _main_loop) = mpsc::channel::<Received>(RECEIVE_QUEUE);
         let shed = AtomicU64::new(0);
-        let adsb = || from_px4(MavMessage::ADSB_VEHICLE(ADSB_VEHICLE_DATA::default()));
-        for _ in 0..RECEIVE_QUEUE {
-            assert!(offer_traffic(&to, adsb(), &shed).is_none(), "never waits");
+        // ADS-B and Remote ID alike.
+        let traffic = |k: usize| {
+            from_px4(match k % 3 {
+                0 => MavMessage::ADSB_VEHICLE(ADSB_VEHICLE_DATA::default()),
+                1 => MavMessage::OPEN_DRONE_ID_LOCATION(OPEN_DRONE_ID_LOCATION_DATA::default()),
+                _ => MavMessage::OPEN_DRONE_ID_BASIC_ID(OPEN_DRONE_ID_BASIC_ID_DATA::default()),
+            })
+        };
+        for k in 0..RECEIVE_QUEUE {
+            assert!(
+                offer_traffic(&to, traffic(k), &shed).is_none(),
+                "never waits"
+            );
         }
         let queued = RECEIVE_QUEUE - to.capacity();
         assert_eq!(queued, RECEIVE_QUEUE - TELEMETRY_RESERVE);

@@ -22,7 +22,12 @@ two head-on intruders as ADSB_VEHICLE, and checks:
      bytewise) and SYS_STATUS (no RC, as on SITL); on 5 (Hold) it says nothing of them and
      flies; restarted on PX4's default 0 it announces itself as passive, warns in a text of
      more than 120 characters that arrives whole (MAVLink 2 chunks), and commands nothing
-     with an intruder in range.
+     with an intruder in range;
+  8. Remote ID as a traffic source: restarted once more, with an intruder known only by
+     Remote ID (OPEN_DRONE_ID_LOCATION at 2 Hz, OPEN_DRONE_ID_BASIC_ID at 1 Hz, from a
+     transmitter with a 6-byte MAC, as a Remote ID receiver reports it), the daemon requests
+     OFFBOARD, and its `run --json` counters show every Remote ID frame taken (none refused
+     by the traffic table, none ignored by the link).
 
 Usage: px4_peer.py PX4_CAS_BINARY REPO_ROOT. Prints "N passed, M failed"; exit 1 on failure.
 """
@@ -213,6 +218,86 @@ def adsb(peer, icao, north_m, east_m):
     )
 
 
+RID_MAC = [0x02, 0x58, 0x00, 0x00, 0x01, 0x00] + [0] * 14
+
+
+def remote_id_location(peer, north_m, east_m, t):
+    """OPEN_DRONE_ID_LOCATION of an aircraft flying South at 1 m/s, heard from RID_MAC: the
+    common dialect's units (1e-7 deg, cdeg, cm/s, m, s after the hour)."""
+    lat, lon = geodetic(north_m, east_m)
+    return peer.link.mav.open_drone_id_location_encode(
+        0, 0, RID_MAC, mav.MAV_ODID_STATUS_AIRBORNE, 18000, 100, 0, lat, lon,
+        -1000.0, ALT0_M + 10.0 + 48.0, mav.MAV_ODID_HEIGHT_REF_OVER_TAKEOFF, 10.0,
+        mav.MAV_ODID_HOR_ACC_3_METER, mav.MAV_ODID_VER_ACC_10_METER, mav.MAV_ODID_VER_ACC_UNKNOWN,
+        mav.MAV_ODID_SPEED_ACC_1_METERS_PER_SECOND, round(t % 3600.0, 1),
+        mav.MAV_ODID_TIME_ACC_0_1_SECOND,
+    )
+
+
+def remote_id_basic_id(peer):
+    serial = list(b"1596A0000PEER1") + [0] * 6
+    return peer.link.mav.open_drone_id_basic_id_encode(
+        0, 0, RID_MAC, mav.MAV_ODID_ID_TYPE_SERIAL_NUMBER,
+        mav.MAV_ODID_UA_TYPE_HELICOPTER_OR_MULTIROTOR, serial,
+    )
+
+
+def remote_id_only(peer):
+    """AUTO.MISSION North at 1 m/s, an intruder 16 m ahead, 1 m East, flying South at 1 m/s,
+    heard only by Remote ID; until the daemon has taken OFFBOARD and handed back to the
+    mission once the intruder is past (at most 30 s), so that SIGTERM finds it idle."""
+    start = last = time.monotonic()
+    next_beat = next_location = next_basic_id = start
+    intruder = [16.0, 1.0]
+    while time.monotonic() - start < 30.0:
+        now = time.monotonic()
+        t = now - start
+        peer.fly(now - last)
+        intruder[0] -= now - last
+        last = now
+        for m in peer.position(int(t * 1000)):
+            peer.send(m)
+        if now >= next_beat:
+            next_beat += 1.0
+            peer.send(peer.heartbeat())
+            peer.send(peer.sys_status())
+            lat, lon = geodetic(0.0, 0.0)
+            peer.send(
+                peer.link.mav.home_position_encode(
+                    lat, lon, int(ALT0_M * 1000), 0, 0, 0, [1, 0, 0, 0], 0, 0, 0
+                )
+            )
+        if now >= next_basic_id:
+            next_basic_id += 1.0
+            peer.send(remote_id_basic_id(peer))
+        if now >= next_location:
+            next_location += 0.5
+            peer.send(remote_id_location(peer, intruder[0], intruder[1], time.time()))
+        peer.receive(t)
+        if peer.mode == MISSION and any(m == OFFBOARD for _, m in peer.modes):
+            break
+        time.sleep(0.02)
+
+
+def check_remote_id(peer, summary, check):
+    requests = [c for _, c in peer.commands if (int(c.param2), int(c.param3)) == OFFBOARD]
+    check(
+        "an intruder known only by Remote ID: OFFBOARD requested and taken, then handed back",
+        bool(requests) and any(m == OFFBOARD for _, m in peer.modes) and peer.mode == MISSION,
+        "%d OFFBOARD requests, modes %s" % (len(requests), peer.modes),
+    )
+    rejected = (summary or {}).get("rejected")
+    link = (summary or {}).get("links", [{}])[0]
+    check(
+        "every Remote ID frame taken: nothing refused by the table, none ignored",
+        rejected is not None
+        and all(n == 0 for k, n in rejected.items() if k != "first_sight_close")
+        and link.get("ignored_traffic") == 0
+        and link.get("accepted") == link.get("received"),
+        "rejected %s, link %s" % (rejected, link),
+    )
+
+
 def config(root, port, recorder, key_file):
     text = open(os.path.join(root, "config", "px4-cas.toml")).read()
     for old, new in [
@@ -273,7 +358,11 @@ def main():
             f.write(KEY)
         with open(path, "w") as f:
             f.write(config(root, port, os.path.join(tmp, "flight.jsonl"), key_file))
-        logs = [os.path.join(tmp, "daemon.log"), os.path.join(tmp, "daemon.restarted.log")]
+        logs = [
+            os.path.join(tmp, "daemon.log"),
+            os.path.join(tmp, "daemon.restarted.log"),
+            os.path.join(tmp, "daemon.remote-id.log"),
+        ]
         peer = Peer(port)
         summary = session(binary, root, path, logs[0], peer, lambda p: run(p, check))
         check_signing(peer, summary, check)
@@ -292,6 +381,10 @@ def main():
                       "rc": False, "hazards": ["COM_OBL_RC_ACT"]},
             str(found),
         )
+        # Restarted once more: the intruder is heard only by Remote ID.
+        rid = Peer(port)
+        rid_summary = session(binary, root, path, logs[2], rid, remote_id_only)
+        check_remote_id(rid, rid_summary, check)
         if not all(results):
             for log in logs:
                 print(open(log).read()[-3000:])

@@ -425,17 +425,7 @@ impl BenchVehicle {
         match message {
             MavMessage::COMMAND_LONG(c) if for_us(c.target_system, c.target_component) => {
                 let result = self.command(now_s, link, c, out);
-                out.push((
-                    link,
-                    MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
-                        command: c.command,
-                        result,
-                        progress: 0,
-                        result_param2: 0,
-                        target_system: from.system_id,
-                        target_component: from.component_id,
-                    }),
-                ));
+                out.push((link, ack(c.command, result, from)));
             }
             MavMessage::PARAM_REQUEST_READ(r) if for_us(r.target_system, r.target_component) => {
                 if let Some(value) = self.param_value(r) {
@@ -444,17 +434,7 @@ impl BenchVehicle {
             }
             MavMessage::COMMAND_INT(c) if for_us(c.target_system, c.target_component) => {
                 let result = self.command_int(now_s, c, out);
-                out.push((
-                    link,
-                    MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
-                        command: c.command,
-                        result,
-                        progress: 0,
-                        result_param2: 0,
-                        target_system: from.system_id,
-                        target_component: from.component_id,
-                    }),
-                ));
+                out.push((link, ack(c.command, result, from)));
             }
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(s) => self.setpoint(now_s, s),
             MavMessage::STATUSTEXT(t) if link == Link::Onboard => {
@@ -869,6 +849,18 @@ impl BenchVehicle {
             },
         }
     }
+}
+
+/// PX4's COMMAND_ACK of `command` to its sender.
+fn ack(command: MavCmd, result: MavResult, to: Sender) -> MavMessage {
+    MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+        command,
+        result,
+        progress: 0,
+        result_param2: 0,
+        target_system: to.system_id,
+        target_component: to.component_id,
+    })
 }
 
 /// PX4 takes commands addressed to it or to everyone.

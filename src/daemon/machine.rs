@@ -1348,15 +1348,7 @@ impl Daemon {
             (Control::Holding, _) => {
                 self.executor.reset();
                 if self.request.is_none() && closing.is_none() && seen.is_none() {
-                    let of = previous.map_or("traffic".into(), |(i, _)| track_name(i));
-                    self.notify(
-                        out,
-                        MavSeverity::MAV_SEVERITY_INFO,
-                        format!("CAS: clear of {of}, back to mission"),
-                    );
-                    let nearest_m = self.nearest_intruder_m(now_s).unwrap_or(f64::INFINITY);
-                    self.released = Some((now_s, nearest_m));
-                    self.release(now_s, Px4Mode::MISSION, false);
+                    self.clear_back_to_mission(now_s, previous, false, out);
                 }
             }
             (Control::Idle, Some((_, sp))) => {
@@ -1442,17 +1434,29 @@ impl Daemon {
             }
             (Control::Engaging | Control::Avoiding, None) => {
                 self.waiting_for = None;
-                let of = previous.map_or("traffic".into(), |(i, _)| track_name(i));
-                self.notify(
-                    out,
-                    MavSeverity::MAV_SEVERITY_INFO,
-                    format!("CAS: clear of {of}, back to mission"),
-                );
-                let nearest_m = self.nearest_intruder_m(now_s).unwrap_or(f64::INFINITY);
-                self.released = Some((now_s, nearest_m));
-                self.release(now_s, Px4Mode::MISSION, true);
+                self.clear_back_to_mission(now_s, previous, true, out);
             }
             _ => {}
         }
+    }
+
+    /// Clear of the encounter: says so, notes the hand-back (for `reengage_held`) and asks
+    /// for AUTO.MISSION, the stream going on until PX4 confirms if `streaming`.
+    fn clear_back_to_mission(
+        &mut self,
+        now_s: f64,
+        previous: Option<(u32, Observation)>,
+        streaming: bool,
+        out: &mut Outputs,
+    ) {
+        let of = previous.map_or("traffic".into(), |(i, _)| track_name(i));
+        self.notify(
+            out,
+            MavSeverity::MAV_SEVERITY_INFO,
+            format!("CAS: clear of {of}, back to mission"),
+        );
+        let nearest_m = self.nearest_intruder_m(now_s).unwrap_or(f64::INFINITY);
+        self.released = Some((now_s, nearest_m));
+        self.release(now_s, Px4Mode::MISSION, streaming);
     }
 }

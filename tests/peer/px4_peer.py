@@ -162,6 +162,17 @@ class Peer:
             name.encode(), encoded, kind, len(names), names.index(name)
         )
 
+    def beat(self):
+        """What PX4 sends once a second here: HEARTBEAT, SYS_STATUS and HOME_POSITION."""
+        self.send(self.heartbeat())
+        self.send(self.sys_status())
+        lat, lon = geodetic(0.0, 0.0)
+        self.send(
+            self.link.mav.home_position_encode(
+                lat, lon, int(ALT0_M * 1000), 0, 0, 0, [1, 0, 0, 0], 0, 0, 0
+            )
+        )
+
     def sys_status(self):
         """SYS_STATUS with the sensor words PX4 SITL sent (../shared/fixtures): the RC
         receiver enabled, neither present nor healthy: no RC."""
@@ -259,14 +270,7 @@ def remote_id_only(peer):
             peer.send(m)
         if now >= next_beat:
             next_beat += 1.0
-            peer.send(peer.heartbeat())
-            peer.send(peer.sys_status())
-            lat, lon = geodetic(0.0, 0.0)
-            peer.send(
-                peer.link.mav.home_position_encode(
-                    lat, lon, int(ALT0_M * 1000), 0, 0, 0, [1, 0, 0, 0], 0, 0, 0
-                )
-            )
+            peer.beat()
         if now >= next_basic_id:
             next_basic_id += 1.0
             peer.send(remote_id_basic_id(peer))
@@ -470,14 +474,7 @@ def run(peer, check):
                 peer.send(m)
         if now >= next_beat:
             next_beat += 1.0
-            peer.send(peer.heartbeat())
-            peer.send(peer.sys_status())
-            lat, lon = geodetic(0.0, 0.0)
-            peer.send(
-                peer.link.mav.home_position_encode(
-                    lat, lon, int(ALT0_M * 1000), 0, 0, 0, [1, 0, 0, 0], 0, 0, 0
-                )
-            )
+            peer.beat()
         if now >= next_adsb:
             next_adsb += 0.5
             for icao, (n, e) in intruders.items():

@@ -376,26 +376,22 @@ impl Injector {
         if let Some(flood) = self.flood.as_mut() {
             let around = reproject(home, own.pose.x_m, own.pose.y_m);
             let link = self.params.report_link;
-            match self.params.broadcast {
+            let messages: Vec<MavMessage> = match self.params.broadcast {
                 Broadcast::Adsb => {
                     let mut reports = vec![];
                     flood.due(now_s, around, own.alt_mm, &mut reports);
-                    out.extend(
-                        reports
-                            .into_iter()
-                            .map(|r| (link, MavMessage::ADSB_VEHICLE(r))),
-                    );
+                    reports.into_iter().map(MavMessage::ADSB_VEHICLE).collect()
                 }
                 Broadcast::RemoteId => {
                     let mut reports = vec![];
                     flood.due_remote_id(now_s, around, own.alt_mm, &mut reports);
-                    out.extend(
-                        reports
-                            .into_iter()
-                            .map(|r| (link, MavMessage::OPEN_DRONE_ID_LOCATION(r))),
-                    );
+                    reports
+                        .into_iter()
+                        .map(MavMessage::OPEN_DRONE_ID_LOCATION)
+                        .collect()
                 }
-            }
+            };
+            out.extend(messages.into_iter().map(|m| (link, m)));
             self.report.flood_reports = flood.sent();
         }
     }

@@ -28,9 +28,9 @@ use super::mode_rate::ModeRate;
 use super::px4_settings::{Hazard, Px4Settings};
 use super::record::{ThreatRecord, TickRecord, TrackRecord, WatchdogRecord};
 use super::reference::StepReference;
-use super::traffic::{track_name, TrafficTable};
+use super::traffic::{track_name, Track, TrafficTable};
 use super::vehicle::Vehicle;
-use crate::cas::classifier::{classify, Classification};
+use crate::cas::classifier::{classify, Classification, Intruder};
 use crate::cas::executor::McviExecutor;
 use crate::cas::guidance::Guidance;
 use crate::cas::{Avoidance, Command};
@@ -612,17 +612,24 @@ impl Daemon {
     /// the decision ticks), so it may be asked at every poll.
     fn nearest_intruder_m(&self, now_s: f64) -> Option<f64> {
         let own = self.fresh_pose(now_s)?;
+        self.fresh_intruders(now_s)
+            .iter()
+            .map(|(i, _)| own.distance_to(i.x_m, i.y_m))
+            .min_by(f64::total_cmp)
+    }
+
+    /// The confirmed intruders (with their tracks) reported within `traffic.stale_s`,
+    /// without expiring the table: tracks expire at the decision ticks.
+    fn fresh_intruders(&self, now_s: f64) -> Vec<(Intruder, &Track)> {
         let stale_s = self.config.traffic.stale_s;
         self.traffic
             .intruders(now_s, self.vehicle.up_m())
-            .iter()
-            .filter(|i| {
-                self.traffic
-                    .get(i.id)
-                    .is_some_and(|t| now_s - t.seen_s <= stale_s)
+            .into_iter()
+            .filter_map(|i| {
+                let track = self.traffic.get(i.id)?;
+                (now_s - track.seen_s <= stale_s).then_some((i, track))
             })
-            .map(|i| own.distance_to(i.x_m, i.y_m))
-            .min_by(f64::total_cmp)
+            .collect()
     }
 
     fn send(&self, to: Dest, message: MavMessage, out: &mut Outputs) {
@@ -970,15 +977,9 @@ impl Daemon {
         let clear_m = self.config.offboard.release_clear_m;
         let own = self.fresh_pose(now_s)?;
         let (ovx, ovy) = self.vehicle.velocity_mps.unwrap_or((0.0, 0.0));
-        let stale_s = self.config.traffic.stale_s;
-        self.traffic
-            .intruders(now_s, self.vehicle.up_m())
+        self.fresh_intruders(now_s)
             .iter()
-            .filter_map(|i| {
-                let track = self.traffic.get(i.id)?;
-                if now_s - track.seen_s > stale_s {
-                    return None;
-                }
+            .filter_map(|(i, track)| {
                 let (ivx, ivy) = track.velocity_mps.unwrap_or((0.0, 0.0));
                 let (px, py) = (i.x_m - own.x_m, i.y_m - own.y_m);
                 let d = px.hypot(py);

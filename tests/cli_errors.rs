@@ -298,7 +298,7 @@ fn version_1_policy_is_refused_with_the_command_that_re_solves_it() {
             "version 1 is no longer read",
             "N always hands control back",
             // The seed policies/default.json records.
-            "px4-cas solve --model M --seed 2 --out F",
+            "px4-cas solve --model M --seed 6 --out F",
             "max_unseen_steps = 0",
         ],
     );

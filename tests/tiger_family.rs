@@ -377,7 +377,7 @@ fn family_with_defaults() -> Vec<Report> {
 /// fraction it does reach (measured: docs/solver.md), so that a regression still fails.
 const SHORT_OF_98_PERCENT: [(&str, f64); 4] = [
     ("patient", 0.96),
-    ("noisy", 0.88),
+    ("noisy", 0.87),
     ("noisy-deadly", 0.65),
     ("small-prize", 0.93),
 ];

@@ -23,7 +23,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::belief::{split, BeliefId, BeliefTree, Branch, Expansion};
-use super::evaluate::{outcomes_on, run, Estimate, Summary};
+use super::evaluate::{outcomes_on, paired_difference, run, Estimate, Outcome, Summary};
 use super::graph::{Cursor, Node, NodeId, PolicyGraph, Start, Streak, RELEASE};
 use super::{effective_horizon, Pomdp, Step};
 use crate::rng::{stream, Purpose};
@@ -256,6 +256,8 @@ pub struct Mcvi<'a, P: Pomdp> {
     /// The best graph found so far, as its start (nodes never change once made), with its
     /// value on the check streams and the episodes behind it.
     best: (Start, Estimate, usize),
+    /// The best graph's outcome on every check episode, for paired comparisons.
+    best_outcomes: Vec<Outcome>,
     /// The start most recently checked.
     checked: Start,
     /// A finite-state problem whose walk never re-enters the graph: α-values, the value of
@@ -333,6 +335,7 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
                 },
                 0,
             ),
+            best_outcomes: Vec::new(),
             checked: Start::ByObservation(Vec::new()),
             alpha: (pomdp.num_states().is_some() && !by_observation).then(Alpha::default),
             streaks_matter: (0..no).any(|o| pomdp.max_run(o).is_some()),
@@ -406,29 +409,32 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         }
     }
 
-    /// The value at b0 of the graph from its current start, on `runs` episodes of `purpose`.
-    fn simulate(&self, runs: usize, purpose: Purpose) -> Estimate {
-        Summary::of(&outcomes_on(
+    /// The graph from its current start simulated from b0 on `runs` episodes of `purpose`.
+    fn simulate(&self, runs: usize, purpose: Purpose) -> Vec<Outcome> {
+        outcomes_on(
             self.pomdp,
             &self.graph,
             runs,
             (self.params.seed, purpose),
             self.horizon,
-        ))
-        .value
+        )
     }
 
     /// Checks the graph if its start changed since the last check (its value changes only
-    /// then) and keeps it as the best if it is. All checks run on the same episodes, so they
-    /// compare graphs on common random numbers.
+    /// then) and keeps it as the best if it beats the best so far by more than the 95%
+    /// interval of their paired difference. All checks run on the same episodes (common
+    /// random numbers), and the margin keeps a graph that is no better from winning by the
+    /// luck of those episodes: the graph returned improves with solve time, not with noise.
     fn check(&mut self) {
         if self.checked == *self.graph.start() {
             return;
         }
-        let value = self.simulate(self.params.check_runs / 8, Purpose::SolverCheck);
+        let outcomes = self.simulate(self.params.check_runs / 8, Purpose::SolverCheck);
         self.checked = self.graph.start().clone();
-        if value.mean > self.best.1.mean {
-            self.best = (self.checked.clone(), value, self.params.check_runs / 8);
+        if replaces(&outcomes, &self.best_outcomes) {
+            let value = Summary::of(&outcomes).value;
+            self.best = (self.checked.clone(), value, outcomes.len());
+            self.best_outcomes = outcomes;
         }
     }
 
@@ -437,7 +443,8 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
     fn report(&mut self) {
         let current = self.graph.start().clone();
         self.graph.set_start(self.best.0.clone());
-        self.best.1 = self.simulate(self.params.check_runs, Purpose::SolverReport);
+        self.best.1 =
+            Summary::of(&self.simulate(self.params.check_runs, Purpose::SolverReport)).value;
         self.best.2 = self.params.check_runs;
         self.graph.set_start(current);
     }
@@ -1058,6 +1065,17 @@ struct Choice {
     clear: bool,
 }
 
+/// Whether a graph with `candidate` outcomes replaces the best graph, whose outcomes on the
+/// same episodes are `best` (none yet: it always does): only when it is better by more than
+/// the 95% interval of the paired per-episode difference.
+fn replaces(candidate: &[Outcome], best: &[Outcome]) -> bool {
+    if best.is_empty() {
+        return true;
+    }
+    let d = paired_difference(candidate, best);
+    d.mean > d.ci95
+}
+
 /// Index of the largest value (the first one on ties, so results are deterministic).
 fn argmax(values: impl Iterator<Item = f64>) -> usize {
     let mut best = (0, f64::NEG_INFINITY);
@@ -1079,6 +1097,43 @@ mod tests {
         let shipped: SolverParams = toml::from_str(text).expect("config/solver.toml parses");
         assert_eq!(shipped, SolverParams::default());
         assert!(shipped.validate().is_ok());
+    }
+
+    /// Outcomes with these values (no failures).
+    fn outcomes(values: impl IntoIterator<Item = f64>) -> Vec<Outcome> {
+        values
+            .into_iter()
+            .map(|value| Outcome {
+                value,
+                failure: false,
+                failure_steps: 0,
+                steps: 1,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_graph_replaces_the_best_only_when_better_by_more_than_chance() {
+        // Episode i is worth ±10 to both graphs; the candidate adds `gain` with noise ±1.
+        let best = outcomes((0..400).map(|i| if i % 2 == 0 { 10.0 } else { -10.0 }));
+        let candidate = |gain: f64| {
+            outcomes(best.iter().enumerate().map(|(i, o)| {
+                let noise = if i % 4 < 2 { 1.0 } else { -1.0 };
+                o.value + gain + noise
+            }))
+        };
+        // Paired interval ≈ 1.96 · 1 / √400 ≈ 0.1.
+        assert!(replaces(&candidate(0.5), &best), "clearly better");
+        assert!(
+            !replaces(&candidate(0.05), &best),
+            "better on these episodes, but within chance"
+        );
+        assert!(!replaces(&candidate(0.0), &best), "no better");
+        assert!(!replaces(&candidate(-0.5), &best), "worse");
+        assert!(
+            replaces(&candidate(-0.5), &[]),
+            "the first graph checked is kept"
+        );
     }
 
     #[test]

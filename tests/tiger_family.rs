@@ -2,8 +2,8 @@
 //! (`examples/tiger/exact.rs`) is checked against the literature, a closed form and
 //! simulated hand-written policies; then MCVI with its *default* parameters must, on every
 //! variant of `examples/tiger/model.rs`, report an upper bound above the exact optimum and a
-//! lower bound that an independent simulation confirms, and reach 98% of the optimum (four
-//! variants are held to the lower fraction they reach today, `SHORT_OF_98_PERCENT`). The
+//! lower bound that an independent simulation confirms, and reach 98% of the optimum (one
+//! variant is held to the lower fraction it reaches today, `SHORT_OF_98_PERCENT`). The
 //! modules are the example's own files, so the test checks exactly what the example runs.
 
 #[path = "../examples/tiger/compare.rs"]
@@ -375,12 +375,7 @@ fn family_with_defaults() -> Vec<Report> {
 
 /// The variants MCVI with the defaults does not yet bring to 98% of the optimum, with the
 /// fraction it does reach (measured: docs/solver.md), so that a regression still fails.
-const SHORT_OF_98_PERCENT: [(&str, f64); 4] = [
-    ("patient", 0.96),
-    ("noisy", 0.87),
-    ("noisy-deadly", 0.65),
-    ("small-prize", 0.93),
-];
+const SHORT_OF_98_PERCENT: [(&str, f64); 1] = [("noisy-deadly", 0.89)];
 
 #[test]
 fn mcvi_with_defaults_bounds_every_tiger_optimum_reports_its_own_value_and_nears_it() {
@@ -427,7 +422,7 @@ fn mcvi_with_defaults_bounds_every_tiger_optimum_reports_its_own_value_and_nears
 // The goal: every variant at 98% (SHORT_OF_98_PERCENT lists where it is not yet met); run it
 // with `cargo test --release --test tiger_family -- --ignored --nocapture`.
 #[test]
-#[ignore = "four variants are still short of 98% (SHORT_OF_98_PERCENT)"]
+#[ignore = "noisy-deadly is still short of 98% (SHORT_OF_98_PERCENT)"]
 fn mcvi_with_defaults_reaches_98_percent_of_every_tiger_optimum() {
     let reports = family_with_defaults();
     let short: Vec<&str> = reports

@@ -196,6 +196,11 @@ impl Pomdp for Tiger {
     fn default_action(&self, _: &Side) -> usize {
         LISTEN
     }
+    fn restarts(&self) -> bool {
+        // Opening a door puts the tiger behind a random door again: the problem is back at
+        // b0, and so is a released graph.
+        true
+    }
     fn num_states(&self) -> Option<usize> {
         Some(2)
     }

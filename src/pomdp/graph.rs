@@ -190,6 +190,16 @@ impl PolicyGraph {
         }
     }
 
+    /// Where a walk at `cursor` stands: a released walk of a problem that restarts
+    /// ([`Pomdp::restarts`]) is back at the single start node (unless that is the release
+    /// node); anything else stays where it is.
+    pub fn resolve<P: Pomdp>(&self, pomdp: &P, cursor: Cursor) -> Cursor {
+        match (cursor, &self.start) {
+            (Cursor::Default, &Start::Node(id)) if pomdp.restarts() => Cursor::at(id, Streak::NONE),
+            (c, _) => c,
+        }
+    }
+
     /// The action to take at `cursor` in `state`.
     pub fn action<P: Pomdp>(&self, pomdp: &P, cursor: Cursor, state: &P::State) -> usize {
         match cursor.node().and_then(|id| self.node(id)) {
@@ -204,7 +214,10 @@ impl PolicyGraph {
     pub fn advance<P: Pomdp>(&self, pomdp: &P, cursor: Cursor, observation: usize) -> Cursor {
         match cursor {
             Cursor::Node(id, streak) => match self.node(id) {
-                Some(n) => Cursor::following(n.next[observation], streak.then(observation), pomdp),
+                Some(n) => self.resolve(
+                    pomdp,
+                    Cursor::following(n.next[observation], streak.then(observation), pomdp),
+                ),
                 None => Cursor::Default,
             },
             Cursor::Default => match &self.start {
@@ -414,8 +427,12 @@ mod tests {
         assert!(g.validate(2).is_ok());
     }
 
-    /// A problem with two observations where observation 0 may repeat at most twice.
-    struct Limited;
+    /// A problem with two observations where observation 0 may repeat at most twice; with
+    /// `restarts`, a released walk starts over at the start node.
+    struct Limited {
+        restarts: bool,
+    }
+    const LIMITED: Limited = Limited { restarts: false };
     impl Pomdp for Limited {
         type State = ();
         fn num_actions(&self) -> usize {
@@ -456,6 +473,9 @@ mod tests {
         fn max_run(&self, observation: usize) -> Option<usize> {
             (observation == 0).then_some(2)
         }
+        fn restarts(&self) -> bool {
+            self.restarts
+        }
     }
 
     #[test]
@@ -475,7 +495,7 @@ mod tests {
         let walk = |observations: &[usize]| {
             observations
                 .iter()
-                .fold(g.enter(None), |c, &o| g.advance(&Limited, c, o))
+                .fold(g.enter(None), |c, &o| g.advance(&LIMITED, c, o))
         };
         assert_eq!(walk(&[0, 0]).node(), Some(1), "two in a row are allowed");
         assert_eq!(walk(&[0, 0, 0]), Cursor::Default, "the third releases");
@@ -486,7 +506,7 @@ mod tests {
         );
         assert_eq!(walk(&[1, 1, 1, 1]).node(), Some(1), "1 is not limited");
         assert_eq!(
-            g.action(&Limited, walk(&[0, 0, 0]), &()),
+            g.action(&LIMITED, walk(&[0, 0, 0]), &()),
             1,
             "default policy"
         );
@@ -497,6 +517,26 @@ mod tests {
                 length: 1
             }
         );
+    }
+
+    #[test]
+    fn a_problem_that_restarts_continues_a_released_walk_at_the_start() {
+        let g = chain();
+        let restarting = Limited { restarts: true };
+        let walk = |p: &Limited, observations: &[usize]| {
+            observations
+                .iter()
+                .fold(g.enter(None), |c, &o| g.advance(p, c, o))
+        };
+        // Start 2 -(1)-> release.
+        assert_eq!(walk(&LIMITED, &[1]), Cursor::Default);
+        assert_eq!(walk(&restarting, &[1]).node(), Some(2), "back at the start");
+        // 2 -(0)-> 1 -(0)-> release: the streak of 0s is over once the walk restarts.
+        assert_eq!(walk(&restarting, &[0, 0]), Cursor::Node(2, Streak::NONE));
+        assert_eq!(walk(&restarting, &[0, 0, 0]).node(), Some(1));
+        // A graph started at the release node has nothing to restart at.
+        let empty = PolicyGraph::new(2, Start::Node(RELEASE));
+        assert_eq!(empty.resolve(&restarting, Cursor::Default), Cursor::Default);
     }
 
     #[test]

@@ -17,7 +17,7 @@
 //! [`Observer`], which may stop it (time limit, Ctrl-C). Nothing here reads a clock.
 
 use std::collections::HashMap;
-use std::sync::Mutex;
+use std::sync::{Mutex, RwLock};
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -452,6 +452,7 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
     /// The value of continuing at `cursor` from `state`: one simulation on stream
     /// `purpose`/`key`, or the cached α-value of a finite-state problem.
     fn rollout(&self, cursor: Cursor, state: &P::State, purpose: Purpose, key: &[u64]) -> f64 {
+        let cursor = self.graph.resolve(self.pomdp, cursor);
         if let Some(cache) = &self.alpha {
             return self.alpha_value(cache, cursor, state);
         }
@@ -470,13 +471,19 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
     /// policy evaluation on the sampled model: a node's α is its action's mean reward plus
     /// γ times its successors' α-values weighted by the sampled (next state, observation)
     /// frequencies. Successors are always older nodes, so the recursion ends at the release
-    /// node, whose α (the default policy's value) is simulated.
+    /// node: the default policy's value, simulated, or for a problem that restarts the
+    /// start's α-values that [`Mcvi::solve_restart`] solved for.
     fn alpha_value(&self, alpha: &Alpha<P::State>, cursor: Cursor, state: &P::State) -> f64 {
         let s = self.pomdp.state_index(state);
         let cursor = match cursor {
             Cursor::Node(id, _) if !self.streaks_matter => Cursor::Node(id, Streak::NONE),
             c => c,
         };
+        if cursor == Cursor::Default {
+            if let Some(&v) = alpha.restart.read().expect("α restart").get(s) {
+                return v;
+            }
+        }
         if let Some(&v) = alpha.values.lock().expect("α cache").get(&(cursor, s)) {
             return v;
         }
@@ -784,7 +791,67 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
                 Start::ByObservation(e)
             }
         };
-        self.graph.set_start(start);
+        if *self.graph.start() != start {
+            self.graph.set_start(start);
+            self.solve_restart();
+        }
+    }
+
+    /// For a finite-state problem that restarts ([`Pomdp::restarts`]): every released walk
+    /// continues at the start node, so the start's α-values r enter every node's α. α is
+    /// affine in r (α(start) = c + M·r, the leaves being r or terminal), so r is solved
+    /// exactly from c and M, each column of M one evaluation of the start with a unit r;
+    /// the cache is then cleared so every node is evaluated with that r. A no-op otherwise.
+    fn solve_restart(&self) {
+        let (Some(alpha), &Start::Node(start)) = (&self.alpha, self.graph.start()) else {
+            return;
+        };
+        if !self.pomdp.restarts() {
+            return;
+        }
+        // The states with a representative: the only ones a sampled transition reaches.
+        let states: Vec<(usize, P::State)> = alpha
+            .states
+            .lock()
+            .expect("α states")
+            .iter()
+            .enumerate()
+            .filter_map(|(i, s)| s.clone().map(|s| (i, s)))
+            .collect();
+        let n = states.len();
+        let width = states.last().map_or(0, |(i, _)| i + 1);
+        // Every cached α-value depends on r: a new r empties the cache.
+        let set = |r: Vec<f64>| {
+            *alpha.restart.write().expect("α restart") = r;
+            alpha.values.lock().expect("α cache").clear();
+        };
+        if start == RELEASE {
+            return set(Vec::new());
+        }
+        let at_start = |r: Vec<f64>| -> Vec<f64> {
+            set(r);
+            states
+                .iter()
+                .map(|(_, s)| self.alpha_value(alpha, Cursor::Node(start, Streak::NONE), s))
+                .collect()
+        };
+        let c = at_start(vec![0.0; width]);
+        // a = I − M, row-major over the states with a representative.
+        let mut a = vec![vec![0.0; n]; n];
+        for (j, &(sj, _)) in states.iter().enumerate() {
+            let mut unit = vec![0.0; width];
+            unit[sj] = 1.0;
+            let column = at_start(unit);
+            for i in 0..n {
+                a[i][j] = f64::from(u8::from(i == j)) - (column[i] - c[i]);
+            }
+        }
+        let x = solve_linear(a, c);
+        let mut r = vec![0.0; width];
+        for (&(si, _), v) in states.iter().zip(x) {
+            r[si] = v;
+        }
+        set(r);
     }
 
     /// The nodes a backup at `id` may choose as successors: the release node, the best nodes
@@ -1036,6 +1103,9 @@ const ALPHA_SAMPLES: usize = 1 << 17;
 /// A finite-state problem's sampled one-step model and the α-values evaluated on it.
 struct Alpha<S> {
     values: Mutex<HashMap<(Cursor, usize), f64>>,
+    /// For a problem that restarts: the start node's α per state index, which a released
+    /// walk continues with (empty: release runs the default policy).
+    restart: RwLock<Vec<f64>>,
     model: Mutex<HashMap<(usize, usize), std::sync::Arc<Transition>>>,
     /// One state object per index, to step from.
     states: Mutex<Vec<Option<S>>>,
@@ -1045,6 +1115,7 @@ impl<S> Default for Alpha<S> {
     fn default() -> Self {
         Alpha {
             values: Mutex::new(HashMap::new()),
+            restart: RwLock::new(Vec::new()),
             model: Mutex::new(HashMap::new()),
             states: Mutex::new(Vec::new()),
         }
@@ -1074,6 +1145,34 @@ fn replaces(candidate: &[Outcome], best: &[Outcome]) -> bool {
     }
     let d = paired_difference(candidate, best);
     d.mean > d.ci95
+}
+
+/// The solution x of a·x = b by Gaussian elimination with partial pivoting (a small, regular
+/// system: I − M of a discounted policy evaluation is diagonally dominant).
+fn solve_linear(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Vec<f64> {
+    let n = b.len();
+    for k in 0..n {
+        let pivot = (k..n)
+            .max_by(|&i, &j| a[i][k].abs().total_cmp(&a[j][k].abs()))
+            .expect("k < n");
+        a.swap(k, pivot);
+        b.swap(k, pivot);
+        let (upper, lower) = a.split_at_mut(k + 1);
+        let pivot_row = &upper[k];
+        for (i, row) in lower.iter_mut().enumerate() {
+            let f = row[k] / pivot_row[k];
+            for (x, p) in row[k..].iter_mut().zip(&pivot_row[k..]) {
+                *x -= f * p;
+            }
+            b[k + 1 + i] -= f * b[k];
+        }
+    }
+    let mut x = vec![0.0; n];
+    for k in (0..n).rev() {
+        let tail: f64 = (k + 1..n).map(|j| a[k][j] * x[j]).sum();
+        x[k] = (b[k] - tail) / a[k][k];
+    }
+    x
 }
 
 /// Index of the largest value (the first one on ties, so results are deterministic).
@@ -1134,6 +1233,17 @@ mod tests {
             replaces(&candidate(-0.5), &[]),
             "the first graph checked is kept"
         );
+    }
+
+    #[test]
+    fn linear_systems_are_solved_with_pivoting() {
+        // 0·x + 2·y = 4, 3·x + 1·y = 5: the first pivot must come from the second row.
+        let x = solve_linear(vec![vec![0.0, 2.0], vec![3.0, 1.0]], vec![4.0, 5.0]);
+        assert!(
+            (x[0] - 1.0).abs() < 1e-12 && (x[1] - 2.0).abs() < 1e-12,
+            "{x:?}"
+        );
+        assert!(solve_linear(Vec::new(), Vec::new()).is_empty());
     }
 
     #[test]

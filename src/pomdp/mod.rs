@@ -77,6 +77,14 @@ pub trait Pomdp: Sync {
     fn max_run(&self, _observation: usize) -> Option<usize> {
         None
     }
+    /// Whether a policy graph with a single start node starts over there when it releases
+    /// control, instead of handing it to the default policy: the graph is then a cyclic
+    /// controller. For problems that never end and return to b0 (Tiger, after a door
+    /// opens), where a finite acyclic graph would end every walk in the default policy.
+    /// `false` (the default): release hands control to the default policy.
+    fn restarts(&self) -> bool {
+        false
+    }
     /// A safety-relevant failure that evaluation counts (the encounter model: NMAC).
     fn is_failure(&self, _state: &Self::State) -> bool {
         false

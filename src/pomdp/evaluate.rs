@@ -131,7 +131,7 @@ pub fn outcomes<P: Pomdp, C: Controller<P>>(
     outcomes_on(
         pomdp,
         controller,
-        runs,
+        0..runs,
         (seed, Purpose::Evaluation),
         max_steps,
     )
@@ -142,11 +142,11 @@ pub fn outcomes<P: Pomdp, C: Controller<P>>(
 pub fn outcomes_on<P: Pomdp, C: Controller<P>>(
     pomdp: &P,
     controller: &C,
-    runs: usize,
+    episodes: std::ops::Range<usize>,
     (seed, purpose): (u64, Purpose),
     max_steps: usize,
 ) -> Vec<Outcome> {
-    (0..runs as u64)
+    (episodes.start as u64..episodes.end as u64)
         .into_par_iter()
         .map(|i| {
             let s0 = pomdp.sample_initial_state(&mut stream(seed, purpose, &[i, 0]));

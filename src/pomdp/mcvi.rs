@@ -409,15 +409,24 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         }
     }
 
-    /// The graph from its current start simulated from b0 on `runs` episodes of `purpose`.
-    fn simulate(&self, runs: usize, purpose: Purpose) -> Vec<Outcome> {
-        outcomes_on(
+    /// The graph from `start` simulated from b0 on `episodes` of `purpose`.
+    fn simulate(
+        &mut self,
+        start: &Start,
+        episodes: std::ops::Range<usize>,
+        purpose: Purpose,
+    ) -> Vec<Outcome> {
+        let current = self.graph.start().clone();
+        self.graph.set_start(start.clone());
+        let outcomes = outcomes_on(
             self.pomdp,
             &self.graph,
-            runs,
+            episodes,
             (self.params.seed, purpose),
             self.horizon,
-        )
+        );
+        self.graph.set_start(current);
+        outcomes
     }
 
     /// Checks the graph if its start changed since the last check (its value changes only
@@ -425,28 +434,50 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
     /// interval of their paired difference. All checks run on the same episodes (common
     /// random numbers), and the margin keeps a graph that is no better from winning by the
     /// luck of those episodes: the graph returned improves with solve time, not with noise.
+    /// A graph better on average but within chance is judged again on twice the episodes
+    /// (both graphs), up to half of `check_runs`: a small real gain is not lost to the
+    /// check's width, and a clear verdict costs only the first `check_runs`/8.
     fn check(&mut self) {
         if self.checked == *self.graph.start() {
             return;
         }
-        let outcomes = self.simulate(self.params.check_runs / 8, Purpose::SolverCheck);
         self.checked = self.graph.start().clone();
-        if replaces(&outcomes, &self.best_outcomes) {
-            let value = Summary::of(&outcomes).value;
-            self.best = (self.checked.clone(), value, outcomes.len());
-            self.best_outcomes = outcomes;
+        let checked = self.checked.clone();
+        let most = self.params.check_runs / 2;
+        let mut outcomes = self.simulate(
+            &checked,
+            0..self.params.check_runs / 8,
+            Purpose::SolverCheck,
+        );
+        loop {
+            let best = &self.best_outcomes[..outcomes.len().min(self.best_outcomes.len())];
+            let n = outcomes.len();
+            let more = match verdict(&outcomes, best, most) {
+                Verdict::Replace => {
+                    self.best = (checked, Summary::of(&outcomes).value, n);
+                    self.best_outcomes = outcomes;
+                    return;
+                }
+                Verdict::Keep => return,
+                Verdict::Extend(more) => more,
+            };
+            outcomes.extend(self.simulate(&checked, n..more, Purpose::SolverCheck));
+            let have = self.best_outcomes.len();
+            if have < more {
+                let best_start = self.best.0.clone();
+                let extra = self.simulate(&best_start, have..more, Purpose::SolverCheck);
+                self.best_outcomes.extend(extra);
+            }
         }
     }
 
     /// Simulates the best graph on `check_runs` episodes of streams that took no part in
     /// choosing it: an unbiased estimate of the returned graph's value.
     fn report(&mut self) {
-        let current = self.graph.start().clone();
-        self.graph.set_start(self.best.0.clone());
-        self.best.1 =
-            Summary::of(&self.simulate(self.params.check_runs, Purpose::SolverReport)).value;
+        let best = self.best.0.clone();
+        let outcomes = self.simulate(&best, 0..self.params.check_runs, Purpose::SolverReport);
+        self.best.1 = Summary::of(&outcomes).value;
         self.best.2 = self.params.check_runs;
-        self.graph.set_start(current);
     }
 
     /// The value of continuing at `cursor` from `state`: one simulation on stream
@@ -1136,15 +1167,34 @@ struct Choice {
     clear: bool,
 }
 
-/// Whether a graph with `candidate` outcomes replaces the best graph, whose outcomes on the
-/// same episodes are `best` (none yet: it always does): only when it is better by more than
-/// the 95% interval of the paired per-episode difference.
-fn replaces(candidate: &[Outcome], best: &[Outcome]) -> bool {
+/// What a check decides about a graph from its outcomes and the best graph's on the same
+/// episodes.
+#[derive(Debug, PartialEq)]
+enum Verdict {
+    /// Better by more than the 95% interval of the paired per-episode difference (or there
+    /// is no best graph yet).
+    Replace,
+    /// No better, or no more episodes to look at.
+    Keep,
+    /// Better on average but within chance: look again on this many episodes.
+    Extend(usize),
+}
+
+/// The verdict on `candidate` against `best` (same episodes), looking at no more than
+/// `most` episodes in all.
+fn verdict(candidate: &[Outcome], best: &[Outcome], most: usize) -> Verdict {
     if best.is_empty() {
-        return true;
+        return Verdict::Replace;
     }
     let d = paired_difference(candidate, best);
-    d.mean > d.ci95
+    let more = (candidate.len() * 2).min(most);
+    if d.mean > d.ci95 {
+        Verdict::Replace
+    } else if d.mean > 0.0 && more > candidate.len() {
+        Verdict::Extend(more)
+    } else {
+        Verdict::Keep
+    }
 }
 
 /// The solution x of a·x = b by Gaussian elimination with partial pivoting (a small, regular
@@ -1222,15 +1272,35 @@ mod tests {
             }))
         };
         // Paired interval ≈ 1.96 · 1 / √400 ≈ 0.1.
-        assert!(replaces(&candidate(0.5), &best), "clearly better");
-        assert!(
-            !replaces(&candidate(0.05), &best),
-            "better on these episodes, but within chance"
+        let most = 1000;
+        assert_eq!(
+            verdict(&candidate(0.5), &best, most),
+            Verdict::Replace,
+            "clearly better"
         );
-        assert!(!replaces(&candidate(0.0), &best), "no better");
-        assert!(!replaces(&candidate(-0.5), &best), "worse");
-        assert!(
-            replaces(&candidate(-0.5), &[]),
+        assert_eq!(
+            verdict(&candidate(0.05), &best, most),
+            Verdict::Extend(800),
+            "better on these episodes, but within chance: look at twice as many"
+        );
+        assert_eq!(
+            verdict(&candidate(0.05), &best, 400),
+            Verdict::Keep,
+            "within chance, and no more episodes allowed"
+        );
+        assert_eq!(
+            verdict(&candidate(0.0), &best, most),
+            Verdict::Keep,
+            "no better"
+        );
+        assert_eq!(
+            verdict(&candidate(-0.5), &best, most),
+            Verdict::Keep,
+            "worse"
+        );
+        assert_eq!(
+            verdict(&candidate(-0.5), &[], most),
+            Verdict::Replace,
             "the first graph checked is kept"
         );
     }

@@ -174,7 +174,8 @@ pub struct Progress {
     pub lower_bound: f64,
     /// Half-width of its 95% confidence interval.
     pub lower_ci95: f64,
-    /// Episodes behind it (an eighth of `check_runs` while solving, all of them at the end).
+    /// Episodes behind it (an eighth to a half of `check_runs` while solving, all of them at
+    /// the end).
     pub lower_runs: usize,
     /// Upper bound on the optimal value at b0: the problem's per-state bound tightened by
     /// Bellman updates over the belief tree (and by interpolation for finite-state problems).

@@ -261,8 +261,10 @@ pub struct Mcvi<'a, P: Pomdp> {
     best_outcomes: Vec<Outcome>,
     /// The start most recently checked.
     checked: Start,
-    /// A finite-state problem whose walk never re-enters the graph: α-values, the value of
-    /// continuing at a cursor from a state, each simulated once and reused by every backup.
+    /// A finite-state problem whose walk never re-enters the graph by an initial observation
+    /// (a restart at the single start node is solved for, [`Mcvi::solve_restart`]):
+    /// α-values, the value of continuing at a cursor from a state, each evaluated once and
+    /// reused by every backup.
     alpha: Option<Alpha<P::State>>,
     /// Whether a walk's streak changes what it does ([`Pomdp::max_run`] limits some run).
     streaks_matter: bool,
@@ -442,8 +444,8 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         if self.checked == *self.graph.start() {
             return;
         }
-        self.checked = self.graph.start().clone();
-        let checked = self.checked.clone();
+        let checked = self.graph.start().clone();
+        self.checked = checked.clone();
         let most = self.params.check_runs / 2;
         let mut outcomes = self.simulate(
             &checked,

@@ -23,7 +23,6 @@ use px4_cas::daemon::machine::{Control, Shutdown};
 use px4_cas::daemon::messages::Setpoint;
 use px4_cas::daemon::record::TickRecord;
 use px4_cas::daemon::{Daemon, DaemonConfig, Outputs, Sender};
-use px4_cas::encounter::geometry::Observation;
 use px4_cas::encounter::policy::EncounterPolicy;
 
 const DT_S: f64 = 0.02;
@@ -39,6 +38,14 @@ fn policy() -> Arc<EncounterPolicy> {
         EncounterPolicy::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("policies/default.json"))
             .unwrap(),
     )
+}
+
+/// The index of the observation a record names, in the shipped policy's sensor model.
+fn observation_index(name: &str) -> usize {
+    let sensor = policy().model.sensor().clone();
+    (0..sensor.count())
+        .find(|o| sensor.name(*o) == name)
+        .unwrap_or_else(|| panic!("no observation {name:?}"))
 }
 
 #[derive(Clone, Copy, PartialEq)]
@@ -533,7 +540,7 @@ fn the_daemon_follows_the_policy_graph() {
     let mut executor = McviExecutor::new(policy());
     let mut engaged = 0;
     for r in sim.records.iter().filter(|r| r.passive.is_none()) {
-        let command = executor.decide(r.observation.unwrap());
+        let command = executor.decide(observation_index(r.observation.as_deref().unwrap()));
         assert_eq!(executor.node(), r.node, "t = {}", r.t_s);
         let action = match command {
             px4_cas::cas::Command::Bank(t) => t.name(),
@@ -559,7 +566,7 @@ fn losing_sight_of_the_intruder_mid_manoeuvre_is_reported_and_the_stream_goes_on
     let unseen: Vec<_> = sim
         .records
         .iter()
-        .filter(|r| r.observation == Some(Observation::None) && r.node.is_some())
+        .filter(|r| r.observation.as_deref() == Some("N") && r.node.is_some())
         .collect();
     assert!(!unseen.is_empty(), "the walk never followed an N edge");
     assert!(unseen.iter().all(|r| r.setpoint.is_some()));
@@ -1150,14 +1157,14 @@ fn a_flood_of_ten_thousand_addresses_a_second_changes_nothing() {
     let detection = flooded
         .records
         .iter()
-        .find(|r| r.observation.is_some_and(|o| o.is_detection()))
+        .find(|r| r.observation.as_deref().is_some_and(|o| o != "N"))
         .unwrap();
     assert!(
         detection.t_s >= entered_s && detection.t_s <= entered_s + 2.0 * DT_S,
         "detected at {:.3} s",
         detection.t_s
     );
-    assert_eq!(detection.observation, Some(Observation::Right));
+    assert_eq!(detection.observation.as_deref(), Some("R"));
     assert_eq!(detection.threat.as_ref().map(|t| t.icao), Some(0x4840D6));
     assert!(flooded_engaged_s.is_some(), "the daemon took OFFBOARD");
     assert_eq!(flooded_engaged_s, quiet_engaged_s);
@@ -1168,7 +1175,7 @@ fn a_flood_of_ten_thousand_addresses_a_second_changes_nothing() {
             .map(|r| {
                 (
                     r.t_s,
-                    r.observation,
+                    r.observation.clone(),
                     r.threat.as_ref().map(|t| t.icao),
                     r.node,
                     r.action,
@@ -1243,7 +1250,7 @@ fn a_first_detection_is_acted_on_at_once_and_the_step_streams_as_a_moving_refere
     let t = sim.run_until_that(10.0, |s| {
         s.records
             .iter()
-            .any(|r| r.observation.is_some_and(|o| o.is_detection()))
+            .any(|r| r.observation.as_deref().is_some_and(|o| o != "N"))
     });
     assert!(
         t >= entered_s && t <= entered_s + 2.0 * DT_S,
@@ -1349,7 +1356,7 @@ fn px4s_default_failsafe_without_an_rc_keeps_the_daemon_passive_until_it_is_fixe
     assert!(sim
         .records
         .iter()
-        .any(|r| r.observation.is_some_and(|o| o.is_detection())));
+        .any(|r| r.observation.as_deref().is_some_and(|o| o != "N")));
     assert_eq!(sim.commands_sent(), 0);
     assert!(sim.records.iter().all(|r| r.control == "idle"));
     // The ground station sets 5: PX4 broadcasts it and the daemon monitors again.

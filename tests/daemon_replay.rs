@@ -16,7 +16,6 @@ use px4_cas::daemon::config::Mode;
 use px4_cas::daemon::record::TickRecord;
 use px4_cas::daemon::traffic::Rejections;
 use px4_cas::daemon::{Daemon, DaemonConfig, Outputs, Sender};
-use px4_cas::encounter::geometry::Observation;
 use px4_cas::encounter::policy::EncounterPolicy;
 
 const INTRUDER: u32 = 0x4840D6;
@@ -181,9 +180,9 @@ fn replay_of_real_px4_output_sees_the_intruder_on_the_right_at_27_7_s() {
     let detection = r
         .records
         .iter()
-        .find(|x| x.observation.is_some_and(|o| o != Observation::None))
+        .find(|x| x.observation.as_deref().is_some_and(|o| o != "N"))
         .unwrap();
-    assert_eq!(detection.observation, Some(Observation::Right));
+    assert_eq!(detection.observation.as_deref(), Some("R"));
     assert_eq!(detection.threat.as_ref().map(|t| t.icao), Some(INTRUDER));
     assert!(
         (27.73 - 0.2..=27.73 + 0.2).contains(&detection.t_s),
@@ -203,7 +202,7 @@ fn replay_of_real_px4_output_sees_the_intruder_on_the_right_at_27_7_s() {
     eprintln!(
         "detected at t = {:.2} s: {:?} at {:.2} m; would turn {} to N {:.2} E {:.2} yaw {:.3} rad",
         detection.t_s,
-        detection.observation.unwrap(),
+        detection.observation.as_deref().unwrap(),
         distance_m,
         detection.action.unwrap(),
         setpoint.north_m,

@@ -6,7 +6,7 @@
 use std::path::Path;
 use std::sync::Arc;
 
-use px4_cas::cas::classifier::{classify, Intruder};
+use px4_cas::cas::classifier::{classify, Intruder, Own};
 use px4_cas::cas::executor::McviExecutor;
 use px4_cas::cas::guidance::Guidance;
 use px4_cas::cas::{Avoidance, RuleBased};
@@ -32,16 +32,11 @@ fn fly(
     base: u64,
 ) -> f64 {
     let guidance = Guidance::new(model.params());
-    let range = model.params().sensor.detection_range_m;
     let sense = |s: &EncounterState| {
         classify(
-            &s.own,
-            &[Intruder {
-                id: 1,
-                x_m: s.intruder.x_m,
-                y_m: s.intruder.y_m,
-            }],
-            range,
+            model.sensor(),
+            &Own::flying(s.own, s.speed_mps),
+            &[Intruder::flying(1, &s.intruder, s.speed_mps)],
         )
         .observation
     };
@@ -53,7 +48,7 @@ fn fly(
         let turn = guidance.turn(&s.own, controller.decide(observation));
         let step = model.step(&s, turn.index(), &mut step_stream(base, t));
         assert_eq!(
-            sense(&step.state).index(),
+            sense(&step.state),
             step.observation,
             "classifier and model agree"
         );
@@ -135,16 +130,16 @@ fn the_executor_enters_on_detection_follows_n_to_the_release_node_and_re_enters(
         _ => panic!("encounter policies start by observation"),
     };
     let mut x = McviExecutor::new(policy.clone());
-    assert_eq!(x.decide(None), px4_cas::cas::Command::Release);
+    assert_eq!(x.decide(None.index()), px4_cas::cas::Command::Release);
     assert_eq!(x.node(), Option::None);
-    x.decide(Left);
+    x.decide(Left.index());
     assert_eq!(x.node(), entry(Left));
     // N follows the node's N edge for at most max_unseen_steps; the next N releases.
     let max_unseen = policy.model.params().protocol.max_unseen_steps as usize;
     let mut unseen = 0;
     while let Some(id) = x.node() {
         let n_edge = policy.graph.node(id).unwrap().next[None.index()];
-        let command = x.decide(None);
+        let command = x.decide(None.index());
         unseen += 1;
         match x.node() {
             Some(next) => {
@@ -157,7 +152,7 @@ fn the_executor_enters_on_detection_follows_n_to_the_release_node_and_re_enters(
             }
         }
     }
-    x.decide(Right);
+    x.decide(Right.index());
     assert_eq!(
         x.node(),
         entry(Right),

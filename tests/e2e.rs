@@ -87,7 +87,7 @@ fn walked_as_the_simulator_walks(f: &Flight) -> Result<(), String> {
             executor.reset();
             continue;
         };
-        let command = executor.decide(o);
+        let command = executor.decide(o.index());
         decided += 1;
         let action = match command {
             cas::Command::Bank(turn) => Value::from(turn.name()),

@@ -9,7 +9,7 @@ use std::sync::Arc;
 
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
-use px4_cas::cas::classifier::{classify, Intruder};
+use px4_cas::cas::classifier::{classify, Intruder, Own};
 use px4_cas::cas::executor::McviExecutor;
 use px4_cas::cas::{Avoidance, Command};
 use px4_cas::daemon::frames::{
@@ -18,6 +18,7 @@ use px4_cas::daemon::frames::{
 };
 use px4_cas::encounter::geometry::{wrap_angle, Observation, Pose, Turn};
 use px4_cas::encounter::policy::EncounterPolicy;
+use px4_cas::encounter::sensor::SensorModel;
 
 const RANGE_M: f64 = 10.0;
 
@@ -135,47 +136,80 @@ fn px4_custom_modes_encode_and_decode() {
         .unwrap();
 }
 
+/// The informed sensor of the tests: eight sectors, bins [0, 4), [4, 7), [7, 10].
+fn informed() -> SensorModel {
+    SensorModel::Informed {
+        range_m: RANGE_M,
+        sectors: 8,
+        bin_edges_m: vec![4.0, 7.0],
+    }
+}
+
+/// Whether an intruder lies within `eps` of a boundary of the informed sensor (a sector's
+/// edge, a bin edge, the range, or a range rate of 0).
+fn near_informed_boundary(own: &Own, i: &Intruder, eps: f64) -> bool {
+    let (xr, yr) = own.pose.body_frame(i.x_m, i.y_m);
+    let d = xr.hypot(yr);
+    let bearing = xr.atan2(yr).rem_euclid(2.0 * PI);
+    let width = PI / 4.0;
+    let to_edge = ((bearing + width / 2.0) % width).min(width - (bearing + width / 2.0) % width);
+    let (dx, dy) = (i.x_m - own.pose.x_m, i.y_m - own.pose.y_m);
+    let rate = dx * (i.vx_mps - own.vx_mps) + dy * (i.vy_mps - own.vy_mps);
+    d * to_edge < eps || [4.0, 7.0, RANGE_M].iter().any(|e| (d - e).abs() < eps) || rate.abs() < eps
+}
+
 #[test]
 fn classification_is_invariant_under_moving_both_aircraft_together() {
     let coordinate = -50.0..50.0f64;
-    let intruder = (-15.0..15.0f64, -15.0..15.0f64);
+    let intruder = (-15.0..15.0f64, -15.0..15.0f64, -3.0..3.0f64, -3.0..3.0f64);
     let strategy = (
-        (coordinate.clone(), coordinate.clone(), -PI..PI),
+        (coordinate.clone(), coordinate.clone(), -PI..PI, 0.0..3.0f64),
         proptest::collection::vec(intruder, 1..4),
         (-PI..PI, coordinate.clone(), coordinate),
     );
+    let sensors = [SensorModel::lrn(RANGE_M), informed()];
     runner(4000)
-        .run(&strategy, |((x, y, h), offsets, (phi, dx, dy))| {
-            let own = Pose::new(x, y, h);
+        .run(&strategy, |((x, y, h, speed), offsets, (phi, dx, dy))| {
+            let own = Own::flying(Pose::new(x, y, h), speed);
             let intruders: Vec<Intruder> = offsets
                 .iter()
                 .zip(1u32..)
-                .map(|((ox, oy), id)| Intruder {
+                .map(|((ox, oy, vx_mps, vy_mps), id)| Intruder {
                     id,
                     x_m: x + ox,
                     y_m: y + oy,
+                    vx_mps: *vx_mps,
+                    vy_mps: *vy_mps,
                 })
                 .collect();
-            prop_assume!(!intruders.iter().any(|i| near_boundary(&own, i, 1e-6)));
+            prop_assume!(!intruders.iter().any(
+                |i| near_boundary(&own.pose, i, 1e-6) || near_informed_boundary(&own, i, 1e-6)
+            ));
             let (mx, my) = moved(x, y, phi, dx, dy);
-            let own2 = Pose::new(mx, my, h + phi);
+            let own2 = Own::flying(Pose::new(mx, my, h + phi), speed);
             let intruders2: Vec<Intruder> = intruders
                 .iter()
                 .map(|i| {
                     let (ix, iy) = moved(i.x_m, i.y_m, phi, dx, dy);
+                    let (vx, vy) = moved(i.vx_mps, i.vy_mps, phi, 0.0, 0.0);
                     Intruder {
                         x_m: ix,
                         y_m: iy,
+                        vx_mps: vx,
+                        vy_mps: vy,
                         ..*i
                     }
                 })
                 .collect();
-            let a = classify(&own, &intruders, RANGE_M);
-            let b = classify(&own2, &intruders2, RANGE_M);
-            prop_assert_eq!(a.observation, b.observation);
-            prop_assert_eq!(a.threat.map(|t| t.id), b.threat.map(|t| t.id));
-            if let (Some(da), Some(db)) = (a.distance_m, b.distance_m) {
-                prop_assert!((da - db).abs() < 1e-9);
+            for sensor in &sensors {
+                let a = classify(sensor, &own, &intruders);
+                let b = classify(sensor, &own2, &intruders2);
+                prop_assert_eq!(a.observation, b.observation);
+                prop_assert_eq!(a.side, b.side);
+                prop_assert_eq!(a.threat.map(|t| t.id), b.threat.map(|t| t.id));
+                if let (Some(da), Some(db)) = (a.distance_m, b.distance_m) {
+                    prop_assert!((da - db).abs() < 1e-9);
+                }
             }
             Ok(())
         })
@@ -194,7 +228,7 @@ fn the_executor_never_leaves_a_valid_node() {
                 let mut x = McviExecutor::new(policy.clone());
                 let mut unseen = 0;
                 for o in seq {
-                    let command = x.decide(Observation::from_index(o).unwrap());
+                    let command = x.decide(o);
                     match x.node() {
                         None => prop_assert_eq!(command, Command::Release),
                         Some(id) => {

@@ -154,12 +154,12 @@ fn the_executor_follows_the_graph_and_restarts_after_a_terminal_node() {
     let mut expected = entry;
     let bank = |id| Cmd::Bank(Turn::from_index(g.node(id).unwrap().action).unwrap());
     assert_eq!(
-        x.decide(Observation::Left),
+        x.decide(Observation::Left.index()),
         bank(entry),
         "starts at the entry"
     );
     for (k, o) in to_terminal.iter().enumerate() {
-        let command = x.decide(*o);
+        let command = x.decide(o.index());
         if k + 1 == to_terminal.len() {
             assert_eq!(command, Cmd::Release, "the terminal node releases");
             assert_eq!(x.node(), None);
@@ -173,7 +173,7 @@ fn the_executor_follows_the_graph_and_restarts_after_a_terminal_node() {
         }
     }
     assert_eq!(
-        x.decide(Observation::Left),
+        x.decide(Observation::Left.index()),
         bank(entry),
         "a detection after release restarts at the entry"
     );

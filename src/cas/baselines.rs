@@ -16,14 +16,22 @@ pub struct RuleBased;
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Unequipped;
 
-impl Avoidance for RuleBased {
-    fn decide(&mut self, observation: Observation) -> Command {
+impl RuleBased {
+    /// §4.1's rule on the paper's observation.
+    fn rule(observation: Observation) -> Command {
         Turn::away_from(observation).map_or(Command::Release, Command::Bank)
     }
 }
 
+impl Avoidance for RuleBased {
+    /// `observation` is the paper's L/R/N ([`Avoidance::sensor`] is `None`).
+    fn decide(&mut self, observation: usize) -> Command {
+        RuleBased::rule(Observation::from_index(observation).unwrap_or(Observation::None))
+    }
+}
+
 impl Avoidance for Unequipped {
-    fn decide(&mut self, _: Observation) -> Command {
+    fn decide(&mut self, _: usize) -> Command {
         Command::Release
     }
 }
@@ -37,17 +45,14 @@ fn action(model: &EncounterModel, command: Command, state: &EncounterState) -> u
 }
 
 impl Controller<EncounterModel> for RuleBased {
-    /// The latest observation.
-    type Memory = Observation;
-    fn begin(&self, model: &EncounterModel, initial: &EncounterState) -> Observation {
-        model.observation(initial)
+    /// Nothing: the paper's L/R/N is read off the state each step (the model's observation
+    /// is the informed sensor's when the model has one), as the rule-based sensor would.
+    type Memory = ();
+    fn begin(&self, _: &EncounterModel, _: &EncounterState) {}
+    fn act(&self, model: &EncounterModel, _: (), state: &EncounterState) -> usize {
+        action(model, RuleBased::rule(model.lrn_observation(state)), state)
     }
-    fn act(&self, model: &EncounterModel, last: Observation, state: &EncounterState) -> usize {
-        action(model, RuleBased.decide(last), state)
-    }
-    fn observe(&self, _: &EncounterModel, _: Observation, observation: usize) -> Observation {
-        Observation::from_index(observation).unwrap_or(Observation::None)
-    }
+    fn observe(&self, _: &EncounterModel, _: (), _: usize) {}
 }
 
 impl Controller<EncounterModel> for Unequipped {
@@ -66,9 +71,18 @@ mod tests {
     #[test]
     fn rule_based_banks_away_from_the_side_it_sees_and_releases_on_n() {
         let mut c = RuleBased;
-        assert_eq!(c.decide(Observation::Left), Command::Bank(Turn::Right));
-        assert_eq!(c.decide(Observation::Right), Command::Bank(Turn::Left));
-        assert_eq!(c.decide(Observation::None), Command::Release);
-        assert_eq!(Unequipped.decide(Observation::Left), Command::Release);
+        assert_eq!(
+            c.decide(Observation::Left.index()),
+            Command::Bank(Turn::Right)
+        );
+        assert_eq!(
+            c.decide(Observation::Right.index()),
+            Command::Bank(Turn::Left)
+        );
+        assert_eq!(c.decide(Observation::None.index()), Command::Release);
+        assert_eq!(
+            Unequipped.decide(Observation::Left.index()),
+            Command::Release
+        );
     }
 }

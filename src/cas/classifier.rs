@@ -1,50 +1,54 @@
-//! From own pose and intruder positions to the one observation the policy was solved for.
+//! From own pose and intruder tracks to the one observation the policy was solved for.
 //!
-//! The sensor model is eqs. (7)–(9) (`encounter::geometry::observe`, the very function the
-//! solver's model uses). With several intruders the policy still takes one observation, so
-//! one intruder must be chosen: the **nearest one inside the detection sector** (ahead and
-//! within range). It is the one that can reach own aircraft first at equal speeds, and an
-//! intruder outside the sector cannot be seen by the modelled sensor anyway. Ties go to the
-//! lowest id, so the choice never depends on the order tracks arrive in.
+//! The sensor model is [`SensorModel`] (`encounter::sensor`, the very code the solver's
+//! model uses): the paper's L/R/N or the informed one. With several intruders the policy
+//! still takes one observation, so one intruder must be chosen: the **nearest one the
+//! sensor can see** (L/R/N: ahead and within range; informed: within range all around). It
+//! is the one that can reach own aircraft first at equal speeds, and an intruder the
+//! sensor cannot see is not in the modelled picture anyway. Ties go to the lowest id, so
+//! the choice never depends on the order tracks arrive in.
 
-use crate::encounter::geometry::{observe, Observation, Pose};
-
-/// An intruder's horizontal position in the paper's frame, with an identifier (the
-/// ICAO address in flight, an index in simulation).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Intruder {
-    pub id: u32,
-    pub x_m: f64,
-    pub y_m: f64,
-}
+use crate::encounter::geometry::Observation;
+pub use crate::encounter::sensor::{Intruder, Own};
+use crate::encounter::sensor::{SensorModel, NOT_DETECTED};
 
 /// The classification of one sensor period.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Classification {
-    pub observation: Observation,
+    /// The sensor model's observation index (0 is N in every model).
+    pub observation: usize,
     /// The intruder the observation is about (`None` when nothing is detected).
     pub threat: Option<Intruder>,
     /// Its distance, metres.
     pub distance_m: Option<f64>,
+    /// The threat's side in own body frame, L or R (N when nothing is detected): what the
+    /// daemon reports to the pilot, whatever the sensor model.
+    pub side: Observation,
 }
 
-/// Classifies `intruders` as seen from `own` with detection range `range_m`.
-pub fn classify(own: &Pose, intruders: &[Intruder], range_m: f64) -> Classification {
+/// Classifies `intruders` as `sensor` sees them from `own`.
+pub fn classify(sensor: &SensorModel, own: &Own, intruders: &[Intruder]) -> Classification {
     let threat = intruders
         .iter()
-        .filter(|i| observe(own, i.x_m, i.y_m, range_m).is_detection())
-        .map(|i| (own.distance_to(i.x_m, i.y_m), *i))
+        .filter(|i| sensor.sees(&own.pose, i.x_m, i.y_m))
+        .map(|i| (own.pose.distance_to(i.x_m, i.y_m), *i))
         .min_by(|(da, a), (db, b)| da.total_cmp(db).then(a.id.cmp(&b.id)));
     match threat {
         Some((d, i)) => Classification {
-            observation: observe(own, i.x_m, i.y_m, range_m),
+            observation: sensor.observe(own, &i),
             threat: Some(i),
             distance_m: Some(d),
+            side: if own.pose.body_frame(i.x_m, i.y_m).0 < 0.0 {
+                Observation::Left
+            } else {
+                Observation::Right
+            },
         },
         None => Classification {
-            observation: Observation::None,
+            observation: NOT_DETECTED,
             threat: None,
             distance_m: None,
+            side: Observation::None,
         },
     }
 }
@@ -52,10 +56,37 @@ pub fn classify(own: &Pose, intruders: &[Intruder], range_m: f64) -> Classificat
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::encounter::geometry::Pose;
     use std::f64::consts::FRAC_PI_2;
 
     fn at(id: u32, x_m: f64, y_m: f64) -> Intruder {
-        Intruder { id, x_m, y_m }
+        Intruder::at(id, x_m, y_m)
+    }
+
+    /// The classification by the paper's sensor, with its observation as L/R/N.
+    #[derive(Debug, PartialEq)]
+    struct Lrn {
+        observation: Observation,
+        threat: Option<Intruder>,
+        distance_m: Option<f64>,
+    }
+
+    /// The paper's sensor with range `range_m`, from `own` flying at 1 m/s.
+    fn classify(own: &Pose, intruders: &[Intruder], range_m: f64) -> Lrn {
+        let c = super::classify(
+            &SensorModel::lrn(range_m),
+            &Own::flying(*own, 1.0),
+            intruders,
+        );
+        let observation = Observation::from_index(c.observation).unwrap();
+        if observation.is_detection() {
+            assert_eq!(c.side, observation, "ahead, the side is the observation");
+        }
+        Lrn {
+            observation,
+            threat: c.threat,
+            distance_m: c.distance_m,
+        }
     }
 
     fn own() -> Pose {
@@ -163,6 +194,28 @@ mod tests {
         assert_eq!(
             classify(&own(), &[b, a], 10.0).threat.map(|t| t.id),
             Some(3)
+        );
+    }
+
+    #[test]
+    fn the_informed_sensor_sees_the_nearest_intruder_all_around() {
+        let sensor = SensorModel::Informed {
+            range_m: 15.0,
+            sectors: 8,
+            bin_edges_m: vec![5.0, 10.0],
+        };
+        let own = Own::flying(own(), 1.0);
+        // Behind and a little right, at rest while we fly away from it: opening.
+        let behind = at(1, 0.5, -3.0);
+        let ahead = at(2, -1.0, 9.0);
+        let c = super::classify(&sensor, &own, &[ahead, behind]);
+        assert_eq!(c.threat.map(|t| t.id), Some(1));
+        assert_eq!(sensor.name(c.observation), "b180/r0-5/out");
+        assert_eq!(c.side, Observation::Right);
+        let none = super::classify(&sensor, &own, &[at(3, 0.0, -15.5)]);
+        assert_eq!(
+            (none.observation, none.side),
+            (NOT_DETECTED, Observation::None)
         );
     }
 }

@@ -1,6 +1,6 @@
 //! The MCVI executor: the paper's protocol (§4.1) for walking a policy graph in flight.
 //!
-//! On the first L or R it enters the graph at that side's entry node and follows its edges,
+//! On the first detection (L or R; any informed observation but N) it enters the graph at that side's entry node and follows its edges,
 //! N included; reaching the release node, or more than `protocol.max_unseen_steps` N in a
 //! row (0: the paper's "N releases"), hands control back to "fly to the destination"; a new
 //! detection re-enters at the entry. These rules are not re-implemented here: the executor
@@ -10,8 +10,9 @@
 use std::sync::Arc;
 
 use super::{Avoidance, Command};
-use crate::encounter::geometry::{Observation, Turn};
+use crate::encounter::geometry::Turn;
 use crate::encounter::policy::EncounterPolicy;
+use crate::encounter::sensor::SensorModel;
 use crate::pomdp::graph::{Cursor, NodeId};
 
 /// Walks a checked encounter policy, one observation per sensor period.
@@ -35,6 +36,11 @@ impl McviExecutor {
         self.cursor.node()
     }
 
+    /// The policy's sensor model: what [`Avoidance::decide`] takes observations of.
+    pub fn sensor_model(&self) -> &SensorModel {
+        self.policy.model.sensor()
+    }
+
     /// Forgets the walk (e.g. when the pilot takes over): the next detection enters afresh.
     pub fn reset(&mut self) {
         self.cursor = Cursor::Default;
@@ -42,9 +48,13 @@ impl McviExecutor {
 }
 
 impl Avoidance for McviExecutor {
-    fn decide(&mut self, observation: Observation) -> Command {
+    fn sensor(&self) -> Option<&SensorModel> {
+        Some(self.sensor_model())
+    }
+
+    fn decide(&mut self, observation: usize) -> Command {
         let p = &self.policy;
-        self.cursor = p.graph.advance(&p.model, self.cursor, observation.index());
+        self.cursor = p.graph.advance(&p.model, self.cursor, observation);
         match self.cursor {
             Cursor::Node(id, _) => p
                 .graph

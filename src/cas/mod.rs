@@ -2,9 +2,10 @@
 //! the simulator and the flight daemon (ARCHITECTURE.md: "the decision core is shared").
 //!
 //! Plain synchronous code with no I/O and no clock: [`classifier`] turns own pose and
-//! intruder tracks into L/R/N (eqs. 7–9) and names the threat, an [`Avoidance`] controller
-//! turns the observation into a [`Command`] (the MCVI [`executor`], or the paper's baselines),
-//! and [`guidance`] turns the command into the next heading and position setpoint.
+//! intruder tracks into the observation of the controller's sensor (L/R/N, eqs. 7–9, or the
+//! informed one) and names the threat, an [`Avoidance`] controller turns the observation into
+//! a [`Command`] (the MCVI [`executor`], or the paper's baselines), and [`guidance`] turns the
+//! command into the next heading and position setpoint.
 
 pub mod baselines;
 pub mod classifier;
@@ -13,7 +14,8 @@ pub mod guidance;
 
 pub use baselines::{RuleBased, Unequipped};
 
-use crate::encounter::geometry::{Observation, Turn};
+use crate::encounter::geometry::Turn;
+use crate::encounter::sensor::SensorModel;
 
 /// What own aircraft does for the next step.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -26,6 +28,12 @@ pub enum Command {
 
 /// A controller fed one observation per sensor period.
 pub trait Avoidance {
-    /// The command for this period, given this period's observation.
-    fn decide(&mut self, observation: Observation) -> Command;
+    /// The sensor whose observations this controller takes: the policy's for MCVI, `None`
+    /// for the paper's baselines, which take the paper's L/R/N at the model's range.
+    fn sensor(&self) -> Option<&SensorModel> {
+        None
+    }
+    /// The command for this period, given this period's observation (an index of
+    /// [`Avoidance::sensor`]'s model).
+    fn decide(&mut self, observation: usize) -> Command;
 }

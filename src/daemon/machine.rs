@@ -30,12 +30,13 @@ use super::record::{ThreatRecord, TickRecord, TrackRecord, WatchdogRecord};
 use super::reference::StepReference;
 use super::traffic::{track_name, Track, TrafficTable};
 use super::vehicle::Vehicle;
-use crate::cas::classifier::{classify, Classification, Intruder};
+use crate::cas::classifier::{classify, Classification, Intruder, Own};
 use crate::cas::executor::McviExecutor;
 use crate::cas::guidance::Guidance;
 use crate::cas::{Avoidance, Command};
 use crate::encounter::geometry::{Observation, Pose, Turn};
 use crate::encounter::policy::EncounterPolicy;
+use crate::encounter::sensor::NOT_DETECTED;
 
 /// A message's sender.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -171,6 +172,8 @@ fn side(o: Observation) -> &'static str {
 pub struct Daemon {
     config: DaemonConfig,
     range_m: f64,
+    /// The model's speed: own motion for the sensor until the vehicle reports a velocity.
+    speed_mps: f64,
     executor: McviExecutor,
     guidance: Guidance,
     pub vehicle: Vehicle,
@@ -248,6 +251,7 @@ impl Daemon {
         Daemon {
             config: config.clone(),
             range_m: params.sensor.detection_range_m,
+            speed_mps: params.dynamics.speed_mps,
             guidance: Guidance::new(&params),
             executor: McviExecutor::new(policy),
             vehicle: Vehicle::default(),
@@ -1181,14 +1185,26 @@ impl Daemon {
         })
     }
 
+    /// `intruders` as the policy's sensor sees them from `own`, moving with the vehicle's
+    /// reported ground velocity (flying its heading at the model's speed until one is known).
+    fn classify(&self, own: &Pose, intruders: &[Intruder]) -> Classification {
+        let own = match self.vehicle.velocity_mps {
+            Some((vx_mps, vy_mps)) => Own {
+                pose: *own,
+                vx_mps,
+                vy_mps,
+            },
+            None => Own::flying(*own, self.speed_mps),
+        };
+        classify(self.executor.sensor_model(), &own, intruders)
+    }
+
     /// The last decision saw nothing and an intruder is in the sensor's sector now.
     fn new_detection(&self, now_s: f64) -> bool {
         self.reported.is_none()
             && self.fresh_pose(now_s).is_some_and(|own| {
                 let intruders = self.traffic.intruders(now_s, self.vehicle.up_m());
-                classify(&own, &intruders, self.range_m)
-                    .observation
-                    .is_detection()
+                self.classify(&own, &intruders).observation != NOT_DETECTED
             })
     }
 
@@ -1196,7 +1212,7 @@ impl Daemon {
         self.traffic.expire(now_s);
         let own = self.fresh_pose(now_s);
         let intruders = self.traffic.intruders(now_s, self.vehicle.up_m());
-        let classification = own.map(|p| classify(&p, &intruders, self.range_m));
+        let classification = own.map(|p| self.classify(&p, &intruders));
         let passive = self.passive_reason(now_s);
         self.announce(now_s, &passive, out);
         let may_decide = passive.is_none() || self.advisory();
@@ -1245,7 +1261,7 @@ impl Daemon {
                     distance_m: c.distance_m?,
                 })
             }),
-            observation: classification.map(|c| c.observation),
+            observation: classification.map(|c| self.executor.sensor_model().name(c.observation)),
             node: self.executor.node(),
             action: own.map(|_| match command {
                 Command::Bank(t) => t.name(),
@@ -1273,7 +1289,7 @@ impl Daemon {
         setpoint: Option<(Turn, StepReference)>,
         out: &mut Outputs,
     ) {
-        let seen = classification.and_then(|c| Some((c.threat?.id, c.observation)));
+        let seen = classification.and_then(|c| Some((c.threat?.id, c.side)));
         let changed = seen != self.reported;
         let previous = self.reported;
         self.reported = seen;

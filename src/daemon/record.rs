@@ -8,7 +8,7 @@ use serde::Serialize;
 use super::messages::Setpoint;
 use super::traffic::Rejections;
 use super::vehicle::Ned;
-use crate::encounter::geometry::{Observation, Pose};
+use crate::encounter::geometry::Pose;
 use crate::pomdp::graph::NodeId;
 
 /// One track as the tick saw it (position propagated to the tick's time).
@@ -58,7 +58,8 @@ pub struct TickRecord {
     pub own_local: Option<Ned>,
     pub tracks: Vec<TrackRecord>,
     pub threat: Option<ThreatRecord>,
-    pub observation: Option<Observation>,
+    /// The policy sensor's observation, by name ("L", "R", "N", or e.g. "b045/r5-10/in").
+    pub observation: Option<String>,
     /// The policy-graph node in charge (None: released).
     pub node: Option<NodeId>,
     /// "left", "straight", "right" or "release".

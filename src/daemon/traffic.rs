@@ -662,10 +662,13 @@ impl TrafficTable {
             .map(|t| {
                 let dt_s = (now_s - t.seen_s).clamp(0.0, self.settings.stale_s);
                 let (vx, vy) = t.velocity_mps.unwrap_or((0.0, 0.0));
+                // An unknown velocity is at rest: closing or opening is then own motion's.
                 let intruder = Intruder {
                     id: t.icao,
                     x_m: t.x_m + vx * dt_s,
                     y_m: t.y_m + vy * dt_s,
+                    vx_mps: vx,
+                    vy_mps: vy,
                 };
                 (intruder, t)
             })

@@ -11,14 +11,16 @@ pub mod geometry;
 pub mod intruder;
 pub mod params;
 pub mod policy;
+pub mod sensor;
 
 use rand::Rng as _;
 use std::f64::consts::FRAC_PI_2;
 
 use crate::pomdp::{Pomdp, Rng, Step};
-use geometry::{observe, Observation, Pose, Turn};
+use geometry::{Observation, Pose, Turn};
 use intruder::intruder_turn;
 use params::{InitialBeliefKind, Invalid, ModelParams};
+use sensor::{Intruder, Own, SensorModel, NOT_DETECTED};
 
 /// One state of the encounter.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -31,6 +33,9 @@ pub struct EncounterState {
     pub steps: u32,
     /// The direction a circling intruder keeps turning.
     pub circling: Turn,
+    /// The error of the intruder's reported position this decision, (East, North) m: drawn
+    /// afresh every step when `sensor.position_sigma_m` > 0, zero otherwise.
+    pub report_error_m: [f64; 2],
 }
 
 /// Attempts at drawing an encounter that reaches first detection before giving up on it.
@@ -40,6 +45,7 @@ const MAX_SPAWN_ATTEMPTS: usize = 10_000;
 #[derive(Clone, Debug)]
 pub struct EncounterModel {
     params: ModelParams,
+    sensor: SensorModel,
     step_m: f64,
     destination: (f64, f64),
 }
@@ -51,6 +57,7 @@ impl EncounterModel {
         let step_m = params.step_length_m();
         let destination = (0.0, params.mission.length_m);
         Ok(EncounterModel {
+            sensor: SensorModel::new(&params.sensor),
             params,
             step_m,
             destination,
@@ -66,14 +73,53 @@ impl EncounterModel {
         self.destination
     }
 
-    /// Eqs. (7)–(9) in state `s`.
-    pub fn observation(&self, s: &EncounterState) -> Observation {
-        observe(
-            &s.own,
-            s.intruder.x_m,
-            s.intruder.y_m,
-            self.params.sensor.detection_range_m,
-        )
+    /// The observation model the policy sees.
+    pub fn sensor(&self) -> &SensorModel {
+        &self.sensor
+    }
+
+    /// The intruder as the sensor reports it in state `s`: its position (with the
+    /// report's error) and velocity.
+    pub fn reported_intruder(&self, s: &EncounterState) -> Intruder {
+        let [ex, ey] = s.report_error_m;
+        let reported = Pose::new(
+            s.intruder.x_m + ex,
+            s.intruder.y_m + ey,
+            s.intruder.heading_rad,
+        );
+        Intruder::flying(0, &reported, s.speed_mps)
+    }
+
+    /// The observation in state `s`: eqs. (7)–(9), or the informed sensor's.
+    pub fn observation(&self, s: &EncounterState) -> usize {
+        self.sensor
+            .observe(&Own::flying(s.own, s.speed_mps), &self.reported_intruder(s))
+    }
+
+    /// The paper's L/R/N in state `s` at the model's detection range, whatever sensor the
+    /// policy sees: what the rule-based controller reacts to.
+    pub fn lrn_observation(&self, s: &EncounterState) -> Observation {
+        let t = self.reported_intruder(s);
+        geometry::observe(&s.own, t.x_m, t.y_m, self.sensor.range_m())
+    }
+
+    /// A fresh report error: two independent N(0, σ²) draws (Box–Muller); draws nothing
+    /// when σ = 0, so the paper's model keeps its random streams.
+    fn report_error(&self, rng: &mut Rng) -> [f64; 2] {
+        let sigma = self.params.sensor.position_sigma_m();
+        if sigma <= 0.0 {
+            return [0.0, 0.0];
+        }
+        let u1: f64 = 1.0 - rng.gen::<f64>();
+        let u2: f64 = rng.gen();
+        let r = sigma * (-2.0 * u1.ln()).sqrt();
+        let (s, c) = (2.0 * std::f64::consts::PI * u2).sin_cos();
+        [r * c, r * s]
+    }
+
+    /// Whether the sensor detects the intruder in `s`.
+    fn detects(&self, s: &EncounterState) -> bool {
+        self.observation(s) != NOT_DETECTED
     }
 
     /// Horizontal distance between the aircraft.
@@ -144,15 +190,21 @@ impl EncounterModel {
 
     /// The reference implementation's b0: own aircraft `destination_ahead_m` short of the
     /// destination and heading to it; the intruder uniform by area in the detection
-    /// half-disc between `min_range_m` and the detection range, with a uniform heading.
+    /// half-disc (the informed sensor: the disc) between `min_range_m` and the detection
+    /// range, with a uniform heading.
     fn sector(&self, rng: &mut Rng) -> EncounterState {
         let b = &self.params.initial_belief;
         let r_max = self.params.sensor.detection_range_m;
         let radius = rng
             .gen_range(b.min_range_m * b.min_range_m..=r_max * r_max)
             .sqrt();
-        // Bearing from own heading: within ±90° is the front half-disc (y′ ≥ 0).
-        let bearing = FRAC_PI_2 + rng.gen_range(-FRAC_PI_2..=FRAC_PI_2);
+        // Bearing from own heading: within ±90° is the front half-disc (y′ ≥ 0), what the
+        // paper's sensor sees; the informed sensor sees all around.
+        let bearing = if self.sensor.is_lrn() {
+            FRAC_PI_2 + rng.gen_range(-FRAC_PI_2..=FRAC_PI_2)
+        } else {
+            rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI)
+        };
         let heading = rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI);
         let circling = if rng.gen_bool(0.5) {
             Turn::Left
@@ -170,6 +222,7 @@ impl EncounterModel {
             speed_mps: self.params.dynamics.speed_mps,
             steps: 0,
             circling,
+            report_error_m: self.report_error(rng),
         }
     }
 
@@ -197,16 +250,19 @@ impl EncounterModel {
             speed_mps: self.params.dynamics.speed_mps,
             steps: 0,
             circling,
+            report_error_m: [0.0, 0.0],
         };
-        if self.observation(&s).is_detection() {
+        s.report_error_m = self.report_error(rng);
+        if self.detects(&s) {
             return None;
         }
         for _ in 0..b.max_approach_steps {
             s = self.advance(&s, self.towards_destination(&s.own), rng.gen());
+            s.report_error_m = self.report_error(rng);
             if self.at_destination(&s.own) {
                 return None;
             }
-            if self.observation(&s).is_detection() {
+            if self.detects(&s) {
                 return Some(EncounterState { steps: 0, ..s });
             }
         }
@@ -224,6 +280,7 @@ impl EncounterModel {
             speed_mps: self.params.dynamics.speed_mps,
             steps: 0,
             circling: Turn::Left,
+            report_error_m: [0.0, 0.0],
         }
     }
 }
@@ -235,15 +292,13 @@ impl Pomdp for EncounterModel {
         3
     }
     fn num_observations(&self) -> usize {
-        3
+        self.sensor.count()
     }
     fn action_name(&self, action: usize) -> String {
         Turn::from_index(action).map_or("?", Turn::name).to_string()
     }
     fn observation_name(&self, observation: usize) -> String {
-        Observation::from_index(observation)
-            .map_or("?", Observation::name)
-            .to_string()
+        self.sensor.name(observation)
     }
     fn discount(&self) -> f64 {
         self.params.reward.discount
@@ -270,9 +325,10 @@ impl Pomdp for EncounterModel {
 
     fn step(&self, s: &EncounterState, action: usize, rng: &mut Rng) -> Step<EncounterState> {
         let turn = Turn::from_index(action).unwrap_or(Turn::Straight);
-        let next = self.advance(s, turn, rng.gen());
+        let mut next = self.advance(s, turn, rng.gen());
+        next.report_error_m = self.report_error(rng);
         Step {
-            observation: self.observation(&next).index(),
+            observation: self.observation(&next),
             reward: self.reward(&next, turn),
             state: next,
         }
@@ -306,12 +362,11 @@ impl Pomdp for EncounterModel {
 
     fn initial_observation(&self, s: &EncounterState) -> Option<usize> {
         let o = self.observation(s);
-        o.is_detection().then_some(o.index())
+        (o != NOT_DETECTED).then_some(o)
     }
 
     fn max_run(&self, observation: usize) -> Option<usize> {
-        (observation == Observation::None.index())
-            .then_some(self.params.protocol.max_unseen_steps as usize)
+        (observation == NOT_DETECTED).then_some(self.params.protocol.max_unseen_steps as usize)
     }
 
     fn is_failure(&self, s: &EncounterState) -> bool {
@@ -380,6 +435,7 @@ mod tests {
             speed_mps: 1.0,
             steps: 0,
             circling: Turn::Left,
+            report_error_m: [0.0, 0.0],
         };
         let mut straight_intruder = m.clone();
         straight_intruder.params.intruder.behaviour = params::IntruderBehaviour::Straight;
@@ -440,6 +496,7 @@ mod tests {
             speed_mps: 1.0,
             steps: 0,
             circling: Turn::Left,
+            report_error_m: [0.0, 0.0],
         };
         // 20 m to go, radius 2 m: 18 steps, the last one paid.
         let expected = 100.0 * 0.95f64.powi(17);

@@ -37,13 +37,131 @@ pub struct Dynamics {
     pub decision_period_s: f64,
 }
 
-/// Eqs. (7)–(9).
+/// Which observation model the policy sees (`crate::encounter::sensor`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ObservationKind {
+    /// The paper's eqs. (7)–(9): L, R or N.
+    #[default]
+    Lrn,
+    /// What ADS-B tells: bearing sector × range bin × closing/opening, all around.
+    Informed,
+}
+
+impl ObservationKind {
+    pub fn is_lrn(&self) -> bool {
+        *self == ObservationKind::Lrn
+    }
+}
+
+/// Bearing sectors of an informed sensor unless the model file says otherwise.
+pub const DEFAULT_SECTORS: u32 = 8;
+/// Inner range-bin edges of an informed sensor unless the model file says otherwise, m.
+pub const DEFAULT_BIN_EDGES_M: [f64; 2] = [5.0, 10.0];
+
+/// Eqs. (7)–(9), or the informed sensor. The informed keys are written (and fingerprinted)
+/// only when set, so the paper's model keeps the fingerprint it always had.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Sensor {
-    /// r: the intruder is seen when within this distance and not behind.
+    /// r: the intruder is seen when within this distance (and, L/R/N, not behind).
     pub detection_range_m: f64,
+    /// `"lrn"` (the paper's) or `"informed"`.
+    #[serde(skip_serializing_if = "ObservationKind::is_lrn")]
+    pub observations: ObservationKind,
+    /// Informed: how many bearing sectors divide the full circle (sector 0 centred ahead).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bearing_sectors: Option<u32>,
+    /// Informed: the inner edges of the range bins, ascending, below the detection range.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub range_bins_m: Option<Vec<f64>>,
+    /// Informed: the reported position's error, 1σ per axis (ADS-B's NACp), m. The model
+    /// draws a fresh error each decision.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub position_sigma_m: Option<f64>,
 }
+
+impl Sensor {
+    /// The informed sensor's bearing sectors.
+    pub fn sectors(&self) -> u32 {
+        self.bearing_sectors.unwrap_or(DEFAULT_SECTORS)
+    }
+
+    /// The informed sensor's inner range-bin edges.
+    pub fn bin_edges_m(&self) -> &[f64] {
+        self.range_bins_m.as_deref().unwrap_or(&DEFAULT_BIN_EDGES_M)
+    }
+
+    /// The reported position's error (0 for the paper's sensor).
+    pub fn position_sigma_m(&self) -> f64 {
+        self.position_sigma_m.unwrap_or(0.0)
+    }
+
+    /// Writes the informed sensor's defaults out, so that a policy file records (and its
+    /// fingerprint covers) every value its sensor used.
+    pub fn with_explicit_defaults(mut self) -> Sensor {
+        if !self.observations.is_lrn() {
+            self.bearing_sectors = Some(self.sectors());
+            self.range_bins_m = Some(self.bin_edges_m().to_vec());
+            self.position_sigma_m = Some(self.position_sigma_m());
+        }
+        self
+    }
+
+    fn validate(&self) -> Result<(), Invalid> {
+        let range = self.detection_range_m;
+        positive("sensor", "detection_range_m", range)?;
+        if self.observations.is_lrn() {
+            let informed_only = [
+                ("bearing_sectors", self.bearing_sectors.is_some()),
+                ("range_bins_m", self.range_bins_m.is_some()),
+                ("position_sigma_m", self.position_sigma_m.is_some()),
+            ];
+            for (key, set) in informed_only {
+                require(!set, "sensor", key, || {
+                    format!("{key} applies only to observations = \"informed\" (this model's observations are \"lrn\")")
+                })?;
+            }
+            return Ok(());
+        }
+        let sectors = self.sectors();
+        require(
+            (1..=MAX_SECTORS).contains(&sectors),
+            "sensor",
+            "bearing_sectors",
+            || format!("bearing_sectors = {sectors} is out of range: expected 1 to {MAX_SECTORS}"),
+        )?;
+        let edges = self.bin_edges_m();
+        require(
+            edges.len() < MAX_RANGE_BINS as usize
+                && edges
+                    .iter()
+                    .all(|e| e.is_finite() && *e > 0.0 && *e < range)
+                && edges.windows(2).all(|w| w[0] < w[1]),
+            "sensor",
+            "range_bins_m",
+            || {
+                format!(
+                    "range_bins_m = {edges:?} is out of range: expected at most {} ascending \
+                     edges, each above 0 and below detection_range_m = {range}",
+                    MAX_RANGE_BINS - 1
+                )
+            },
+        )?;
+        let sigma = self.position_sigma_m();
+        require(
+            sigma.is_finite() && sigma >= 0.0,
+            "sensor",
+            "position_sigma_m",
+            || format!("position_sigma_m = {sigma} must be a finite number ≥ 0"),
+        )
+    }
+}
+
+/// The most bearing sectors an informed sensor may have.
+pub const MAX_SECTORS: u32 = 36;
+/// The most range bins an informed sensor may have.
+pub const MAX_RANGE_BINS: u32 = 8;
 
 /// Table 1 and γ.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -145,6 +263,10 @@ impl Default for Sensor {
     fn default() -> Self {
         Sensor {
             detection_range_m: 10.0,
+            observations: ObservationKind::Lrn,
+            bearing_sectors: None,
+            range_bins_m: None,
+            position_sigma_m: None,
         }
     }
 }
@@ -266,8 +388,8 @@ impl ModelParams {
         positive("dynamics", "speed_mps", d.speed_mps)?;
         positive("dynamics", "flight_time_s", d.flight_time_s)?;
         positive("dynamics", "decision_period_s", d.decision_period_s)?;
+        self.sensor.validate()?;
         let range = self.sensor.detection_range_m;
-        positive("sensor", "detection_range_m", range)?;
         let r = &self.reward;
         positive("reward", "nmac_radius_m", r.nmac_radius_m)?;
         require(r.nmac_radius_m < range, "reward", "nmac_radius_m", || {
@@ -381,8 +503,9 @@ impl ModelParams {
 
     /// Reads, parses and validates a model file.
     pub fn load(path: &std::path::Path) -> Result<ModelParams, ConfigError> {
-        let (params, source): (ModelParams, Source) = crate::config::load(path)?;
+        let (mut params, source): (ModelParams, Source) = crate::config::load(path)?;
         params.validate().map_err(|e| e.locate(&source))?;
+        params.sensor = params.sensor.with_explicit_defaults();
         Ok(params)
     }
 }

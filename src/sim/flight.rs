@@ -23,13 +23,14 @@ use super::params::SimParams;
 use super::parse_named;
 use super::scenario::{Encounter, IntruderStart};
 use super::vehicle::{PointMass, Setpoint};
-use crate::cas::classifier::{classify, Intruder};
+use crate::cas::classifier::{classify, Intruder, Own};
 use crate::cas::executor::McviExecutor;
 use crate::cas::guidance::Guidance;
 use crate::cas::{Avoidance, Command, RuleBased, Unequipped};
 use crate::encounter::geometry::{Pose, Turn};
 use crate::encounter::intruder::intruder_turn;
 use crate::encounter::policy::EncounterPolicy;
+use crate::encounter::sensor::SensorModel;
 use crate::encounter::EncounterModel;
 use crate::rng::Rng;
 
@@ -190,6 +191,9 @@ impl Simulator {
     ) -> Flight {
         let p = self.model.params();
         let period_s = p.dynamics.decision_period_s;
+        let speed_mps = p.dynamics.speed_mps;
+        // The baselines' sensor; an MCVI controller brings its policy's.
+        let paper = SensorModel::lrn(p.sensor.detection_range_m);
         let bank = p.dynamics.bank_angle_rad;
         let mut intruders: Vec<Flying> = encounter
             .intruders
@@ -210,7 +214,7 @@ impl Simulator {
             own: vec![(home.x_m, home.y_m)],
             intruders: positions.iter().map(|p| vec![*p]).collect(),
         }));
-        let mut vehicle = PointMass::cruising(0.0, 0.0, FRAC_PI_2, p.dynamics.speed_mps);
+        let mut vehicle = PointMass::cruising(0.0, 0.0, FRAC_PI_2, speed_mps);
         let ticks = self.params.ticks_per_decision(period_s);
         let decisions = (self.params.run.max_time_s / period_s).ceil() as u32;
         // The end of the avoidance step being flown (multicopter), where the next one starts.
@@ -218,12 +222,22 @@ impl Simulator {
         'flight: for k in 0..decisions {
             let own = Pose::new(vehicle.x_m, vehicle.y_m, vehicle.heading_rad);
             tracks.clear();
-            tracks.extend(intruders.iter().zip(0u32..).map(|(i, id)| Intruder {
-                id,
-                x_m: i.next.x_m,
-                y_m: i.next.y_m,
-            }));
-            let observation = classify(&own, &tracks, p.sensor.detection_range_m).observation;
+            tracks.extend(
+                intruders
+                    .iter()
+                    .zip(0u32..)
+                    .map(|(i, id)| Intruder::flying(id, &i.next, i.speed_mps())),
+            );
+            let own_motion = match self.vehicle {
+                VehicleModel::Ideal => Own::flying(own, speed_mps),
+                VehicleModel::Multicopter => Own {
+                    pose: own,
+                    vx_mps: vehicle.vx_mps,
+                    vy_mps: vehicle.vy_mps,
+                },
+            };
+            let sensor = controller.sensor().unwrap_or(&paper);
+            let observation = classify(sensor, &own_motion, &tracks).observation;
             let command = controller.decide(observation);
             if matches!(command, Command::Bank(t) if t != Turn::Straight) {
                 acc.bank();

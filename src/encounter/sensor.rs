@@ -1,0 +1,311 @@
+//! What the policy observes of an intruder: the paper's one bit of bearing, or what ADS-B
+//! already tells.
+//!
+//! `[sensor] observations` in the model file picks the observation model:
+//! - `"lrn"` (the paper's eqs. 7–9, the default): L or R when the intruder is ahead (front
+//!   half-disc) within the detection range, N otherwise.
+//! - `"informed"`: every intruder within the detection range, all around, classified by
+//!   bearing sector (`bearing_sectors`, sector 0 centred dead ahead, counted clockwise) ×
+//!   range bin (`range_bins_m`, the inner bin edges) × closing or opening (the sign of the
+//!   range rate); N when none is within range. ADS-B's position error enters the model as
+//!   `position_sigma_m` (see [`crate::encounter::EncounterModel`]).
+//!
+//! Observation 0 is N in both models. This module is the one place that maps an intruder to
+//! an observation: the solver's model, the simulator and the daemon all call
+//! [`SensorModel::observe`], so a policy flies with the sensor it was solved for.
+
+use std::f64::consts::PI;
+
+use super::geometry::{observe, Pose};
+use super::params::{ObservationKind, Sensor};
+
+/// An intruder as the sensor reports it: position and ground velocity in the paper's frame
+/// (x East, y North), with an identifier (the ICAO address in flight, an index in simulation).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Intruder {
+    pub id: u32,
+    pub x_m: f64,
+    pub y_m: f64,
+    pub vx_mps: f64,
+    pub vy_mps: f64,
+}
+
+impl Intruder {
+    /// A track at rest: for callers that know positions only.
+    pub fn at(id: u32, x_m: f64, y_m: f64) -> Intruder {
+        Intruder {
+            id,
+            x_m,
+            y_m,
+            vx_mps: 0.0,
+            vy_mps: 0.0,
+        }
+    }
+
+    /// A track flying `pose`'s heading at `speed_mps`.
+    pub fn flying(id: u32, pose: &Pose, speed_mps: f64) -> Intruder {
+        let (s, c) = pose.heading_rad.sin_cos();
+        Intruder {
+            id,
+            x_m: pose.x_m,
+            y_m: pose.y_m,
+            vx_mps: speed_mps * c,
+            vy_mps: speed_mps * s,
+        }
+    }
+}
+
+/// Own aircraft as the sensor needs it: pose and ground velocity.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Own {
+    pub pose: Pose,
+    pub vx_mps: f64,
+    pub vy_mps: f64,
+}
+
+impl Own {
+    /// Own aircraft flying its heading at `speed_mps`.
+    pub fn flying(pose: Pose, speed_mps: f64) -> Own {
+        let (s, c) = pose.heading_rad.sin_cos();
+        Own {
+            pose,
+            vx_mps: speed_mps * c,
+            vy_mps: speed_mps * s,
+        }
+    }
+}
+
+/// A sensor model built from `[sensor]`.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SensorModel {
+    /// Eqs. (7)–(9): N, L, R.
+    Lrn { range_m: f64 },
+    /// Bearing sector × range bin × closing/opening, all around.
+    Informed {
+        range_m: f64,
+        sectors: usize,
+        /// Inner bin edges, ascending, all below `range_m`.
+        bin_edges_m: Vec<f64>,
+    },
+}
+
+/// The observation index of "nothing detected" in every sensor model.
+pub const NOT_DETECTED: usize = 0;
+
+impl SensorModel {
+    /// The sensor `params` describe (validated by `ModelParams::validate`).
+    pub fn new(params: &Sensor) -> SensorModel {
+        let range_m = params.detection_range_m;
+        match params.observations {
+            ObservationKind::Lrn => SensorModel::Lrn { range_m },
+            ObservationKind::Informed => SensorModel::Informed {
+                range_m,
+                sectors: params.sectors() as usize,
+                bin_edges_m: params.bin_edges_m().to_vec(),
+            },
+        }
+    }
+
+    /// The paper's sensor with detection range `range_m`.
+    pub fn lrn(range_m: f64) -> SensorModel {
+        SensorModel::Lrn { range_m }
+    }
+
+    pub fn range_m(&self) -> f64 {
+        match self {
+            SensorModel::Lrn { range_m } | SensorModel::Informed { range_m, .. } => *range_m,
+        }
+    }
+
+    pub fn is_lrn(&self) -> bool {
+        matches!(self, SensorModel::Lrn { .. })
+    }
+
+    /// How many observations the model has, N included.
+    pub fn count(&self) -> usize {
+        match self {
+            SensorModel::Lrn { .. } => 3,
+            SensorModel::Informed {
+                sectors,
+                bin_edges_m,
+                ..
+            } => 1 + sectors * (bin_edges_m.len() + 1) * 2,
+        }
+    }
+
+    /// Whether the sensor can see a point at (x, y) from `own` at all: ahead within range
+    /// (L/R/N), or within range all around (informed).
+    pub fn sees(&self, own: &Pose, x_m: f64, y_m: f64) -> bool {
+        match self {
+            SensorModel::Lrn { range_m } => observe(own, x_m, y_m, *range_m).is_detection(),
+            SensorModel::Informed { range_m, .. } => {
+                own.distance_squared_to(x_m, y_m) <= range_m * range_m
+            }
+        }
+    }
+
+    /// The observation of `intruder` from `own` ([`NOT_DETECTED`] when it cannot be seen).
+    pub fn observe(&self, own: &Own, intruder: &Intruder) -> usize {
+        let pose = &own.pose;
+        match self {
+            SensorModel::Lrn { range_m } => {
+                observe(pose, intruder.x_m, intruder.y_m, *range_m).index()
+            }
+            SensorModel::Informed {
+                sectors,
+                bin_edges_m,
+                ..
+            } => {
+                if !self.sees(pose, intruder.x_m, intruder.y_m) {
+                    return NOT_DETECTED;
+                }
+                let (right_m, ahead_m) = pose.body_frame(intruder.x_m, intruder.y_m);
+                // Clockwise from dead ahead, in [0, 2π); sector 0 is centred ahead.
+                let bearing = right_m.atan2(ahead_m).rem_euclid(2.0 * PI);
+                let width = 2.0 * PI / *sectors as f64;
+                let sector = ((bearing + width / 2.0) / width) as usize % sectors;
+                let distance_m = pose.distance_to(intruder.x_m, intruder.y_m);
+                let bin = bin_edges_m.iter().filter(|e| distance_m >= **e).count();
+                let (dx, dy) = (intruder.x_m - pose.x_m, intruder.y_m - pose.y_m);
+                let range_rate =
+                    dx * (intruder.vx_mps - own.vx_mps) + dy * (intruder.vy_mps - own.vy_mps);
+                let opening = usize::from(range_rate >= 0.0);
+                1 + (sector * (bin_edges_m.len() + 1) + bin) * 2 + opening
+            }
+        }
+    }
+
+    /// The observation's name in policy files and logs: "N", "L", "R"; or (informed)
+    /// "b045/r5-10/in": the sector's centre bearing clockwise from ahead in degrees, the
+    /// range bin in metres, and "in" (closing) or "out" (opening).
+    pub fn name(&self, observation: usize) -> String {
+        match self {
+            SensorModel::Lrn { .. } => super::geometry::Observation::from_index(observation)
+                .map_or("?", super::geometry::Observation::name)
+                .to_string(),
+            SensorModel::Informed { .. } if observation == NOT_DETECTED => "N".to_string(),
+            SensorModel::Informed {
+                range_m,
+                sectors,
+                bin_edges_m,
+            } => {
+                let bins = bin_edges_m.len() + 1;
+                if observation >= self.count() {
+                    return "?".to_string();
+                }
+                let i = observation - 1;
+                let (sector, bin, opening) = (i / 2 / bins, i / 2 % bins, i % 2 == 1);
+                let low = if bin == 0 { 0.0 } else { bin_edges_m[bin - 1] };
+                let high = bin_edges_m.get(bin).copied().unwrap_or(*range_m);
+                format!(
+                    "b{:03}/r{}-{}/{}",
+                    (sector as f64 * 360.0 / *sectors as f64).round() as u32,
+                    low,
+                    high,
+                    if opening { "out" } else { "in" }
+                )
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::FRAC_PI_2;
+
+    /// Eight sectors, bins [0, 5), [5, 10), [10, 15].
+    fn informed() -> SensorModel {
+        SensorModel::Informed {
+            range_m: 15.0,
+            sectors: 8,
+            bin_edges_m: vec![5.0, 10.0],
+        }
+    }
+
+    /// Own at the origin flying North at 1 m/s.
+    fn north() -> Own {
+        Own::flying(Pose::new(0.0, 0.0, FRAC_PI_2), 1.0)
+    }
+
+    fn named(sensor: &SensorModel, own: &Own, t: Intruder) -> String {
+        sensor.name(sensor.observe(own, &t))
+    }
+
+    #[test]
+    fn counts_and_names_cover_every_observation() {
+        let s = informed();
+        assert_eq!(s.count(), 1 + 8 * 3 * 2);
+        assert_eq!(s.name(0), "N");
+        assert_eq!(s.name(1), "b000/r0-5/in");
+        assert_eq!(s.name(2), "b000/r0-5/out");
+        assert_eq!(s.name(6), "b000/r10-15/out");
+        assert_eq!(s.name(7), "b045/r0-5/in");
+        assert_eq!(s.name(48), "b315/r10-15/out");
+        assert_eq!(s.name(49), "?");
+        let names: std::collections::HashSet<String> = (0..s.count()).map(|o| s.name(o)).collect();
+        assert_eq!(names.len(), s.count(), "names are unique");
+        let lrn = SensorModel::lrn(10.0);
+        assert_eq!(lrn.count(), 3);
+        assert_eq!(
+            (lrn.name(0), lrn.name(1), lrn.name(2)),
+            ("N".into(), "L".into(), "R".into())
+        );
+    }
+
+    #[test]
+    fn hand_worked_bearings_ranges_and_range_rates() {
+        let s = informed();
+        let own = north();
+        // Dead ahead 8 m, flying South at 1 m/s: closing at 2 m/s.
+        let ahead = Intruder::flying(1, &Pose::new(0.0, 8.0, -FRAC_PI_2), 1.0);
+        assert_eq!(named(&s, &own, ahead), "b000/r5-10/in");
+        // 3 m East, 3 m North (bearing 45° clockwise, 4.24 m), flying North beside us: the
+        // relative velocity is zero, so the range rate is 0 and counts as opening.
+        let beside = Intruder::flying(2, &Pose::new(3.0, 3.0, FRAC_PI_2), 1.0);
+        assert_eq!(named(&s, &own, beside), "b045/r0-5/out");
+        // Straight behind at 12 m, flying North faster than us: closing from behind.
+        let overtaking = Intruder::flying(3, &Pose::new(0.0, -12.0, FRAC_PI_2), 3.0);
+        assert_eq!(named(&s, &own, overtaking), "b180/r10-15/in");
+        // West at exactly 5 m (a bin edge belongs to the bin above), flying West: opening.
+        let west = Intruder::flying(4, &Pose::new(-5.0, 0.0, std::f64::consts::PI), 1.0);
+        assert_eq!(named(&s, &own, west), "b270/r5-10/out");
+        // Beyond the range, and exactly at it.
+        assert_eq!(
+            s.observe(&own, &Intruder::at(5, 0.0, -15.0 - 1e-9)),
+            NOT_DETECTED
+        );
+        assert_ne!(s.observe(&own, &Intruder::at(5, 15.0, 0.0)), NOT_DETECTED);
+        // At rest a little behind our beam: flying on opens the range.
+        assert_eq!(
+            named(&s, &own, Intruder::at(6, 14.0, -1.0)),
+            "b090/r10-15/out"
+        );
+    }
+
+    #[test]
+    fn sector_boundaries_fall_half_way_between_centres() {
+        let s = informed();
+        let own = north();
+        let at_bearing = |deg: f64| {
+            let b = deg.to_radians();
+            // Clockwise from North: x = sin, y = cos.
+            Intruder::at(9, 7.0 * b.sin(), 7.0 * b.cos())
+        };
+        assert!(named(&s, &own, at_bearing(22.4)).starts_with("b000"));
+        assert!(named(&s, &own, at_bearing(22.6)).starts_with("b045"));
+        assert!(named(&s, &own, at_bearing(-22.4)).starts_with("b000"));
+        assert!(named(&s, &own, at_bearing(-22.6)).starts_with("b315"));
+        assert!(named(&s, &own, at_bearing(180.0)).starts_with("b180"));
+    }
+
+    #[test]
+    fn the_paper_sensor_is_equations_seven_to_nine() {
+        let s = SensorModel::lrn(10.0);
+        let own = north();
+        assert_eq!(named(&s, &own, Intruder::at(1, -1.0, 5.0)), "L");
+        assert_eq!(named(&s, &own, Intruder::at(1, 1.0, 5.0)), "R");
+        assert_eq!(named(&s, &own, Intruder::at(1, 1.0, -5.0)), "N");
+        assert!(!s.sees(&own.pose, 1.0, -5.0) && informed().sees(&own.pose, 1.0, -5.0));
+    }
+}

@@ -18,6 +18,7 @@
 # systemd (systemd-analyze) with apt-get if missing (root), and cargo-deb (pinned) with
 # `cargo install --locked` into target/tools unless that version is already on PATH.
 # Fails with a message if it cannot. Prints "N passed, M failed" and the times.
+# Usage: scripts/deb-test.sh [--tools-only]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 started=$(date +%s.%N)
@@ -64,6 +65,10 @@ if [ "$(cargo deb --version 2>/dev/null)" != "cargo-deb $CARGO_DEB_VERSION" ]; t
             || die "installed cargo-deb $CARGO_DEB_VERSION into $tools, but \`cargo deb\` runs $(cargo deb --version 2>&1)"
     fi
 fi
+
+# `--tools-only`: stop here, with the tools installed (scripts/test.sh installs them in the
+# background while the tests run).
+[ "${1:-}" = --tools-only ] && { echo "tools ready: $(cargo deb --version)"; exit 0; }
 
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT

@@ -2,10 +2,14 @@
 # Runs every cargo-fuzz target for SECONDS each (default 5), seeded with the shipped
 # policies and configs. scripts/test.sh runs it briefly; for a real campaign:
 #   scripts/fuzz.sh 3600
+# `scripts/fuzz.sh build [SECONDS]` only installs cargo-fuzz and builds the targets as a run
+# of SECONDS would (scripts/test.sh does that in the background while the tests run).
 # cargo-fuzz needs nightly compiler flags; RUSTC_BOOTSTRAP=1 lets the one stable toolchain
 # accept them. Crashes are written to fuzz/artifacts/<target>/ and fail the run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+build_only=false
+[ "${1:-}" = build ] && { build_only=true; shift; }
 seconds=${1:-5}
 version=0.13.2
 if [ "$(cargo fuzz --version 2>/dev/null)" != "cargo-fuzz $version" ]; then
@@ -22,6 +26,7 @@ profile=-O
 [ "$seconds" -le 60 ] && profile=--dev
 cd fuzz
 cargo fuzz build "$profile"
+$build_only && exit 0
 for target in $(cargo fuzz list); do
   echo "== fuzz $target for ${seconds} s"
   cargo fuzz run "$profile" "$target" "corpus/$target" -- -max_total_time="$seconds" 2>&1 | tail -n 1

@@ -172,6 +172,70 @@ fn out_of_range_parameters_are_refused_with_the_expected_range() {
     assert!(!out.exists(), "nothing written on bad input");
 }
 
+fn informed_model() -> String {
+    std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("config/model-informed.toml"),
+    )
+    .unwrap()
+}
+
+#[test]
+fn bad_informed_sensor_settings_are_refused_naming_the_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("p.json");
+    let informed = informed_model();
+    let cases = [
+        (
+            informed.replace("observations = \"informed\"", "observations = \"radar\""),
+            "sensor.observations",
+            "unknown variant `radar`, expected `lrn` or `informed`",
+        ),
+        (
+            informed.replace("bearing_sectors = 8", "bearing_sectors = 0"),
+            "sensor.bearing_sectors",
+            "expected 1 to 36",
+        ),
+        (
+            informed.replace("range_bins_m = [4.0, 8.0]", "range_bins_m = [8.0, 4.0]"),
+            "sensor.range_bins_m",
+            "ascending",
+        ),
+        (
+            informed.replace("range_bins_m = [4.0, 8.0]", "range_bins_m = [4.0, 15.0]"),
+            "sensor.range_bins_m",
+            "below detection_range_m = 15",
+        ),
+        (
+            informed.replace("position_sigma_m = 1.0", "position_sigma_m = -1.0"),
+            "sensor.position_sigma_m",
+            "≥ 0",
+        ),
+        (
+            informed.replace("clear_range_m = 8.0", "clear_range_m = 5.0"),
+            "protocol.clear_range_m",
+            "one of sensor.range_bins_m",
+        ),
+        (
+            shipped_model().replace(
+                "detection_range_m = 10.0",
+                "detection_range_m = 10.0\nbearing_sectors = 8",
+            ),
+            "sensor.bearing_sectors",
+            "applies only to observations = \"informed\"",
+        ),
+    ];
+    for (text, key, expected) in cases {
+        let m = write(dir.path(), "model.toml", &text);
+        let o = px4_cas(&words(&format!(
+            "solve --model {} --out {}",
+            m.display(),
+            out.display()
+        )));
+        assert_fails_with(&o, &["model.toml:", key, expected]);
+    }
+    assert!(!out.exists(), "nothing written on bad input");
+}
+
 #[test]
 fn unknown_solver_key_names_file_line_and_key() {
     let dir = tempfile::tempdir().unwrap();

@@ -152,7 +152,7 @@ fn near_informed_boundary(own: &Own, i: &Intruder, eps: f64) -> bool {
     let d = xr.hypot(yr);
     let bearing = xr.atan2(yr).rem_euclid(2.0 * PI);
     let width = PI / 4.0;
-    let to_edge = ((bearing + width / 2.0) % width).min(width - (bearing + width / 2.0) % width);
+    let to_edge = (bearing % width).min(width - bearing % width);
     let (dx, dy) = (i.x_m - own.pose.x_m, i.y_m - own.pose.y_m);
     let rate = dx * (i.vx_mps - own.vx_mps) + dy * (i.vy_mps - own.vy_mps);
     d * to_edge < eps || [4.0, 7.0, RANGE_M].iter().any(|e| (d - e).abs() < eps) || rate.abs() < eps

@@ -261,7 +261,14 @@ fn a_campaign_is_the_same_on_one_thread_and_two() {
         one["risk_ratio"]["value"].as_f64().unwrap() < 1.0,
         "avoiding helps"
     );
-    for m in ["actNum", "minDis", "maxDvtDis", "incFltDis", "time_s"] {
+    for m in [
+        "actNum",
+        "engagements",
+        "minDis",
+        "maxDvtDis",
+        "incFltDis",
+        "time_s",
+    ] {
         let d = &one["metrics"][m];
         assert!(
             d["mean"].is_f64() && d["median"].is_f64() && d["p95"].is_f64(),
@@ -281,7 +288,10 @@ fn every_scenario_flies_with_every_controller_and_vehicle() {
                     assert!(m.min_dis_m.is_finite() && m.min_dis_m >= 0.0);
                     assert!(m.inc_flt_dis_m >= -1e-9, "{s} {c} {vehicle}: {m:?}");
                     if c == ControllerKind::Unequipped {
-                        assert_eq!(m.act_num, 0);
+                        assert_eq!((m.act_num, m.engagements), (0, 0));
+                    }
+                    if m.act_num > 0 {
+                        assert!(m.engagements >= 1, "banks only when engaged: {m:?}");
                     }
                 }
             }

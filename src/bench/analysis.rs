@@ -196,6 +196,10 @@ pub fn analyze(text: &str, params: &ModelParams) -> Result<Analysis, String> {
         if line.control != "idle" && line.control != "holdoff" {
             analysis.controlled.push(here);
         }
+        own_metrics.control(matches!(
+            line.action.as_deref(),
+            Some("left" | "straight" | "right")
+        ));
         if matches!(line.action.as_deref(), Some("left" | "right")) {
             own_metrics.bank();
         }

@@ -780,6 +780,7 @@ pub fn analyze_ulog(log: &FlightLog, params: &ModelParams) -> Result<UlogAnalysi
         .reduce(f64::min);
     let metrics = Metrics {
         act_num: offboard.iter().map(|s| s.banks).sum(),
+        engagements: offboard.len() as u32,
         min_dis_m: closest.unwrap_or(f64::INFINITY),
         nmac: closest.is_some_and(|d| d <= radius_m),
         ..path.finish()

@@ -210,7 +210,7 @@ mod tests {
         let ahead = at(2, -1.0, 9.0);
         let c = super::classify(&sensor, &own, &[ahead, behind]);
         assert_eq!(c.threat.map(|t| t.id), Some(1));
-        assert_eq!(sensor.name(c.observation), "b180/r0-5/out");
+        assert_eq!(sensor.name(c.observation), "b135-180/r0-5/out");
         assert_eq!(c.side, Observation::Right);
         let none = super::classify(&sensor, &own, &[at(3, 0.0, -15.5)]);
         assert_eq!(

@@ -76,9 +76,10 @@ fn load(path: &Path) -> Result<Log> {
 /// The paper's metrics on one line of stderr, then where the destination stands.
 fn print_metrics(m: &Metrics, destination: String) {
     eprintln!(
-        "actNum {}  minDis {:.2} m  maxDvtDis {:.2} m  incFltDis {:.2} m  NMAC {}  \
-         destination {destination}",
+        "actNum {}  engagements {}  minDis {:.2} m  maxDvtDis {:.2} m  incFltDis {:.2} m  \
+         NMAC {}  destination {destination}",
         m.act_num,
+        m.engagements,
         m.min_dis_m,
         m.max_dvt_dis_m,
         m.inc_flt_dis_m,

@@ -435,9 +435,10 @@ fn print_report(report: &CampaignReport, extra: serde_json::Value, json: bool) -
         _ => eprintln!("  risk ratio undefined (no NMAC without avoidance)"),
     }
     eprintln!(
-        "  completion {:.4}; mean/median/p95: actNum {:.2}/{:.2}/{:.2}, minDis {:.2}/{:.2}/{:.2} m, maxDvtDis {:.2}/{:.2}/{:.2} m, incFltDis {:.2}/{:.2}/{:.2} m",
+        "  completion {:.4}; mean/median/p95: actNum {:.2}/{:.2}/{:.2}, engagements {:.2}/{:.2}/{:.2}, minDis {:.2}/{:.2}/{:.2} m, maxDvtDis {:.2}/{:.2}/{:.2} m, incFltDis {:.2}/{:.2}/{:.2} m",
         report.completion.rate,
         m.act_num.mean, m.act_num.median, m.act_num.p95,
+        m.engagements.mean, m.engagements.median, m.engagements.p95,
         m.min_dis_m.mean, m.min_dis_m.median, m.min_dis_m.p95,
         m.max_dvt_dis_m.mean, m.max_dvt_dis_m.median, m.max_dvt_dis_m.p95,
         m.inc_flt_dis_m.mean, m.inc_flt_dis_m.median, m.inc_flt_dis_m.p95,

@@ -365,8 +365,18 @@ impl Pomdp for EncounterModel {
         (o != NOT_DETECTED).then_some(o)
     }
 
+    /// N: `protocol.max_unseen_steps`; a clear intruder (informed, `protocol.clear_range_m`):
+    /// released at once; anything else: no limit.
     fn max_run(&self, observation: usize) -> Option<usize> {
-        (observation == NOT_DETECTED).then_some(self.params.protocol.max_unseen_steps as usize)
+        let p = &self.params.protocol;
+        if observation == NOT_DETECTED {
+            return Some(p.max_unseen_steps as usize);
+        }
+        let clear_m = p.clear_range_m?;
+        self.sensor
+            .reading(observation)
+            .filter(|r| r.opening && r.low_m >= clear_m)
+            .map(|_| 0)
     }
 
     fn is_failure(&self, s: &EncounterState) -> bool {

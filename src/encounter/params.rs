@@ -69,7 +69,8 @@ pub struct Sensor {
     /// `"lrn"` (the paper's) or `"informed"`.
     #[serde(skip_serializing_if = "ObservationKind::is_lrn")]
     pub observations: ObservationKind,
-    /// Informed: how many bearing sectors divide the full circle (sector 0 centred ahead).
+    /// Informed: how many bearing sectors divide the full circle (sector 0 starts dead ahead,
+    /// counting clockwise).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub bearing_sectors: Option<u32>,
     /// Informed: the inner edges of the range bins, ascending, below the detection range.
@@ -234,6 +235,12 @@ pub struct Protocol {
     /// detected (N edges followed); the next N hands control back. 0 is the paper's §4.1
     /// executor, where N always releases.
     pub max_unseen_steps: u32,
+    /// Informed sensor only: an intruder that is opening in a range bin that starts at or
+    /// beyond this distance (m; one of `sensor.range_bins_m`, or 0 for any opening
+    /// intruder) is clear, and its observation hands control back at once. Unset: only N
+    /// releases.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub clear_range_m: Option<f64>,
 }
 
 /// All parameters of the encounter model.
@@ -314,6 +321,7 @@ impl Default for Protocol {
     fn default() -> Self {
         Protocol {
             max_unseen_steps: 3,
+            clear_range_m: None,
         }
     }
 }
@@ -475,6 +483,25 @@ impl ModelParams {
                 )
             },
         )?;
+        if let Some(clear) = self.protocol.clear_range_m {
+            require(
+                !self.sensor.observations.is_lrn(),
+                "protocol",
+                "clear_range_m",
+                || {
+                    "clear_range_m applies only to sensor.observations = \"informed\" (this model's observations are \"lrn\")".into()
+                },
+            )?;
+            let edges = self.sensor.bin_edges_m();
+            require(
+                clear == 0.0 || edges.contains(&clear),
+                "protocol",
+                "clear_range_m",
+                || {
+                    format!("clear_range_m = {clear} must be 0 or one of sensor.range_bins_m = {edges:?} (a clear intruder is one a whole range bin beyond it)")
+                },
+            )?;
+        }
         let unseen = self.protocol.max_unseen_steps;
         require(
             unseen <= m.max_steps,

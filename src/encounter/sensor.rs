@@ -5,9 +5,11 @@
 //! - `"lrn"` (the paper's eqs. 7–9, the default): L or R when the intruder is ahead (front
 //!   half-disc) within the detection range, N otherwise.
 //! - `"informed"`: every intruder within the detection range, all around, classified by
-//!   bearing sector (`bearing_sectors`, sector 0 centred dead ahead, counted clockwise) ×
+//!   bearing sector (`bearing_sectors`) ×
 //!   range bin (`range_bins_m`, the inner bin edges) × closing or opening (the sign of the
-//!   range rate); N when none is within range. ADS-B's position error enters the model as
+//!   range rate); N when none is within range. Sector 0 starts dead ahead and sectors count
+//!   clockwise, so with an even number of sectors an intruder's side (left or right of the
+//!   track, the paper's one bit) is always known, also dead ahead. ADS-B's position error enters the model as
 //!   `position_sigma_m` (see [`crate::encounter::EncounterModel`]).
 //!
 //! Observation 0 is N in both models. This module is the one place that maps an intruder to
@@ -92,6 +94,17 @@ pub enum SensorModel {
 /// The observation index of "nothing detected" in every sensor model.
 pub const NOT_DETECTED: usize = 0;
 
+/// What an informed observation says: where the intruder is and whether it is opening.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Reading {
+    pub sector: usize,
+    pub bin: usize,
+    /// The bin's range, m: [low, high).
+    pub low_m: f64,
+    pub high_m: f64,
+    pub opening: bool,
+}
+
 impl SensorModel {
     /// The sensor `params` describe (validated by `ModelParams::validate`).
     pub fn new(params: &Sensor) -> SensorModel {
@@ -160,10 +173,10 @@ impl SensorModel {
                     return NOT_DETECTED;
                 }
                 let (right_m, ahead_m) = pose.body_frame(intruder.x_m, intruder.y_m);
-                // Clockwise from dead ahead, in [0, 2π); sector 0 is centred ahead.
+                // Clockwise from dead ahead, in [0, 2π); sector 0 starts dead ahead.
                 let bearing = right_m.atan2(ahead_m).rem_euclid(2.0 * PI);
                 let width = 2.0 * PI / *sectors as f64;
-                let sector = ((bearing + width / 2.0) / width) as usize % sectors;
+                let sector = (bearing / width) as usize % sectors;
                 let distance_m = pose.distance_to(intruder.x_m, intruder.y_m);
                 let bin = bin_edges_m.iter().filter(|e| distance_m >= **e).count();
                 let (dx, dy) = (intruder.x_m - pose.x_m, intruder.y_m - pose.y_m);
@@ -175,36 +188,55 @@ impl SensorModel {
         }
     }
 
+    /// What informed observation `observation` says (`None` for N, out-of-range indices
+    /// and the paper's sensor).
+    pub fn reading(&self, observation: usize) -> Option<Reading> {
+        let SensorModel::Informed {
+            range_m,
+            bin_edges_m,
+            ..
+        } = self
+        else {
+            return None;
+        };
+        if observation == NOT_DETECTED || observation >= self.count() {
+            return None;
+        }
+        let bins = bin_edges_m.len() + 1;
+        let i = observation - 1;
+        let bin = i / 2 % bins;
+        Some(Reading {
+            sector: i / 2 / bins,
+            bin,
+            low_m: if bin == 0 { 0.0 } else { bin_edges_m[bin - 1] },
+            high_m: bin_edges_m.get(bin).copied().unwrap_or(*range_m),
+            opening: i % 2 == 1,
+        })
+    }
+
     /// The observation's name in policy files and logs: "N", "L", "R"; or (informed)
-    /// "b045/r5-10/in": the sector's centre bearing clockwise from ahead in degrees, the
-    /// range bin in metres, and "in" (closing) or "out" (opening).
+    /// "b45-90/r5-10/in": the sector's bearings clockwise from ahead in degrees, the range
+    /// bin in metres, and "in" (closing) or "out" (opening).
     pub fn name(&self, observation: usize) -> String {
         match self {
             SensorModel::Lrn { .. } => super::geometry::Observation::from_index(observation)
                 .map_or("?", super::geometry::Observation::name)
                 .to_string(),
-            SensorModel::Informed { .. } if observation == NOT_DETECTED => "N".to_string(),
-            SensorModel::Informed {
-                range_m,
-                sectors,
-                bin_edges_m,
-            } => {
-                let bins = bin_edges_m.len() + 1;
-                if observation >= self.count() {
-                    return "?".to_string();
+            SensorModel::Informed { sectors, .. } => match self.reading(observation) {
+                None if observation == NOT_DETECTED => "N".to_string(),
+                None => "?".to_string(),
+                Some(r) => {
+                    let degrees = |k: usize| (k as f64 * 360.0 / *sectors as f64).round();
+                    format!(
+                        "b{}-{}/r{}-{}/{}",
+                        degrees(r.sector),
+                        degrees(r.sector + 1),
+                        r.low_m,
+                        r.high_m,
+                        if r.opening { "out" } else { "in" }
+                    )
                 }
-                let i = observation - 1;
-                let (sector, bin, opening) = (i / 2 / bins, i / 2 % bins, i % 2 == 1);
-                let low = if bin == 0 { 0.0 } else { bin_edges_m[bin - 1] };
-                let high = bin_edges_m.get(bin).copied().unwrap_or(*range_m);
-                format!(
-                    "b{:03}/r{}-{}/{}",
-                    (sector as f64 * 360.0 / *sectors as f64).round() as u32,
-                    low,
-                    high,
-                    if opening { "out" } else { "in" }
-                )
-            }
+            },
         }
     }
 }
@@ -237,11 +269,11 @@ mod tests {
         let s = informed();
         assert_eq!(s.count(), 1 + 8 * 3 * 2);
         assert_eq!(s.name(0), "N");
-        assert_eq!(s.name(1), "b000/r0-5/in");
-        assert_eq!(s.name(2), "b000/r0-5/out");
-        assert_eq!(s.name(6), "b000/r10-15/out");
-        assert_eq!(s.name(7), "b045/r0-5/in");
-        assert_eq!(s.name(48), "b315/r10-15/out");
+        assert_eq!(s.name(1), "b0-45/r0-5/in");
+        assert_eq!(s.name(2), "b0-45/r0-5/out");
+        assert_eq!(s.name(6), "b0-45/r10-15/out");
+        assert_eq!(s.name(7), "b45-90/r0-5/in");
+        assert_eq!(s.name(48), "b315-360/r10-15/out");
         assert_eq!(s.name(49), "?");
         let names: std::collections::HashSet<String> = (0..s.count()).map(|o| s.name(o)).collect();
         assert_eq!(names.len(), s.count(), "names are unique");
@@ -257,19 +289,22 @@ mod tests {
     fn hand_worked_bearings_ranges_and_range_rates() {
         let s = informed();
         let own = north();
-        // Dead ahead 8 m, flying South at 1 m/s: closing at 2 m/s.
-        let ahead = Intruder::flying(1, &Pose::new(0.0, 8.0, -FRAC_PI_2), 1.0);
-        assert_eq!(named(&s, &own, ahead), "b000/r5-10/in");
-        // 3 m East, 3 m North (bearing 45° clockwise, 4.24 m), flying North beside us: the
+        // Dead ahead 8 m (a hair to the right), flying South at 1 m/s: closing at 2 m/s.
+        let ahead = Intruder::flying(1, &Pose::new(1e-9, 8.0, -FRAC_PI_2), 1.0);
+        assert_eq!(named(&s, &own, ahead), "b0-45/r5-10/in");
+        // A hair to the left of ahead is the last sector: the side is always known.
+        let ahead_left = Intruder::flying(1, &Pose::new(-1e-9, 8.0, -FRAC_PI_2), 1.0);
+        assert_eq!(named(&s, &own, ahead_left), "b315-360/r5-10/in");
+        // 2 m East, 3 m North (bearing 33.7° clockwise, 3.6 m), flying North beside us: the
         // relative velocity is zero, so the range rate is 0 and counts as opening.
-        let beside = Intruder::flying(2, &Pose::new(3.0, 3.0, FRAC_PI_2), 1.0);
-        assert_eq!(named(&s, &own, beside), "b045/r0-5/out");
-        // Straight behind at 12 m, flying North faster than us: closing from behind.
-        let overtaking = Intruder::flying(3, &Pose::new(0.0, -12.0, FRAC_PI_2), 3.0);
-        assert_eq!(named(&s, &own, overtaking), "b180/r10-15/in");
-        // West at exactly 5 m (a bin edge belongs to the bin above), flying West: opening.
+        let beside = Intruder::flying(2, &Pose::new(2.0, 3.0, FRAC_PI_2), 1.0);
+        assert_eq!(named(&s, &own, beside), "b0-45/r0-5/out");
+        // Behind and a little left at 12 m, flying North faster than us: closing from behind.
+        let overtaking = Intruder::flying(3, &Pose::new(-1.0, -12.0, FRAC_PI_2), 3.0);
+        assert_eq!(named(&s, &own, overtaking), "b180-225/r10-15/in");
+        // West at 5 m (a bin edge belongs to the bin above), flying West: opening.
         let west = Intruder::flying(4, &Pose::new(-5.0, 0.0, std::f64::consts::PI), 1.0);
-        assert_eq!(named(&s, &own, west), "b270/r5-10/out");
+        assert_eq!(named(&s, &own, west), "b270-315/r5-10/out");
         // Beyond the range, and exactly at it.
         assert_eq!(
             s.observe(&own, &Intruder::at(5, 0.0, -15.0 - 1e-9)),
@@ -279,12 +314,12 @@ mod tests {
         // At rest a little behind our beam: flying on opens the range.
         assert_eq!(
             named(&s, &own, Intruder::at(6, 14.0, -1.0)),
-            "b090/r10-15/out"
+            "b90-135/r10-15/out"
         );
     }
 
     #[test]
-    fn sector_boundaries_fall_half_way_between_centres() {
+    fn sectors_start_dead_ahead_and_count_clockwise() {
         let s = informed();
         let own = north();
         let at_bearing = |deg: f64| {
@@ -292,11 +327,12 @@ mod tests {
             // Clockwise from North: x = sin, y = cos.
             Intruder::at(9, 7.0 * b.sin(), 7.0 * b.cos())
         };
-        assert!(named(&s, &own, at_bearing(22.4)).starts_with("b000"));
-        assert!(named(&s, &own, at_bearing(22.6)).starts_with("b045"));
-        assert!(named(&s, &own, at_bearing(-22.4)).starts_with("b000"));
-        assert!(named(&s, &own, at_bearing(-22.6)).starts_with("b315"));
-        assert!(named(&s, &own, at_bearing(180.0)).starts_with("b180"));
+        assert!(named(&s, &own, at_bearing(0.1)).starts_with("b0-45/"));
+        assert!(named(&s, &own, at_bearing(44.9)).starts_with("b0-45/"));
+        assert!(named(&s, &own, at_bearing(45.1)).starts_with("b45-90/"));
+        assert!(named(&s, &own, at_bearing(-0.1)).starts_with("b315-360/"));
+        assert!(named(&s, &own, at_bearing(179.9)).starts_with("b135-180/"));
+        assert!(named(&s, &own, at_bearing(180.1)).starts_with("b180-225/"));
     }
 
     #[test]

@@ -124,7 +124,7 @@ fn fingerprint<T: Serialize>(value: &T) -> String {
 const METRE_RESOLUTION: f64 = 0.001;
 /// Resolution of the times' quantiles, s.
 const SECOND_RESOLUTION: f64 = 0.001;
-/// actNum is an integer: its quantiles are exact.
+/// actNum and engagements are integers: their quantiles are exact.
 const COUNT_RESOLUTION: f64 = 1.0;
 
 /// NMAC agreement between the controller and the unequipped aircraft on the same encounters.
@@ -144,6 +144,7 @@ pub struct Tally {
     pub pairs: Pairs,
     pub completed: u64,
     act_num: Column,
+    engagements: Column,
     min_dis_m: Column,
     max_dvt_dis_m: Column,
     inc_flt_dis_m: Column,
@@ -167,6 +168,7 @@ pub struct TallyRecord {
 pub struct MetricRecords {
     #[serde(rename = "actNum")]
     pub act_num: ColumnRecord,
+    pub engagements: ColumnRecord,
     #[serde(rename = "minDis")]
     pub min_dis_m: ColumnRecord,
     #[serde(rename = "maxDvtDis")]
@@ -183,6 +185,7 @@ impl Default for Tally {
             pairs: Pairs::default(),
             completed: 0,
             act_num: Column::new(COUNT_RESOLUTION),
+            engagements: Column::new(COUNT_RESOLUTION),
             min_dis_m: Column::new(METRE_RESOLUTION),
             max_dvt_dis_m: Column::new(METRE_RESOLUTION),
             inc_flt_dis_m: Column::new(METRE_RESOLUTION),
@@ -203,6 +206,7 @@ impl Tally {
             (false, false) => {}
         }
         self.act_num.record(f64::from(flight.act_num));
+        self.engagements.record(f64::from(flight.engagements));
         self.min_dis_m.record(flight.min_dis_m);
         self.max_dvt_dis_m.record(flight.max_dvt_dis_m);
         self.inc_flt_dis_m.record(flight.inc_flt_dis_m);
@@ -220,6 +224,7 @@ impl Tally {
         self.pairs.only_unequipped += other.pairs.only_unequipped;
         self.completed += other.completed;
         self.act_num.merge(&other.act_num);
+        self.engagements.merge(&other.engagements);
         self.min_dis_m.merge(&other.min_dis_m);
         self.max_dvt_dis_m.merge(&other.max_dvt_dis_m);
         self.inc_flt_dis_m.merge(&other.inc_flt_dis_m);
@@ -233,6 +238,7 @@ impl Tally {
             completed: self.completed,
             metrics: MetricRecords {
                 act_num: self.act_num.record_of(),
+                engagements: self.engagements.record_of(),
                 min_dis_m: self.min_dis_m.record_of(),
                 max_dvt_dis_m: self.max_dvt_dis_m.record_of(),
                 inc_flt_dis_m: self.inc_flt_dis_m.record_of(),
@@ -252,6 +258,7 @@ impl Tally {
             pairs: r.pairs,
             completed: r.completed,
             act_num: column("actNum", &m.act_num, COUNT_RESOLUTION)?,
+            engagements: column("engagements", &m.engagements, COUNT_RESOLUTION)?,
             min_dis_m: column("minDis", &m.min_dis_m, METRE_RESOLUTION)?,
             max_dvt_dis_m: column("maxDvtDis", &m.max_dvt_dis_m, METRE_RESOLUTION)?,
             inc_flt_dis_m: column("incFltDis", &m.inc_flt_dis_m, METRE_RESOLUTION)?,
@@ -287,6 +294,7 @@ impl Tally {
 pub struct MetricSummary {
     #[serde(rename = "actNum")]
     pub act_num: Distribution,
+    pub engagements: Distribution,
     #[serde(rename = "minDis")]
     pub min_dis_m: Distribution,
     #[serde(rename = "maxDvtDis")]
@@ -333,6 +341,7 @@ impl CampaignReport {
             completion: Proportion::clopper_pearson(tally.completed, n),
             metrics: MetricSummary {
                 act_num: tally.act_num.distribution(),
+                engagements: tally.engagements.distribution(),
                 min_dis_m: tally.min_dis_m.distribution(),
                 max_dvt_dis_m: tally.max_dvt_dis_m.distribution(),
                 inc_flt_dis_m: tally.inc_flt_dis_m.distribution(),

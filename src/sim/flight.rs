@@ -239,6 +239,7 @@ impl Simulator {
             let sensor = controller.sensor().unwrap_or(&paper);
             let observation = classify(sensor, &own_motion, &tracks).observation;
             let command = controller.decide(observation);
+            acc.control(matches!(command, Command::Bank(_)));
             if matches!(command, Command::Bank(t) if t != Turn::Straight) {
                 acc.bank();
             }

@@ -1,5 +1,5 @@
 //! The paper's flight metrics (§4.1) — actNum, minDis, maxDvtDis, incFltDis — plus NMAC,
-//! time to destination and mission completion, computed from a sampled flight.
+//! engagements, time to destination and mission completion, computed from a sampled flight.
 //!
 //! One accumulator serves every source of flights: the ideal discrete model (one sample
 //! per step), the multicopter model (one per physics tick) and, in `analyze`, a flight
@@ -17,6 +17,9 @@ pub type Point = (f64, f64);
 pub struct Metrics {
     /// actNum: bank commands the collision avoidance gave (left or right).
     pub act_num: u32,
+    /// How many times the collision avoidance took control (from the mission, or from
+    /// nothing at the start): one per engagement, however long.
+    pub engagements: u32,
     /// minDis: closest approach to any intruder, m.
     pub min_dis_m: f64,
     /// maxDvtDis: largest distance from the mission's straight path (start → destination), m.
@@ -77,6 +80,8 @@ pub struct MetricsAccumulator {
     own: Point,
     intruders: Vec<Point>,
     act_num: u32,
+    engagements: u32,
+    engaged: bool,
     min_dis_m: f64,
     max_dvt_dis_m: f64,
     flown_m: f64,
@@ -103,6 +108,8 @@ impl MetricsAccumulator {
             own: start,
             intruders: intruders.to_vec(),
             act_num: 0,
+            engagements: 0,
+            engaged: false,
             min_dis_m,
             max_dvt_dis_m: 0.0,
             flown_m: 0.0,
@@ -126,6 +133,13 @@ impl MetricsAccumulator {
         self.own = own;
     }
 
+    /// Who is in control for the coming decision period: the collision avoidance
+    /// (`engaged`, whatever it commands) or the mission. Call once per decision.
+    pub fn control(&mut self, engaged: bool) {
+        self.engagements += u32::from(engaged && !self.engaged);
+        self.engaged = engaged;
+    }
+
     /// The collision avoidance commanded a bank.
     pub fn bank(&mut self) {
         self.act_num += 1;
@@ -142,6 +156,7 @@ impl MetricsAccumulator {
         let mission = (self.destination.0 - self.start.0).hypot(self.destination.1 - self.start.1);
         Metrics {
             act_num: self.act_num,
+            engagements: self.engagements,
             min_dis_m: self.min_dis_m,
             max_dvt_dis_m: self.max_dvt_dis_m,
             inc_flt_dis_m: self.flown_m + remaining - mission,
@@ -192,6 +207,23 @@ mod tests {
         assert!((r.inc_flt_dis_m - (flown - 30.0)).abs() < 1e-12);
         assert_eq!(r.time_s, None, "never told it arrived");
         assert!(r.min_dis_m.is_infinite() && !r.nmac, "no intruder");
+    }
+
+    #[test]
+    fn an_engagement_is_each_time_the_avoidance_takes_control() {
+        let mut m = MetricsAccumulator::new((0.0, 0.0), (0.0, 30.0), 2.0, &[]);
+        // Mission, avoid for three periods (a straight step among them), mission, avoid.
+        for engaged in [false, true, true, true, false, false, true, true] {
+            m.control(engaged);
+        }
+        assert_eq!(m.finish().engagements, 2);
+        let mut from_start = MetricsAccumulator::new((0.0, 0.0), (0.0, 30.0), 2.0, &[]);
+        from_start.control(true);
+        assert_eq!(
+            from_start.finish().engagements,
+            1,
+            "engaged at the first decision"
+        );
     }
 
     #[test]

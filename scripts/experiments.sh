@@ -13,21 +13,31 @@ cargo build --release --locked --quiet
 bin=target/release/px4-cas
 
 flight=(--policy policies/flight.json --model config/model-flight.toml)
+informed=(--policy policies/informed.json --model config/model-informed.toml)
 for v in ideal multicopter; do
   "$bin" sim paper --vehicle "$v" --out "$out/paper-$v" --json > /dev/null
   "$bin" sim paper --vehicle "$v" "${flight[@]}" --out "$out/paper-flight-$v" --json > /dev/null
 done
 "$bin" sim sweep --encounters 10000 --out "$out/sweep" --json > /dev/null
 "$bin" sim sweep --encounters 10000 "${flight[@]}" --out "$out/sweep-flight" --json > /dev/null
+# Every controller at 5° steps on one plot: unequipped, rule-based, the L/R/N flight policy and
+# the informed policy (scripts/plots/sweep_compare.py).
+for p in flight informed; do
+  "$bin" sim sweep --encounters 10000 --step-deg 5 --policy "policies/$p.json" \
+    --model "config/model-$p.toml" --out "$out/sweep5-$p" --json > /dev/null
+done
+python3 scripts/plots/sweep_compare.py "$out/sweep-compare.svg" "$out/sweep-compare.md" \
+  "flight policy (L/R/N)=$out/sweep5-flight/sweep.json" "informed policy=$out/sweep5-informed/sweep.json"
 
 runs="$out/campaigns.jsonl"
 : > "$runs"
 for v in ideal multicopter; do
   n=$ideal; [ "$v" = multicopter ] && n=$multicopter
   for s in opposite random head-on crossing overtaking circling intercepting two-intruders; do
-    for c in unequipped rule-based mcvi mcvi-flight; do
+    for c in unequipped rule-based mcvi mcvi-flight mcvi-informed; do
       extra=(); name=$c
       [ "$c" = mcvi-flight ] && { extra=("${flight[@]}"); c=mcvi; }
+      [ "$c" = mcvi-informed ] && { extra=("${informed[@]}"); c=mcvi; }
       "$bin" sim campaign --vehicle "$v" --scenario "$s" --controller "$c" "${extra[@]}" \
         --encounters "$n" --json 2>/dev/null |
         python3 -c 'import json,sys; r=json.load(sys.stdin); r["controller"]=sys.argv[1]; print(json.dumps(r))' "$name" >> "$runs"
@@ -48,12 +58,12 @@ for vehicle in ["ideal", "multicopter"]:
     sel = [r for r in rows if r["vehicle"] == vehicle]
     if not sel: continue
     print(f"\n### {vehicle} vehicle, {sel[0]['encounters']:,} encounters per row, seed {sel[0]['seed']}\n")
-    print("| scenario | controller | NMAC rate [95% CI] | risk ratio vs unequipped [95% CI] | minDis mean / median, m | maxDvtDis mean, m | incFltDis mean, m | actNum mean | completion |")
-    print("|---|---|---:|---:|---:|---:|---:|---:|---:|")
+    print("| scenario | controller | NMAC rate [95% CI] | risk ratio vs unequipped [95% CI] | minDis mean / median, m | maxDvtDis mean, m | incFltDis mean, m | actNum mean | engagements mean / p95 | completion |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in sel:
         n, m = r["nmac"], r["metrics"]
         print(f"| {r['scenario']} | {r['controller']} | {p(n['rate'])} [{p(n['ci95'][0])}, {p(n['ci95'][1])}] | {rr(r)} "
               f"| {m['minDis']['mean']:.2f} / {m['minDis']['median']:.2f} | {m['maxDvtDis']['mean']:.2f} | {m['incFltDis']['mean']:.2f} "
-              f"| {m['actNum']['mean']:.2f} | {r['completion']['rate']:.4f} |")
+              f"| {m['actNum']['mean']:.2f} | {m['engagements']['mean']:.2f} / {m['engagements']['p95']:.0f} | {r['completion']['rate']:.4f} |")
 PY
 echo "wrote $out"

@@ -191,17 +191,17 @@ fn bad_informed_sensor_settings_are_refused_naming_the_key() {
             "unknown variant `radar`, expected `lrn` or `informed`",
         ),
         (
-            informed.replace("bearing_sectors = 8", "bearing_sectors = 0"),
+            informed.replace("bearing_sectors = 2", "bearing_sectors = 0"),
             "sensor.bearing_sectors",
             "expected 1 to 36",
         ),
         (
-            informed.replace("range_bins_m = [4.0, 8.0]", "range_bins_m = [8.0, 4.0]"),
+            informed.replace("range_bins_m = []", "range_bins_m = [8.0, 4.0]"),
             "sensor.range_bins_m",
             "ascending",
         ),
         (
-            informed.replace("range_bins_m = [4.0, 8.0]", "range_bins_m = [4.0, 15.0]"),
+            informed.replace("range_bins_m = []", "range_bins_m = [4.0, 15.0]"),
             "sensor.range_bins_m",
             "below detection_range_m = 15",
         ),
@@ -211,7 +211,10 @@ fn bad_informed_sensor_settings_are_refused_naming_the_key() {
             "≥ 0",
         ),
         (
-            informed.replace("clear_range_m = 8.0", "clear_range_m = 5.0"),
+            informed.replace(
+                "max_unseen_steps = 1",
+                "max_unseen_steps = 1\nclear_range_m = 5.0",
+            ),
             "protocol.clear_range_m",
             "one of sensor.range_bins_m",
         ),

@@ -104,6 +104,24 @@ fn a_bad_policy_stops_start_up() {
 }
 
 #[test]
+fn a_policy_for_another_sensor_is_refused_even_when_overridden() {
+    let text = shipped()
+        .replace("policies/flight.json", "policies/informed.json")
+        .replace(
+            "allow_model_mismatch = false",
+            "allow_model_mismatch = true",
+        );
+    refused(
+        &text,
+        &[
+            "policies/informed.json: the policy observes \"informed\" ([sensor] observations), \
+             config/model-flight.toml says \"lrn\"",
+            "allow_model_mismatch does not cover the sensor",
+        ],
+    );
+}
+
+#[test]
 fn a_policy_for_another_model_is_refused_unless_overridden() {
     let dir = tempfile::tempdir().unwrap();
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));

@@ -609,6 +609,20 @@ impl DaemonConfig {
             return Ok((policy, None));
         }
         let params = ModelParams::load(&self.policy.model)?;
+        // Tuning may differ with allow_model_mismatch, the sensor may not: the policy's
+        // observations are indices of its own sensor model.
+        let (theirs, ours) = (&policy.model.params().sensor, &params.sensor);
+        if theirs.observations != ours.observations {
+            anyhow::bail!(
+                "{}: the policy observes \"{}\" ([sensor] observations), {} says \"{}\"; a policy \
+                 only flies with the sensor it was solved for (allow_model_mismatch does not \
+                 cover the sensor): set [policy] model to the policy's model file",
+                self.policy.file.display(),
+                theirs.observations.name(),
+                self.policy.model.display(),
+                ours.observations.name()
+            );
+        }
         match policy.check_model(&params, &self.policy.model) {
             Ok(()) => Ok((policy, None)),
             Err(e) if self.policy.allow_model_mismatch => Ok((policy, Some(e))),

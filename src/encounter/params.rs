@@ -52,6 +52,14 @@ impl ObservationKind {
     pub fn is_lrn(&self) -> bool {
         *self == ObservationKind::Lrn
     }
+
+    /// The name the model file uses.
+    pub fn name(self) -> &'static str {
+        match self {
+            ObservationKind::Lrn => "lrn",
+            ObservationKind::Informed => "informed",
+        }
+    }
 }
 
 /// Bearing sectors of an informed sensor unless the model file says otherwise.

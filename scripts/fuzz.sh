@@ -21,13 +21,18 @@ seed() { local dir="fuzz/corpus/$1"; shift; mkdir -p "$dir"; cp "$@" "$dir/"; }
 seed policy_file policies/*.json
 seed config_files config/*.toml
 mkdir -p fuzz/corpus/daemon_messages fuzz/corpus/link_frames
-# Short runs (the test suite's) build unoptimised: compiling dominates a 5 s run.
-profile=-O
-[ "$seconds" -le 60 ] && profile=--dev
+# Short runs (the test suite's) build unoptimised, without AddressSanitizer and without
+# debug info: compiling dominates a 5 s run (about 2 minutes on 2 cores instead of 3; the
+# coverage-guided search is the same). Longer runs build optimised, with AddressSanitizer.
+flags=(-O)
+if [ "$seconds" -le 60 ]; then
+  flags=(--dev -s none)
+  export CARGO_PROFILE_DEV_DEBUG=0
+fi
 cd fuzz
-cargo fuzz build "$profile"
+cargo fuzz build "${flags[@]}"
 $build_only && exit 0
 for target in $(cargo fuzz list); do
   echo "== fuzz $target for ${seconds} s"
-  cargo fuzz run "$profile" "$target" "corpus/$target" -- -max_total_time="$seconds" 2>&1 | tail -n 1
+  cargo fuzz run "${flags[@]}" "$target" "corpus/$target" -- -max_total_time="$seconds" 2>&1 | tail -n 1
 done

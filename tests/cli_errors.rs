@@ -183,52 +183,62 @@ fn informed_model() -> String {
 fn bad_informed_sensor_settings_are_refused_naming_the_key() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("p.json");
-    let informed = informed_model();
+    let (informed, paper) = (informed_model(), shipped_model());
+    // (model, from, to, key, expected)
     let cases = [
         (
-            informed.replace("observations = \"informed\"", "observations = \"radar\""),
+            &informed,
+            "observations = \"informed\"",
+            "observations = \"radar\"",
             "sensor.observations",
             "unknown variant `radar`, expected `lrn` or `informed`",
         ),
         (
-            informed.replace("bearing_sectors = 2", "bearing_sectors = 0"),
+            &informed,
+            "bearing_sectors = 2",
+            "bearing_sectors = 0",
             "sensor.bearing_sectors",
             "expected 1 to 36",
         ),
         (
-            informed.replace("range_bins_m = []", "range_bins_m = [8.0, 4.0]"),
+            &informed,
+            "range_bins_m = []",
+            "range_bins_m = [8.0, 4.0]",
             "sensor.range_bins_m",
             "ascending",
         ),
         (
-            informed.replace("range_bins_m = []", "range_bins_m = [4.0, 15.0]"),
+            &informed,
+            "range_bins_m = []",
+            "range_bins_m = [4.0, 15.0]",
             "sensor.range_bins_m",
             "below detection_range_m = 15",
         ),
         (
-            informed.replace("position_sigma_m = 1.0", "position_sigma_m = -1.0"),
+            &informed,
+            "position_sigma_m = 1.0",
+            "position_sigma_m = -1.0",
             "sensor.position_sigma_m",
             "≥ 0",
         ),
         (
-            informed.replace(
-                "max_unseen_steps = 1",
-                "max_unseen_steps = 1\nclear_range_m = 5.0",
-            ),
+            &informed,
+            "max_unseen_steps = 1",
+            "max_unseen_steps = 1\nclear_range_m = 5.0",
             "protocol.clear_range_m",
             "one of sensor.range_bins_m",
         ),
         (
-            shipped_model().replace(
-                "detection_range_m = 10.0",
-                "detection_range_m = 10.0\nbearing_sectors = 8",
-            ),
+            &paper,
+            "detection_range_m = 10.0",
+            "detection_range_m = 10.0\nbearing_sectors = 8",
             "sensor.bearing_sectors",
             "applies only to observations = \"informed\"",
         ),
     ];
-    for (text, key, expected) in cases {
-        let m = write(dir.path(), "model.toml", &text);
+    for (model, from, to, key, expected) in cases {
+        assert!(model.contains(from), "{from:?} is in the model");
+        let m = write(dir.path(), "model.toml", &model.replace(from, to));
         let o = px4_cas(&words(&format!(
             "solve --model {} --out {}",
             m.display(),

@@ -24,7 +24,7 @@ use flight::{
 };
 use std::sync::Arc;
 
-use px4_cas::bench::rig::quantile;
+use px4_cas::bench::rig::{quantile, RigSpec};
 use px4_cas::cas::executor::McviExecutor;
 use px4_cas::cas::{self, Avoidance};
 use px4_cas::encounter::geometry::Observation;
@@ -164,12 +164,66 @@ fn normal(scenario: Scenario, seed: u64) -> Result<(), String> {
     )
 }
 
+/// The daemon flying the informed policy (`policies/informed.json`, its own sensor model):
+/// no NMAC, OFFBOARD entered and left, the release reported, the mission completed.
+fn informed(scenario: Scenario, seed: u64) -> Result<(), String> {
+    let dir = tempfile::tempdir().unwrap();
+    let shipped = std::fs::read_to_string(root().join("config/px4-cas.toml")).unwrap();
+    let config = dir.path().join("informed.toml");
+    let policy = root().join("policies/informed.json");
+    let model = root().join("config/model-informed.toml");
+    std::fs::write(
+        &config,
+        shipped
+            .replace(
+                "file = \"policies/flight.json\"",
+                &format!("file = {:?}", policy.display().to_string()),
+            )
+            .replace(
+                "model = \"config/model-flight.toml\"",
+                &format!("model = {:?}", model.display().to_string()),
+            ),
+    )
+    .unwrap();
+    let f = fly(
+        &RigSpec {
+            config,
+            ..spec(dir.path(), scenario, seed, &[])
+        },
+        |_| {},
+    )?;
+    reached(&f)?;
+    check(
+        f.analysis["metrics"]["nmac"] == false,
+        format!("NMAC: {}", f.analysis["metrics"]),
+    )?;
+    check(
+        f.daemon_log.contains("informed.json"),
+        "the daemon did not load the informed policy",
+    )?;
+    offboard_entered_and_left(&f)?;
+    // Not held to `no_flip_back`: this policy releases and re-engages within the hold-off,
+    // which the daemon allows when the threat is nearer than at the hand-back (docs/daemon.md,
+    // "No flapping"); docs/experiments.md reports its engagements.
+    eprintln!(
+        "{scenario:?} seed {seed}, informed policy: {} engagement(s)",
+        engagements(&f)
+    );
+    check(
+        f.daemon_log.contains("back to mission"),
+        "the release was not reported",
+    )
+}
+
 #[test]
 fn bench_flights_end_to_end() {
     type Case = (&'static str, fn() -> Result<(), String>);
-    let cases: [Case; 2] = [
+    let cases: [Case; 3] = [
         ("opposite", || normal(Scenario::Opposite, 2026)),
         ("random (seed 2026)", || normal(Scenario::Random, 2026)),
+        ("crossing, informed policy", || {
+            informed(Scenario::Crossing, 2026)
+        }),
     ];
     let start = Instant::now();
     let handles: Vec<_> = cases
@@ -184,6 +238,6 @@ fn bench_flights_end_to_end() {
             Err(_) => Some(format!("{name}: panicked")),
         })
         .collect();
-    eprintln!("2 flights in {:.1} s", start.elapsed().as_secs_f64());
+    eprintln!("3 flights in {:.1} s", start.elapsed().as_secs_f64());
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }

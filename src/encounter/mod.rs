@@ -250,9 +250,8 @@ impl EncounterModel {
             speed_mps: self.params.dynamics.speed_mps,
             steps: 0,
             circling,
-            report_error_m: [0.0, 0.0],
+            report_error_m: self.report_error(rng),
         };
-        s.report_error_m = self.report_error(rng);
         if self.detects(&s) {
             return None;
         }

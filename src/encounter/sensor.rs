@@ -33,7 +33,8 @@ pub struct Intruder {
 }
 
 impl Intruder {
-    /// A track at rest: for callers that know positions only.
+    /// A track at rest (the tests' intruders).
+    #[cfg(test)]
     pub fn at(id: u32, x_m: f64, y_m: f64) -> Intruder {
         Intruder {
             id,

@@ -229,6 +229,13 @@ fn bad_informed_sensor_settings_are_refused_naming_the_key() {
             "one of sensor.range_bins_m",
         ),
         (
+            &informed,
+            "behaviour = \"random\"",
+            "behaviour = \"random\"\nspeed_range_mps = [3.0, 0.5]",
+            "intruder.speed_range_mps",
+            "0 < low ≤ high ≤ 10",
+        ),
+        (
             &paper,
             "detection_range_m = 10.0",
             "detection_range_m = 10.0\nbearing_sectors = 8",

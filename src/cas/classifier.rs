@@ -6,7 +6,11 @@
 //! sensor can see** (L/R/N: ahead and within range; informed: within range all around). It
 //! is the one that can reach own aircraft first at equal speeds, and an intruder the
 //! sensor cannot see is not in the modelled picture anyway. Ties go to the lowest id, so
-//! the choice never depends on the order tracks arrive in.
+//! the choice never depends on the order tracks arrive in. Ranking by urgency instead
+//! (closing intruders first, by τ = range / closing speed, as TCAS ranks threats) was
+//! measured on the two- and three-intruder scenarios: more NMACs in 8 of 12
+//! controller × vehicle × scenario rows, all six three-intruder ones among them
+//! (docs/experiments.md, "Several intruders").
 
 use crate::encounter::geometry::Observation;
 pub use crate::encounter::sensor::{Intruder, Own};

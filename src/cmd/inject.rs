@@ -18,7 +18,8 @@ use px4_cas::sim::scenario::Scenario;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// opposite, random, head-on, crossing, overtaking, circling, intercepting, two-intruders
+    /// opposite, random, head-on, crossing, overtaking, circling, intercepting,
+    /// two-intruders, fast-crossing, overtaken, three-intruders
     #[arg(long)]
     scenario: Scenario,
     /// The campaign seed: the injector flies encounter 0 of `sim campaign --seed K`.

@@ -64,7 +64,7 @@ pub enum Command {
         #[command(flatten)]
         setup: Setup,
         /// opposite, random, head-on, crossing, overtaking, circling, intercepting,
-        /// two-intruders.
+        /// two-intruders, fast-crossing, overtaken, three-intruders.
         #[arg(long)]
         scenario: Scenario,
         /// unequipped, rule-based or mcvi.

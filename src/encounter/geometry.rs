@@ -184,6 +184,27 @@ pub fn observe(own: &Pose, x_m: f64, y_m: f64, range_m: f64) -> Observation {
     }
 }
 
+/// The closest distance between two points moving linearly from `a0`→`a1` and `b0`→`b1`
+/// (East, North m) over the same interval, and when it happens: (distance, fraction of the
+/// interval, 0–1). The model judges an NMAC along a step with it, the simulator's metrics
+/// every flight, `analyze` of a ULog times the closest approach.
+pub fn closest_approach_at(
+    a0: (f64, f64),
+    a1: (f64, f64),
+    b0: (f64, f64),
+    b1: (f64, f64),
+) -> (f64, f64) {
+    let r0 = (b0.0 - a0.0, b0.1 - a0.1);
+    let dr = (b1.0 - a1.0 - r0.0, b1.1 - a1.1 - r0.1);
+    let dd = dr.0 * dr.0 + dr.1 * dr.1;
+    let t = if dd == 0.0 {
+        0.0
+    } else {
+        (-(r0.0 * dr.0 + r0.1 * dr.1) / dd).clamp(0.0, 1.0)
+    };
+    ((r0.0 + t * dr.0).hypot(r0.1 + t * dr.1), t)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -2,7 +2,9 @@
 //!
 //! Two aircraft fly in a plane at the same speed. A state is (x1, y1, θ1, x2, y2, θ2, u)
 //! plus the bookkeeping an episode needs (steps since first detection, a circling
-//! intruder's direction). Own aircraft banks left, flies straight or banks right (eq. 6);
+//! intruder's direction). Beyond the paper, the intruder may fly its own speed (drawn per
+//! encounter from `intruder.speed_range_mps`) and an NMAC may be judged along each step
+//! (`reward.nmac_along_step`). Own aircraft banks left, flies straight or banks right (eq. 6);
 //! the intruder follows its behaviour model; the observation is L/R/N from eqs. (7)–(9);
 //! rewards follow Table 1. b0 is the belief *at first detection*: see
 //! [`EncounterModel::sample_initial_state`] and `docs/model.md` for why and how.
@@ -17,6 +19,7 @@ use rand::Rng as _;
 use std::f64::consts::FRAC_PI_2;
 
 use crate::pomdp::{Pomdp, Rng, Step};
+use geometry::closest_approach_at;
 use geometry::{Observation, Pose, Turn};
 use intruder::intruder_turn;
 use params::{InitialBeliefKind, Invalid, ModelParams};
@@ -27,8 +30,13 @@ use sensor::{Intruder, Own, SensorModel, NOT_DETECTED};
 pub struct EncounterState {
     pub own: Pose,
     pub intruder: Pose,
-    /// u, the common speed.
+    /// u, own speed.
     pub speed_mps: f64,
+    /// The intruder's speed (u in the paper, where both fly the same).
+    pub intruder_speed_mps: f64,
+    /// Whether the step that led here passed within the NMAC radius between the decisions
+    /// (`reward.nmac_along_step`; always false otherwise).
+    pub nmac_on_the_way: bool,
     /// Steps since first detection.
     pub steps: u32,
     /// The direction a circling intruder keeps turning.
@@ -87,7 +95,7 @@ impl EncounterModel {
             s.intruder.y_m + ey,
             s.intruder.heading_rad,
         );
-        Intruder::flying(0, &reported, s.speed_mps)
+        Intruder::flying(0, &reported, s.intruder_speed_mps)
     }
 
     /// The observation in state `s`: eqs. (7)–(9), or the informed sensor's.
@@ -132,10 +140,21 @@ impl EncounterModel {
         own.distance_squared_to(self.destination.0, self.destination.1) <= r * r
     }
 
-    /// Whether the aircraft are within the NMAC radius.
+    /// Whether the aircraft are within the NMAC radius (or passed within it on the step
+    /// that led here, when the model judges NMACs along the step).
     pub fn is_nmac(&self, s: &EncounterState) -> bool {
         let r = self.params.reward.nmac_radius_m;
-        s.own.distance_squared_to(s.intruder.x_m, s.intruder.y_m) <= r * r
+        s.nmac_on_the_way || s.own.distance_squared_to(s.intruder.x_m, s.intruder.y_m) <= r * r
+    }
+
+    /// An intruder speed for a new encounter: drawn from `intruder.speed_range_mps`, or own
+    /// speed (drawing nothing, so the paper's model keeps its random streams).
+    fn intruder_speed(&self, rng: &mut Rng) -> f64 {
+        let own = self.params.dynamics.speed_mps;
+        match self.params.intruder.speed_bounds_mps(own) {
+            [low, high] if low < high => rng.gen_range(low..=high),
+            [speed, _] => speed,
+        }
     }
 
     /// "Fly towards the destination" with the paper's discrete turns.
@@ -158,10 +177,23 @@ impl EncounterModel {
             bank,
             draw,
         );
+        let own = s.own.advance(own_turn.sign() * bank, self.step_m);
+        let intruder_step_m = s.intruder_speed_mps * self.params.dynamics.flight_time_s;
+        let intruder = s.intruder.advance(theirs.sign() * bank, intruder_step_m);
+        let nmac_on_the_way = self.params.nmac_along_step() && {
+            let (miss_m, _) = closest_approach_at(
+                (s.own.x_m, s.own.y_m),
+                (own.x_m, own.y_m),
+                (s.intruder.x_m, s.intruder.y_m),
+                (intruder.x_m, intruder.y_m),
+            );
+            miss_m <= self.params.reward.nmac_radius_m
+        };
         EncounterState {
-            own: s.own.advance(own_turn.sign() * bank, self.step_m),
-            intruder: s.intruder.advance(theirs.sign() * bank, self.step_m),
+            own,
+            intruder,
             steps: s.steps + 1,
+            nmac_on_the_way,
             ..*s
         }
     }
@@ -220,6 +252,8 @@ impl EncounterModel {
             ),
             own,
             speed_mps: self.params.dynamics.speed_mps,
+            intruder_speed_mps: self.intruder_speed(rng),
+            nmac_on_the_way: false,
             steps: 0,
             circling,
             report_error_m: self.report_error(rng),
@@ -248,6 +282,8 @@ impl EncounterModel {
                 heading,
             ),
             speed_mps: self.params.dynamics.speed_mps,
+            intruder_speed_mps: self.intruder_speed(rng),
+            nmac_on_the_way: false,
             steps: 0,
             circling,
             report_error_m: self.report_error(rng),
@@ -277,6 +313,8 @@ impl EncounterModel {
             own: Pose::new(0.0, own_y.max(0.0), FRAC_PI_2),
             intruder: Pose::new(0.0, own_y.max(0.0) + range, -FRAC_PI_2),
             speed_mps: self.params.dynamics.speed_mps,
+            intruder_speed_mps: self.params.dynamics.speed_mps,
+            nmac_on_the_way: false,
             steps: 0,
             circling: Turn::Left,
             report_error_m: [0.0, 0.0],
@@ -442,6 +480,8 @@ mod tests {
             own: Pose::new(0.0, 0.0, FRAC_PI_2),
             intruder: Pose::new(0.0, 9.0, -FRAC_PI_2),
             speed_mps: 1.0,
+            intruder_speed_mps: 1.0,
+            nmac_on_the_way: false,
             steps: 0,
             circling: Turn::Left,
             report_error_m: [0.0, 0.0],
@@ -503,6 +543,8 @@ mod tests {
             own: Pose::new(0.0, 10.0, FRAC_PI_2),
             intruder: Pose::new(50.0, 0.0, 0.0),
             speed_mps: 1.0,
+            intruder_speed_mps: 1.0,
+            nmac_on_the_way: false,
             steps: 0,
             circling: Turn::Left,
             report_error_m: [0.0, 0.0],
@@ -521,6 +563,77 @@ mod tests {
             x = step.state;
         }
         assert!(value <= m.upper_bound(&s) + 1e-9);
+    }
+
+    /// The paper's model with intruders at 0.5–3 m/s and NMACs judged along the step.
+    fn with_speeds() -> EncounterModel {
+        let mut p = ModelParams::default();
+        p.intruder.speed_range_mps = Some([0.5, 3.0]);
+        p.reward.nmac_along_step = Some(true);
+        EncounterModel::new(p).unwrap()
+    }
+
+    #[test]
+    fn intruder_speeds_are_drawn_per_encounter_and_flown() {
+        let m = with_speeds();
+        let speeds: Vec<f64> = (0..500)
+            .map(|i| {
+                m.sample_initial_state(&mut stream(1, Purpose::InitialBelief, &[i]))
+                    .intruder_speed_mps
+            })
+            .collect();
+        assert!(speeds.iter().all(|v| (0.5..=3.0).contains(v)));
+        assert!(speeds.iter().any(|v| *v < 1.0) && speeds.iter().any(|v| *v > 2.5));
+        let s = EncounterState {
+            intruder_speed_mps: 2.5,
+            ..m.sample_initial_state(&mut stream(1, Purpose::InitialBelief, &[0]))
+        };
+        let next = m.advance(&s, Turn::Straight, 0);
+        let flown = s.intruder.distance_to(next.intruder.x_m, next.intruder.y_m);
+        assert!((flown - 2.5).abs() < 1e-9, "2.5 m in a 1 s step: {flown}");
+        assert_eq!(
+            m.reported_intruder(&next)
+                .vx_mps
+                .hypot(m.reported_intruder(&next).vy_mps),
+            2.5
+        );
+        // Without a range every intruder flies own speed, and b0 draws nothing for it.
+        let paper = model().sample_initial_state(&mut stream(1, Purpose::InitialBelief, &[0]));
+        assert_eq!(paper.intruder_speed_mps, paper.speed_mps);
+    }
+
+    #[test]
+    fn a_fast_intruder_passing_through_between_decisions_is_an_nmac_along_the_step() {
+        // Head-on 1.5 m abeam and 2 m ahead, closing at 4 m/s: 2.5 m apart before and after
+        // the step, 1.5 m half-way through it.
+        let s = EncounterState {
+            own: Pose::new(0.0, 0.0, FRAC_PI_2),
+            intruder: Pose::new(1.5, 2.0, -FRAC_PI_2),
+            speed_mps: 1.0,
+            intruder_speed_mps: 3.0,
+            nmac_on_the_way: false,
+            steps: 0,
+            circling: Turn::Left,
+            report_error_m: [0.0, 0.0],
+        };
+        let mut straight = with_speeds();
+        straight.params.intruder.behaviour = params::IntruderBehaviour::Straight;
+        let next = straight.advance(&s, Turn::Straight, 0);
+        assert!(
+            straight.separation_m(&next) > 2.0,
+            "apart again at the decision"
+        );
+        assert!(straight.is_nmac(&next) && straight.is_failure(&next));
+        let step = straight.step(
+            &s,
+            Turn::Straight.index(),
+            &mut stream(0, Purpose::Evaluation, &[0]),
+        );
+        assert_eq!(step.reward, -100.0);
+        // The paper judges at the decisions only.
+        let mut at_decisions = straight.clone();
+        at_decisions.params.reward.nmac_along_step = None;
+        assert!(!at_decisions.is_nmac(&at_decisions.advance(&s, Turn::Straight, 0)));
     }
 
     #[test]

@@ -182,6 +182,13 @@ pub struct Rewards {
     pub bank_reward: f64,
     pub destination_reward: f64,
     pub discount: f64,
+    /// Whether an NMAC is judged at the closest approach *during* each step (both aircraft
+    /// fly straight lines after the turn, so it is exact) instead of only at the decisions,
+    /// as the paper does. Intruders faster than own aircraft can pass through the NMAC disc
+    /// between two decisions; the simulator always judges along the step. Unset: the
+    /// paper's rule.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub nmac_along_step: Option<bool>,
 }
 
 /// Own aircraft's mission.
@@ -201,6 +208,21 @@ pub struct Mission {
 #[serde(deny_unknown_fields, default)]
 pub struct Intruder {
     pub behaviour: IntruderBehaviour,
+    /// The intruder's ground speed, drawn uniformly from [low, high] m/s once per
+    /// encounter (b0's and the approach's). Unset: the paper's common speed,
+    /// `dynamics.speed_mps`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub speed_range_mps: Option<[f64; 2]>,
+}
+
+/// The fastest intruder a model may describe, as a multiple of own speed.
+pub const MAX_SPEED_RATIO: f64 = 10.0;
+
+impl Intruder {
+    /// The slowest and fastest intruder speed, m/s, for own speed `own_mps`.
+    pub fn speed_bounds_mps(&self, own_mps: f64) -> [f64; 2] {
+        self.speed_range_mps.unwrap_or([own_mps, own_mps])
+    }
 }
 
 /// Which distribution b0, the belief at first detection, is.
@@ -293,6 +315,7 @@ impl Default for Rewards {
             bank_reward: -1.0,
             destination_reward: 100.0,
             discount: 0.95,
+            nmac_along_step: None,
         }
     }
 }
@@ -309,6 +332,7 @@ impl Default for Intruder {
     fn default() -> Self {
         Intruder {
             behaviour: IntruderBehaviour::Random,
+            speed_range_mps: None,
         }
     }
 }
@@ -428,6 +452,20 @@ impl ModelParams {
                 )
             },
         )?;
+        if let Some([low, high]) = self.intruder.speed_range_mps {
+            let fastest = MAX_SPEED_RATIO * d.speed_mps;
+            require(
+                low.is_finite() && high.is_finite() && 0.0 < low && low <= high && high <= fastest,
+                "intruder",
+                "speed_range_mps",
+                || {
+                    format!(
+                        "speed_range_mps = [{low}, {high}] is out of range: expected [low, high] \
+                         with 0 < low ≤ high ≤ {fastest} ({MAX_SPEED_RATIO}× dynamics.speed_mps)"
+                    )
+                },
+            )?;
+        }
         let m = &self.mission;
         positive("mission", "length_m", m.length_m)?;
         positive("mission", "destination_radius_m", m.destination_radius_m)?;
@@ -536,6 +574,11 @@ impl ModelParams {
         self.dynamics.speed_mps * self.dynamics.flight_time_s
     }
 
+    /// Whether an NMAC is judged along each step (`reward.nmac_along_step`).
+    pub fn nmac_along_step(&self) -> bool {
+        self.reward.nmac_along_step.unwrap_or(false)
+    }
+
     /// Reads, parses and validates a model file.
     pub fn load(path: &std::path::Path) -> Result<ModelParams, ConfigError> {
         let (mut params, source): (ModelParams, Source) = crate::config::load(path)?;
@@ -578,6 +621,17 @@ mod tests {
         let mut p = ModelParams::default();
         p.sensor.detection_range_m = 0.0;
         assert_eq!(p.validate().unwrap_err().key, "detection_range_m");
+        for range in [[0.0, 1.0], [2.0, 1.0], [1.0, 10.5], [f64::NAN, 1.0]] {
+            let mut p = ModelParams::default();
+            p.intruder.speed_range_mps = Some(range);
+            let e = p.validate().unwrap_err();
+            assert_eq!(
+                (e.section, e.key),
+                ("intruder", "speed_range_mps"),
+                "{range:?}"
+            );
+            assert!(e.message.contains("0 < low ≤ high ≤ 10"), "{}", e.message);
+        }
         let mut p = ModelParams::default();
         p.dynamics.speed_mps = f64::NAN;
         assert!(p

@@ -9,6 +9,8 @@
 
 use serde::Serialize;
 
+pub use crate::encounter::geometry::closest_approach_at;
+
 /// A point in the plane, metres (x East, y North).
 pub type Point = (f64, f64);
 
@@ -55,20 +57,6 @@ fn distance_to_segment(p: Point, a: Point, b: Point) -> f64 {
 /// the same interval.
 fn closest_approach(a0: Point, a1: Point, b0: Point, b1: Point) -> f64 {
     closest_approach_at(a0, a1, b0, b1).0
-}
-
-/// [`closest_approach`] and when it happens: (distance, fraction of the interval, 0–1).
-/// `analyze` of a ULog uses it to time the closest approach.
-pub fn closest_approach_at(a0: Point, a1: Point, b0: Point, b1: Point) -> (f64, f64) {
-    let r0 = (b0.0 - a0.0, b0.1 - a0.1);
-    let dr = (b1.0 - a1.0 - r0.0, b1.1 - a1.1 - r0.1);
-    let dd = dr.0 * dr.0 + dr.1 * dr.1;
-    let t = if dd == 0.0 {
-        0.0
-    } else {
-        (-(r0.0 * dr.0 + r0.1 * dr.1) / dd).clamp(0.0, 1.0)
-    };
-    ((r0.0 + t * dr.0).hypot(r0.1 + t * dr.1), t)
 }
 
 /// Accumulates the metrics of one flight, sample by sample.

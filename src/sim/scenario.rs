@@ -7,7 +7,7 @@
 //! (offsets, angles, phases) come from the stream the caller passes, so encounter `i` of a
 //! campaign is the same encounter for every controller.
 
-use std::f64::consts::{FRAC_PI_2, PI};
+use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
 use std::fmt;
 use std::str::FromStr;
 
@@ -53,6 +53,14 @@ pub enum Scenario {
     Intercepting,
     /// A head-on intruder and a crossing one at once.
     TwoIntruders,
+    /// [`Scenario::Crossing`] with an intruder [`FAST_SPEED_RATIO`] times faster than own
+    /// aircraft (uniform), still meeting at the midpoint up to [`ARRIVAL_JITTER_S`] off.
+    FastCrossing,
+    /// A faster intruder ([`OVERTAKER_SPEED_RATIO`]) catching up from behind on nearly
+    /// the same track: behind own aircraft, where the paper's sensor cannot see it.
+    Overtaken,
+    /// A head-on intruder and one crossing from each side at 45°–135°, all at once.
+    ThreeIntruders,
 }
 
 /// Largest lateral offset of the head-on scenario, m.
@@ -69,9 +77,16 @@ pub const OVERTAKEN_OFFSET_M: f64 = 1.0;
 pub const CIRCLE_OFFSET_M: f64 = 3.0;
 /// Largest lateral offset of the pursuer's start, m.
 pub const PURSUER_OFFSET_M: f64 = 10.0;
+/// The fast crossing intruder's speed range, as multiples of own speed.
+pub const FAST_SPEED_RATIO: [f64; 2] = [1.0, 3.0];
+/// The overtaking intruder's speed range, as multiples of own speed.
+pub const OVERTAKER_SPEED_RATIO: [f64; 2] = [1.5, 3.0];
+/// When the overtaking intruder would catch up with own aircraft if neither turned, s.
+pub const OVERTAKER_CATCH_UP_S: [f64; 2] = [8.0, 20.0];
 
 impl Scenario {
-    pub const ALL: [Scenario; 8] = [
+    /// Every scenario, in the order of their stream keys (new ones go at the end).
+    pub const ALL: [Scenario; 11] = [
         Scenario::Opposite,
         Scenario::Random,
         Scenario::HeadOn,
@@ -80,6 +95,9 @@ impl Scenario {
         Scenario::Circling,
         Scenario::Intercepting,
         Scenario::TwoIntruders,
+        Scenario::FastCrossing,
+        Scenario::Overtaken,
+        Scenario::ThreeIntruders,
     ];
 
     pub fn name(self) -> &'static str {
@@ -92,6 +110,9 @@ impl Scenario {
             Scenario::Circling => "circling",
             Scenario::Intercepting => "intercepting",
             Scenario::TwoIntruders => "two-intruders",
+            Scenario::FastCrossing => "fast-crossing",
+            Scenario::Overtaken => "overtaken",
+            Scenario::ThreeIntruders => "three-intruders",
         }
     }
 
@@ -152,6 +173,40 @@ impl Scenario {
                 ),
                 g.crossing(FRAC_PI_2, side(rng), rng.gen_range(-1.0..=1.0)),
             ],
+            Scenario::FastCrossing => {
+                let angle = rng.gen_range(0.0..=PI);
+                let side = side(rng);
+                let jitter = rng.gen_range(-1.0..=1.0);
+                let [low, high] = FAST_SPEED_RATIO;
+                let speed = g.speed_mps * rng.gen_range(low..=high);
+                vec![g.crossing_at(angle, side, jitter, speed)]
+            }
+            Scenario::Overtaken => {
+                let [low, high] = OVERTAKER_SPEED_RATIO;
+                let speed = g.speed_mps * rng.gen_range(low..=high);
+                let [soon, late] = OVERTAKER_CATCH_UP_S;
+                let behind_m = rng.gen_range(soon..=late) * (speed - g.speed_mps);
+                let offset = rng.gen_range(-OVERTAKEN_OFFSET_M..=OVERTAKEN_OFFSET_M);
+                vec![IntruderStart {
+                    speed_mps: speed,
+                    ..g.straight(
+                        Pose::new(offset, -behind_m, FRAC_PI_2),
+                        IntruderBehaviour::Straight,
+                    )
+                }]
+            }
+            Scenario::ThreeIntruders => {
+                let from_right = rng.gen_range(FRAC_PI_4..=3.0 * FRAC_PI_4);
+                let from_left = rng.gen_range(FRAC_PI_4..=3.0 * FRAC_PI_4);
+                vec![
+                    g.head_on(
+                        rng.gen_range(-HEAD_ON_OFFSET_M..=HEAD_ON_OFFSET_M),
+                        IntruderBehaviour::Straight,
+                    ),
+                    g.crossing(from_right, 1.0, rng.gen_range(-1.0..=1.0)),
+                    g.crossing(from_left, -1.0, rng.gen_range(-1.0..=1.0)),
+                ]
+            }
         };
         Encounter { intruders }
     }
@@ -204,13 +259,29 @@ impl Geometry {
     /// and the left for −1, reaching the midpoint `jitter` × [`ARRIVAL_JITTER_S`] after own
     /// aircraft would (negative: before).
     pub fn crossing(&self, angle_rad: f64, side: f64, jitter: f64) -> IntruderStart {
+        self.crossing_at(angle_rad, side, jitter, self.speed_mps)
+    }
+
+    /// [`Geometry::crossing`] by an intruder flying `speed_mps`: it starts as far out as
+    /// it flies in the time own aircraft takes to the midpoint (plus the jitter).
+    pub fn crossing_at(
+        &self,
+        angle_rad: f64,
+        side: f64,
+        jitter: f64,
+        speed_mps: f64,
+    ) -> IntruderStart {
         let heading = FRAC_PI_2 + side * angle_rad;
-        let to_go_m = self.length_m / 2.0 + jitter * ARRIVAL_JITTER_S * self.speed_mps;
+        let own_to_go_m = self.length_m / 2.0 + jitter * ARRIVAL_JITTER_S * self.speed_mps;
+        let to_go_m = own_to_go_m * (speed_mps / self.speed_mps);
         let (s, c) = heading.sin_cos();
-        self.straight(
-            Pose::new(-to_go_m * c, self.length_m / 2.0 - to_go_m * s, heading),
-            IntruderBehaviour::Straight,
-        )
+        IntruderStart {
+            speed_mps,
+            ..self.straight(
+                Pose::new(-to_go_m * c, self.length_m / 2.0 - to_go_m * s, heading),
+                IntruderBehaviour::Straight,
+            )
+        }
     }
 
     /// On the circle an intruder banking every step flies, centred `offset_m` East of the
@@ -293,6 +364,72 @@ mod tests {
     }
 
     #[test]
+    fn fast_crossings_meet_at_the_midpoint_on_time_at_their_own_speed() {
+        let g = Geometry::new(&params());
+        for speed in [1.0, 2.0, 3.0] {
+            for jitter in [-1.0, 0.0, 1.0] {
+                let i = g.crossing_at(FRAC_PI_2, 1.0, jitter, speed);
+                assert_eq!(i.speed_mps, speed);
+                // Own aircraft reaches the midpoint after 15 s; the intruder 5 s × jitter later.
+                let t_s = 15.0 + 5.0 * jitter;
+                let there = i.pose.advance(0.0, speed * t_s);
+                assert!(
+                    there.x_m.abs() < 1e-9 && (there.y_m - 15.0).abs() < 1e-9,
+                    "{speed} m/s, jitter {jitter}: {there:?}"
+                );
+            }
+        }
+        let mut rng = stream(1, Purpose::Scenario, &[0]);
+        for _ in 0..200 {
+            let i = Scenario::FastCrossing
+                .encounter(&params(), &mut rng)
+                .intruders[0];
+            assert!((1.0..=3.0).contains(&i.speed_mps), "{}", i.speed_mps);
+        }
+    }
+
+    #[test]
+    fn an_overtaker_comes_from_behind_faster_and_would_catch_up_mid_mission() {
+        let mut rng = stream(2, Purpose::Scenario, &[0]);
+        for _ in 0..200 {
+            let i = Scenario::Overtaken.encounter(&params(), &mut rng).intruders[0];
+            assert!((1.5..=3.0).contains(&i.speed_mps), "{}", i.speed_mps);
+            assert!(
+                i.pose.y_m < 0.0 && i.pose.x_m.abs() <= 1.0,
+                "behind home: {i:?}"
+            );
+            assert!(
+                (i.pose.heading_rad - FRAC_PI_2).abs() < 1e-12,
+                "flying North"
+            );
+            let catch_up_s = -i.pose.y_m / (i.speed_mps - 1.0);
+            assert!(
+                (8.0 - 1e-9..=20.0 + 1e-9).contains(&catch_up_s),
+                "{catch_up_s}"
+            );
+        }
+    }
+
+    #[test]
+    fn three_intruders_come_head_on_and_from_both_sides() {
+        let mut rng = stream(3, Purpose::Scenario, &[0]);
+        for _ in 0..100 {
+            let e = Scenario::ThreeIntruders.encounter(&params(), &mut rng);
+            let [ahead, right, left] = e.intruders[..] else {
+                panic!("three intruders: {e:?}")
+            };
+            assert!(
+                (ahead.pose.heading_rad + FRAC_PI_2).abs() < 1e-12,
+                "head-on"
+            );
+            assert!(
+                right.pose.x_m > 0.0 && left.pose.x_m < 0.0,
+                "{right:?} {left:?}"
+            );
+        }
+    }
+
+    #[test]
     fn a_circling_intruder_stays_on_its_circle() {
         let g = Geometry::new(&params());
         let i = g.circling(1.0, 0.3, Turn::Right);
@@ -312,6 +449,9 @@ mod tests {
             assert_eq!(s.name().parse::<Scenario>(), Ok(s));
         }
         let e = "hover".parse::<Scenario>().unwrap_err();
-        assert!(e.contains("opposite") && e.contains("two-intruders"), "{e}");
+        assert!(
+            e.contains("opposite") && e.contains("three-intruders"),
+            "{e}"
+        );
     }
 }

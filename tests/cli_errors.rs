@@ -180,7 +180,7 @@ fn informed_model() -> String {
 }
 
 #[test]
-fn bad_informed_sensor_settings_are_refused_naming_the_key() {
+fn bad_informed_sensor_speed_and_release_settings_are_refused_naming_the_key() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("p.json");
     let (informed, paper) = (informed_model(), shipped_model());
@@ -227,6 +227,13 @@ fn bad_informed_sensor_settings_are_refused_naming_the_key() {
             "max_unseen_steps = 1\nclear_range_m = 5.0",
             "protocol.clear_range_m",
             "one of sensor.range_bins_m",
+        ),
+        (
+            &informed,
+            "max_unseen_steps = 1",
+            "max_unseen_steps = 1\nrelease_flight = \"straight\"",
+            "protocol.release_flight",
+            "unknown variant `straight`, expected `turn` or `direct`",
         ),
         (
             &informed,

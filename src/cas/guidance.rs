@@ -1,13 +1,15 @@
 //! From a command to where own aircraft should be after the step: the next heading and the
 //! position setpoint, with the model's step (bank, then fly one step length).
 //!
-//! "Release" flies towards the destination with the same discrete turn the model's default
-//! policy uses (`Pose::turn_towards`), so the simulated unequipped aircraft is the modelled
-//! one. The daemon streams the returned pose as a position + yaw setpoint.
+//! "Release" flies towards the destination as the model's default policy does
+//! (`protocol.release_flight`): with the model's discrete turn (`Pose::turn_towards`, the
+//! paper's), or straight at it (`Pose::step_towards`, PX4's mission mode), so the simulated
+//! unequipped aircraft is the modelled one. The daemon streams the returned pose as a
+//! position + yaw setpoint.
 
 use super::Command;
 use crate::encounter::geometry::{Pose, Turn};
-use crate::encounter::params::ModelParams;
+use crate::encounter::params::{ModelParams, ReleaseFlight};
 
 /// The model's step geometry and the destination.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -15,6 +17,8 @@ pub struct Guidance {
     pub bank_rad: f64,
     pub step_m: f64,
     pub destination: (f64, f64),
+    /// How a released aircraft flies to the destination.
+    pub release: ReleaseFlight,
 }
 
 impl Guidance {
@@ -25,10 +29,12 @@ impl Guidance {
             bank_rad: params.dynamics.bank_angle_rad,
             step_m: params.step_length_m(),
             destination: (0.0, params.mission.length_m),
+            release: params.protocol.release_flight(),
         }
     }
 
-    /// The turn a command means from `own`.
+    /// The turn a command means from `own`: on release, the model's discrete turn towards
+    /// the destination (a `"direct"` release heads straight for it instead: [`Guidance::setpoint`]).
     pub fn turn(&self, own: &Pose, command: Command) -> Turn {
         match command {
             Command::Bank(t) => t,
@@ -40,7 +46,15 @@ impl Guidance {
 
     /// The pose one step ahead: the next heading and the position setpoint.
     pub fn setpoint(&self, own: &Pose, command: Command) -> Pose {
-        own.advance(self.turn(own, command).sign() * self.bank_rad, self.step_m)
+        match (command, self.release) {
+            (Command::Release, ReleaseFlight::Direct) => self.direct(own),
+            _ => own.advance(self.turn(own, command).sign() * self.bank_rad, self.step_m),
+        }
+    }
+
+    /// One step straight at the destination (or onto it), as PX4's mission mode flies.
+    pub fn direct(&self, own: &Pose) -> Pose {
+        own.step_towards(self.destination.0, self.destination.1, self.step_m)
     }
 
     /// Where a real vehicle's next step starts. While avoiding, steps chain: the next one
@@ -76,6 +90,29 @@ mod tests {
         assert!((sp.heading_rad - (FRAC_PI_2 - FRAC_PI_6)).abs() < 1e-12);
         assert!(
             (sp.x_m - 0.5).abs() < 1e-12 && (sp.y_m - (10.0 + 3f64.sqrt() / 2.0)).abs() < 1e-12
+        );
+    }
+
+    #[test]
+    fn a_direct_release_heads_straight_for_the_destination_and_stops_on_it() {
+        let mut params = ModelParams::default();
+        params.protocol.release_flight = Some(ReleaseFlight::Direct);
+        let g = Guidance::new(&params);
+        let sp = g.setpoint(&Pose::new(10.0, 10.0, FRAC_PI_2), Command::Release);
+        let bearing = (20.0f64).atan2(-10.0);
+        assert!((sp.heading_rad - bearing).abs() < 1e-12);
+        assert!(((sp.x_m - 10.0).hypot(sp.y_m - 10.0) - 1.0).abs() < 1e-12);
+        let close = g.setpoint(&Pose::new(0.0, 29.5, 0.0), Command::Release);
+        assert!(
+            close.x_m.abs() < 1e-12 && (close.y_m - 30.0).abs() < 1e-12,
+            "{close:?}"
+        );
+        // A bank is the same step whatever the release.
+        let own = Pose::new(0.0, 10.0, FRAC_PI_2);
+        let bank = Command::Bank(Turn::Left);
+        assert_eq!(
+            g.setpoint(&own, bank),
+            Guidance::new(&ModelParams::default()).setpoint(&own, bank)
         );
     }
 

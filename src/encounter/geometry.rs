@@ -80,6 +80,18 @@ impl Pose {
         (dx * s - dy * c, dx * c + dy * s)
     }
 
+    /// Straight at the point (x, y): heading for it and `distance_m` along that heading, or
+    /// onto the point when it is closer (PX4's mission mode flying to its waypoint).
+    pub fn step_towards(&self, x_m: f64, y_m: f64, distance_m: f64) -> Pose {
+        let heading_rad = self.bearing_to(x_m, y_m);
+        let step_m = distance_m.min(self.distance_to(x_m, y_m));
+        Pose {
+            x_m: self.x_m + step_m * heading_rad.cos(),
+            y_m: self.y_m + step_m * heading_rad.sin(),
+            heading_rad,
+        }
+    }
+
     /// Of the three turns `{+bank, 0, −bank}`, the one that leaves the heading closest to the
     /// bearing of the point (straight on ties): "fly towards" with the paper's discrete turns.
     /// With the heading error e in (−π, π], that is left when e > bank/2 and right when

@@ -22,7 +22,7 @@ use crate::pomdp::{Pomdp, Rng, Step};
 use geometry::closest_approach_at;
 use geometry::{Observation, Pose, Turn};
 use intruder::intruder_turn;
-use params::{InitialBeliefKind, Invalid, ModelParams};
+use params::{InitialBeliefKind, Invalid, ModelParams, ReleaseFlight};
 use sensor::{Intruder, Own, SensorModel, NOT_DETECTED};
 
 /// One state of the encounter.
@@ -45,6 +45,10 @@ pub struct EncounterState {
     /// afresh every step when `sensor.position_sigma_m` > 0, zero otherwise.
     pub report_error_m: [f64; 2],
 }
+
+/// The default policy's action with `protocol.release_flight = "direct"`: straight at the
+/// destination. Not one of the policy's three actions (a node never carries it).
+pub const DIRECT: usize = 3;
 
 /// Attempts at drawing an encounter that reaches first detection before giving up on it.
 const MAX_SPAWN_ATTEMPTS: usize = 10_000;
@@ -166,8 +170,20 @@ impl EncounterModel {
         )
     }
 
-    /// Moves both aircraft one step: own with `own_turn`, the intruder by its behaviour.
-    pub fn advance(&self, s: &EncounterState, own_turn: Turn, draw: u64) -> EncounterState {
+    /// Own aircraft after `action`: a bank (or straight) then one step, or [`DIRECT`].
+    fn own_step(&self, own: &Pose, action: usize) -> Pose {
+        match Turn::from_index(action) {
+            Some(turn) => own.advance(
+                turn.sign() * self.params.dynamics.bank_angle_rad,
+                self.step_m,
+            ),
+            None => own.step_towards(self.destination.0, self.destination.1, self.step_m),
+        }
+    }
+
+    /// Moves both aircraft one step: own with `action` (a turn's index or [`DIRECT`]), the
+    /// intruder by its behaviour.
+    pub fn advance(&self, s: &EncounterState, action: usize, draw: u64) -> EncounterState {
         let bank = self.params.dynamics.bank_angle_rad;
         let theirs = intruder_turn(
             self.params.intruder.behaviour,
@@ -177,7 +193,7 @@ impl EncounterModel {
             bank,
             draw,
         );
-        let own = s.own.advance(own_turn.sign() * bank, self.step_m);
+        let own = self.own_step(&s.own, action);
         let intruder_step_m = s.intruder_speed_mps * self.params.dynamics.flight_time_s;
         let intruder = s.intruder.advance(theirs.sign() * bank, intruder_step_m);
         let nmac_on_the_way = self.params.nmac_along_step() && {
@@ -199,14 +215,15 @@ impl EncounterModel {
     }
 
     /// Table 1, judged in the state the action leads to: −100 in an NMAC, otherwise +100
-    /// on arrival, otherwise −1 for banking and 0 for flying straight.
-    fn reward(&self, next: &EncounterState, own_turn: Turn) -> f64 {
+    /// on arrival, otherwise −1 for banking and 0 for flying straight (or [`DIRECT`]: the
+    /// mission's own flight is not a manoeuvre).
+    fn reward(&self, next: &EncounterState, action: usize) -> f64 {
         let r = &self.params.reward;
         if self.is_nmac(next) {
             r.nmac_reward
         } else if self.at_destination(&next.own) {
             r.destination_reward
-        } else if own_turn != Turn::Straight {
+        } else if matches!(Turn::from_index(action), Some(Turn::Left | Turn::Right)) {
             r.bank_reward
         } else {
             0.0
@@ -292,7 +309,7 @@ impl EncounterModel {
             return None;
         }
         for _ in 0..b.max_approach_steps {
-            s = self.advance(&s, self.towards_destination(&s.own), rng.gen());
+            s = self.advance(&s, self.default_action(&s), rng.gen());
             s.report_error_m = self.report_error(rng);
             if self.at_destination(&s.own) {
                 return None;
@@ -332,7 +349,12 @@ impl Pomdp for EncounterModel {
         self.sensor.count()
     }
     fn action_name(&self, action: usize) -> String {
-        Turn::from_index(action).map_or("?", Turn::name).to_string()
+        match Turn::from_index(action) {
+            Some(turn) => turn.name(),
+            None if action == DIRECT => "direct",
+            None => "?",
+        }
+        .to_string()
     }
     fn observation_name(&self, observation: usize) -> String {
         self.sensor.name(observation)
@@ -361,12 +383,11 @@ impl Pomdp for EncounterModel {
     }
 
     fn step(&self, s: &EncounterState, action: usize, rng: &mut Rng) -> Step<EncounterState> {
-        let turn = Turn::from_index(action).unwrap_or(Turn::Straight);
-        let mut next = self.advance(s, turn, rng.gen());
+        let mut next = self.advance(s, action, rng.gen());
         next.report_error_m = self.report_error(rng);
         Step {
             observation: self.observation(&next),
-            reward: self.reward(&next, turn),
+            reward: self.reward(&next, action),
             state: next,
         }
     }
@@ -393,8 +414,13 @@ impl Pomdp for EncounterModel {
         }
     }
 
+    /// The mission: `protocol.release_flight`'s discrete turn towards the destination, or
+    /// [`DIRECT`].
     fn default_action(&self, s: &EncounterState) -> usize {
-        self.towards_destination(&s.own).index()
+        match self.params.protocol.release_flight() {
+            ReleaseFlight::Turn => self.towards_destination(&s.own).index(),
+            ReleaseFlight::Direct => DIRECT,
+        }
     }
 
     fn initial_observation(&self, s: &EncounterState) -> Option<usize> {
@@ -588,7 +614,7 @@ mod tests {
             intruder_speed_mps: 2.5,
             ..m.sample_initial_state(&mut stream(1, Purpose::InitialBelief, &[0]))
         };
-        let next = m.advance(&s, Turn::Straight, 0);
+        let next = m.advance(&s, Turn::Straight.index(), 0);
         let flown = s.intruder.distance_to(next.intruder.x_m, next.intruder.y_m);
         assert!((flown - 2.5).abs() < 1e-9, "2.5 m in a 1 s step: {flown}");
         assert_eq!(
@@ -618,7 +644,7 @@ mod tests {
         };
         let mut straight = with_speeds();
         straight.params.intruder.behaviour = params::IntruderBehaviour::Straight;
-        let next = straight.advance(&s, Turn::Straight, 0);
+        let next = straight.advance(&s, Turn::Straight.index(), 0);
         assert!(
             straight.separation_m(&next) > 2.0,
             "apart again at the decision"
@@ -633,7 +659,43 @@ mod tests {
         // The paper judges at the decisions only.
         let mut at_decisions = straight.clone();
         at_decisions.params.reward.nmac_along_step = None;
-        assert!(!at_decisions.is_nmac(&at_decisions.advance(&s, Turn::Straight, 0)));
+        assert!(!at_decisions.is_nmac(&at_decisions.advance(&s, Turn::Straight.index(), 0)));
+    }
+
+    #[test]
+    fn a_direct_release_flies_straight_at_the_destination_free_of_bank_cost() {
+        let mut p = ModelParams::default();
+        p.protocol.release_flight = Some(ReleaseFlight::Direct);
+        p.intruder.behaviour = params::IntruderBehaviour::Straight;
+        let m = EncounterModel::new(p).unwrap();
+        // 10 m East of the track, heading North: the destination (0, 30) is 27° left.
+        let s = EncounterState {
+            own: Pose::new(10.0, 10.0, FRAC_PI_2),
+            intruder: Pose::new(-20.0, 0.0, 0.0),
+            speed_mps: 1.0,
+            intruder_speed_mps: 1.0,
+            nmac_on_the_way: false,
+            steps: 0,
+            circling: Turn::Left,
+            report_error_m: [0.0, 0.0],
+        };
+        assert_eq!(m.default_action(&s), DIRECT);
+        assert_eq!(m.action_name(DIRECT), "direct");
+        let step = m.step(&s, DIRECT, &mut stream(0, Purpose::Evaluation, &[0]));
+        let own = step.state.own;
+        let bearing = s.own.bearing_to(0.0, 30.0);
+        assert!(
+            (own.heading_rad - bearing).abs() < 1e-12,
+            "heads for it at once"
+        );
+        assert!(
+            (s.own.distance_to(own.x_m, own.y_m) - 1.0).abs() < 1e-12,
+            "one step"
+        );
+        assert_eq!(step.reward, 0.0, "the mission's turn is not a manoeuvre");
+        // The paper's release turns π/6 at most, and pays for it.
+        let paper = model();
+        assert_eq!(paper.default_action(&s), Turn::Left.index());
     }
 
     #[test]

@@ -257,6 +257,19 @@ pub struct InitialBelief {
     pub late_fraction: f64,
 }
 
+/// How own aircraft flies to the destination while the collision avoidance is released
+/// (the model's default policy).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ReleaseFlight {
+    /// The paper's: the model's own discrete turn towards the destination each step
+    /// (`Pose::turn_towards`), then one step.
+    #[default]
+    Turn,
+    /// Straight at the destination at once, as PX4's mission mode flies to its waypoint.
+    Direct,
+}
+
 /// How a policy graph is walked.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -271,6 +284,18 @@ pub struct Protocol {
     /// releases.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub clear_range_m: Option<f64>,
+    /// How own aircraft flies while released: `"turn"` (the paper's default policy, the
+    /// model's discrete turns) or `"direct"` (straight at the destination, as PX4's mission
+    /// mode does). Unset: `"turn"`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub release_flight: Option<ReleaseFlight>,
+}
+
+impl Protocol {
+    /// How own aircraft flies while released.
+    pub fn release_flight(&self) -> ReleaseFlight {
+        self.release_flight.unwrap_or_default()
+    }
 }
 
 /// All parameters of the encounter model.
@@ -354,6 +379,7 @@ impl Default for Protocol {
         Protocol {
             max_unseen_steps: 3,
             clear_range_m: None,
+            release_flight: None,
         }
     }
 }

@@ -312,17 +312,7 @@ impl Simulator {
     fn reference(&self, own: &Pose, command: Command) -> Pose {
         match command {
             Command::Bank(_) => self.guidance.setpoint(own, command),
-            Command::Release => {
-                let (x, y) = self.model.destination();
-                let bearing = own.bearing_to(x, y);
-                let to_go = own.distance_to(x, y);
-                let step = self.guidance.step_m.min(to_go);
-                Pose::new(
-                    own.x_m + step * bearing.cos(),
-                    own.y_m + step * bearing.sin(),
-                    bearing,
-                )
-            }
+            Command::Release => self.guidance.direct(own),
         }
     }
 }

@@ -456,6 +456,20 @@ mod tests {
         EncounterModel::new(ModelParams::default()).unwrap()
     }
 
+    /// Both aircraft at the paper's 1 m/s, at the start of an encounter.
+    fn state(own: Pose, intruder: Pose) -> EncounterState {
+        EncounterState {
+            own,
+            intruder,
+            speed_mps: 1.0,
+            intruder_speed_mps: 1.0,
+            nmac_on_the_way: false,
+            steps: 0,
+            circling: Turn::Left,
+            report_error_m: [0.0, 0.0],
+        }
+    }
+
     #[test]
     fn only_n_is_limited_and_by_max_unseen_steps() {
         let n = Observation::None.index();
@@ -502,16 +516,10 @@ mod tests {
     #[test]
     fn rewards_follow_table_one() {
         let m = model();
-        let s = EncounterState {
-            own: Pose::new(0.0, 0.0, FRAC_PI_2),
-            intruder: Pose::new(0.0, 9.0, -FRAC_PI_2),
-            speed_mps: 1.0,
-            intruder_speed_mps: 1.0,
-            nmac_on_the_way: false,
-            steps: 0,
-            circling: Turn::Left,
-            report_error_m: [0.0, 0.0],
-        };
+        let s = state(
+            Pose::new(0.0, 0.0, FRAC_PI_2),
+            Pose::new(0.0, 9.0, -FRAC_PI_2),
+        );
         let mut straight_intruder = m.clone();
         straight_intruder.params.intruder.behaviour = params::IntruderBehaviour::Straight;
         assert_eq!(
@@ -565,16 +573,7 @@ mod tests {
     #[test]
     fn upper_bound_is_never_below_what_flying_straight_home_earns() {
         let m = model();
-        let s = EncounterState {
-            own: Pose::new(0.0, 10.0, FRAC_PI_2),
-            intruder: Pose::new(50.0, 0.0, 0.0),
-            speed_mps: 1.0,
-            intruder_speed_mps: 1.0,
-            nmac_on_the_way: false,
-            steps: 0,
-            circling: Turn::Left,
-            report_error_m: [0.0, 0.0],
-        };
+        let s = state(Pose::new(0.0, 10.0, FRAC_PI_2), Pose::new(50.0, 0.0, 0.0));
         // 20 m to go, radius 2 m: 18 steps, the last one paid.
         let expected = 100.0 * 0.95f64.powi(17);
         assert!((m.upper_bound(&s) - expected).abs() < 1e-9);
@@ -633,14 +632,11 @@ mod tests {
         // Head-on 1.5 m abeam and 2 m ahead, closing at 4 m/s: 2.5 m apart before and after
         // the step, 1.5 m half-way through it.
         let s = EncounterState {
-            own: Pose::new(0.0, 0.0, FRAC_PI_2),
-            intruder: Pose::new(1.5, 2.0, -FRAC_PI_2),
-            speed_mps: 1.0,
             intruder_speed_mps: 3.0,
-            nmac_on_the_way: false,
-            steps: 0,
-            circling: Turn::Left,
-            report_error_m: [0.0, 0.0],
+            ..state(
+                Pose::new(0.0, 0.0, FRAC_PI_2),
+                Pose::new(1.5, 2.0, -FRAC_PI_2),
+            )
         };
         let mut straight = with_speeds();
         straight.params.intruder.behaviour = params::IntruderBehaviour::Straight;
@@ -669,16 +665,7 @@ mod tests {
         p.intruder.behaviour = params::IntruderBehaviour::Straight;
         let m = EncounterModel::new(p).unwrap();
         // 10 m East of the track, heading North: the destination (0, 30) is 27° left.
-        let s = EncounterState {
-            own: Pose::new(10.0, 10.0, FRAC_PI_2),
-            intruder: Pose::new(-20.0, 0.0, 0.0),
-            speed_mps: 1.0,
-            intruder_speed_mps: 1.0,
-            nmac_on_the_way: false,
-            steps: 0,
-            circling: Turn::Left,
-            report_error_m: [0.0, 0.0],
-        };
+        let s = state(Pose::new(10.0, 10.0, FRAC_PI_2), Pose::new(-20.0, 0.0, 0.0));
         assert_eq!(m.default_action(&s), DIRECT);
         assert_eq!(m.action_name(DIRECT), "direct");
         let step = m.step(&s, DIRECT, &mut stream(0, Purpose::Evaluation, &[0]));

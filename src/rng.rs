@@ -44,6 +44,9 @@ pub enum Purpose {
     SolverReport = 13,
     /// The simulations behind a finite-state problem's cached α-values (the solver).
     Alpha = 14,
+    /// A simulated intruder's report errors (`sensor.position_sigma_m`), one pair per
+    /// decision.
+    ReportError = 15,
 }
 
 /// SplitMix64 finaliser: a bijective mixer with full avalanche.

@@ -277,6 +277,38 @@ fn a_campaign_is_the_same_on_one_thread_and_two() {
     }
 }
 
+/// The shipped informed policy's simulator, with the reports' error set to `sigma_m`.
+fn informed(sigma_m: f64) -> Simulator {
+    let policy = Arc::new(EncounterPolicy::load(&repo("policies/informed.json")).unwrap());
+    let text = std::fs::read_to_string(repo("config/sim.toml")).unwrap();
+    let params: SimParams = toml::from_str(&text).unwrap();
+    let mut model = policy.model.params().clone();
+    model.sensor.position_sigma_m = Some(sigma_m);
+    let model = px4_cas::encounter::EncounterModel::new(model).unwrap();
+    Simulator::new(model, params, VehicleModel::Ideal, Some(policy))
+}
+
+#[test]
+fn intruders_are_reported_with_the_models_position_error_the_same_for_every_run() {
+    let (exact, noisy) = (informed(0.0), informed(1.0));
+    let fly = |sim: &Simulator, c, i| sim.encounter(Scenario::Crossing, 5, i, c, true).unwrap();
+    let mut differ = 0;
+    for i in 0..20 {
+        // The errors move what the controllers see, never the aircraft themselves.
+        let unequipped = ControllerKind::Unequipped;
+        assert_eq!(fly(&exact, unequipped, i), fly(&noisy, unequipped, i));
+        for c in [ControllerKind::RuleBased, ControllerKind::Mcvi] {
+            let a = fly(&noisy, c, i);
+            assert_eq!(a, fly(&noisy, c, i), "the same errors on every run");
+            differ += usize::from(a != fly(&exact, c, i));
+        }
+    }
+    assert!(
+        differ >= 10,
+        "reports with a 1 m error changed {differ} of 40 flights"
+    );
+}
+
 #[test]
 fn every_scenario_flies_with_every_controller_and_vehicle() {
     for vehicle in VehicleModel::ALL {

@@ -37,7 +37,8 @@ use crate::daemon::frames::{
 use crate::daemon::Sender;
 use crate::encounter::geometry::Pose;
 use crate::encounter::params::ModelParams;
-use crate::sim::campaign::{campaign_encounter, intruder_draws};
+use crate::rng::Purpose;
+use crate::sim::campaign::{campaign_encounter, intruder_stream};
 use crate::sim::flight::Flying;
 use crate::sim::scenario::{Encounter, Scenario};
 
@@ -245,7 +246,12 @@ impl Injector {
             .intruders
             .iter()
             .enumerate()
-            .map(|(j, s)| Flying::new(*s, intruder_draws(params.scenario, params.seed, 0, j)))
+            .map(|(j, s)| {
+                Flying::new(
+                    *s,
+                    intruder_stream(params.scenario, params.seed, 0, j, Purpose::Intruder),
+                )
+            })
             .collect();
         let report = InjectorReport {
             scenario: params.scenario.name().into(),

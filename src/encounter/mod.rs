@@ -93,13 +93,7 @@ impl EncounterModel {
     /// The intruder as the sensor reports it in state `s`: its position (with the
     /// report's error) and velocity.
     pub fn reported_intruder(&self, s: &EncounterState) -> Intruder {
-        let [ex, ey] = s.report_error_m;
-        let reported = Pose::new(
-            s.intruder.x_m + ex,
-            s.intruder.y_m + ey,
-            s.intruder.heading_rad,
-        );
-        Intruder::flying(0, &reported, s.intruder_speed_mps)
+        Intruder::flying(0, &s.intruder, s.intruder_speed_mps).reported_with(s.report_error_m)
     }
 
     /// The observation in state `s`: eqs. (7)–(9), or the informed sensor's.
@@ -115,18 +109,9 @@ impl EncounterModel {
         geometry::observe(&s.own, t.x_m, t.y_m, self.sensor.range_m())
     }
 
-    /// A fresh report error: two independent N(0, σ²) draws (Box–Muller); draws nothing
-    /// when σ = 0, so the paper's model keeps its random streams.
+    /// A fresh report error ([`sensor::report_error`] with `sensor.position_sigma_m`).
     fn report_error(&self, rng: &mut Rng) -> [f64; 2] {
-        let sigma = self.params.sensor.position_sigma_m();
-        if sigma <= 0.0 {
-            return [0.0, 0.0];
-        }
-        let u1: f64 = 1.0 - rng.gen::<f64>();
-        let u2: f64 = rng.gen();
-        let r = sigma * (-2.0 * u1.ln()).sqrt();
-        let (s, c) = (2.0 * std::f64::consts::PI * u2).sin_cos();
-        [r * c, r * s]
+        sensor::report_error(self.params.sensor.position_sigma_m(), rng)
     }
 
     /// Whether the sensor detects the intruder in `s`.

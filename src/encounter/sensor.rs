@@ -18,6 +18,10 @@
 
 use std::f64::consts::PI;
 
+use rand::Rng as _;
+
+use crate::rng::Rng;
+
 use super::geometry::{observe, Pose};
 use super::params::{ObservationKind, Sensor};
 
@@ -42,6 +46,15 @@ impl Intruder {
             y_m,
             vx_mps: 0.0,
             vy_mps: 0.0,
+        }
+    }
+
+    /// The track as reported with a position error of (East, North) m.
+    pub fn reported_with(self, [ex, ey]: [f64; 2]) -> Intruder {
+        Intruder {
+            x_m: self.x_m + ex,
+            y_m: self.y_m + ey,
+            ..self
         }
     }
 
@@ -90,6 +103,20 @@ pub enum SensorModel {
         /// Inner bin edges, ascending, all below `range_m`.
         bin_edges_m: Vec<f64>,
     },
+}
+
+/// A fresh error of a reported position, (East, North) m: two independent N(0, σ²) draws
+/// (Box–Muller). Draws nothing when σ = 0, so a model or a simulation without report errors
+/// keeps its random streams.
+pub fn report_error(sigma_m: f64, rng: &mut Rng) -> [f64; 2] {
+    if sigma_m <= 0.0 {
+        return [0.0, 0.0];
+    }
+    let u1: f64 = 1.0 - rng.gen::<f64>();
+    let u2: f64 = rng.gen();
+    let r = sigma_m * (-2.0 * u1.ln()).sqrt();
+    let (s, c) = (2.0 * PI * u2).sin_cos();
+    [r * c, r * s]
 }
 
 /// The observation index of "nothing detected" in every sensor model.

@@ -40,7 +40,7 @@ impl Simulator {
         let mut c = self.controller(controller)?;
         Some(self.fly(
             &encounter,
-            |j| intruder_draws(scenario, seed, index, j),
+            |j, purpose| intruder_stream(scenario, seed, index, j, purpose),
             c.as_mut(),
             trace,
         ))
@@ -59,10 +59,17 @@ pub fn campaign_encounter(
     scenario.encounter(params, &mut stream(seed, Purpose::Scenario, &[key, index]))
 }
 
-/// The turn draws of intruder `j` in encounter `index` of a `scenario` campaign.
-pub fn intruder_draws(scenario: Scenario, seed: u64, index: u64, j: usize) -> Rng {
+/// The stream for `purpose` of intruder `j` in encounter `index` of a `scenario` campaign:
+/// its turns ([`Purpose::Intruder`]) or its report errors ([`Purpose::ReportError`]).
+pub fn intruder_stream(
+    scenario: Scenario,
+    seed: u64,
+    index: u64,
+    j: usize,
+    purpose: Purpose,
+) -> Rng {
     let key = scenario.stream_key();
-    stream(seed, Purpose::Intruder, &[key, index, j as u64])
+    stream(seed, purpose, &[key, index, j as u64])
 }
 
 /// What to fly.

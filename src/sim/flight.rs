@@ -30,9 +30,9 @@ use crate::cas::{Avoidance, Command, RuleBased, Unequipped};
 use crate::encounter::geometry::{Pose, Turn};
 use crate::encounter::intruder::intruder_turn;
 use crate::encounter::policy::EncounterPolicy;
-use crate::encounter::sensor::SensorModel;
+use crate::encounter::sensor::{report_error, SensorModel};
 use crate::encounter::EncounterModel;
-use crate::rng::Rng;
+use crate::rng::{Purpose, Rng};
 
 /// How own aircraft flies the commands.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -180,12 +180,14 @@ impl Simulator {
         })
     }
 
-    /// Flies `encounter` with `controller`; the intruders' turns come from `draws(j)` for
-    /// intruder j, one draw per decision, so every controller meets the same intruders.
+    /// Flies `encounter` with `controller`. Intruder j's turns come from
+    /// `streams(j, Purpose::Intruder)`, one draw per decision, and the errors of its reports
+    /// (the model's `sensor.position_sigma_m`) from `streams(j, Purpose::ReportError)`, so
+    /// every controller meets the same intruders, reported the same.
     pub fn fly(
         &self,
         encounter: &Encounter,
-        draws: impl Fn(usize) -> Rng,
+        streams: impl Fn(usize, Purpose) -> Rng,
         controller: &mut dyn Avoidance,
         trace: bool,
     ) -> Flight {
@@ -199,7 +201,11 @@ impl Simulator {
             .intruders
             .iter()
             .enumerate()
-            .map(|(j, s)| Flying::new(*s, draws(j)))
+            .map(|(j, s)| Flying::new(*s, streams(j, Purpose::Intruder)))
+            .collect();
+        let sigma_m = p.sensor.position_sigma_m();
+        let mut report_errors: Vec<Rng> = (0..intruders.len())
+            .map(|j| streams(j, Purpose::ReportError))
             .collect();
         let mut positions: Vec<Point> = intruders.iter().map(|i| i.at(0.0)).collect();
         let mut tracks: Vec<Intruder> = Vec::with_capacity(intruders.len());
@@ -222,12 +228,12 @@ impl Simulator {
         'flight: for k in 0..decisions {
             let own = Pose::new(vehicle.x_m, vehicle.y_m, vehicle.heading_rad);
             tracks.clear();
-            tracks.extend(
-                intruders
-                    .iter()
-                    .zip(0u32..)
-                    .map(|(i, id)| Intruder::flying(id, &i.next, i.speed_mps())),
-            );
+            tracks.extend(intruders.iter().zip(&mut report_errors).zip(0u32..).map(
+                |((i, errors), id)| {
+                    Intruder::flying(id, &i.next, i.speed_mps())
+                        .reported_with(report_error(sigma_m, errors))
+                },
+            ));
             let own_motion = match self.vehicle {
                 VehicleModel::Ideal => Own::flying(own, speed_mps),
                 VehicleModel::Multicopter => Own {

@@ -67,7 +67,7 @@ pub fn run(
                     let mut c = sim.controller(*kind)?;
                     let f = sim.fly(
                         &encounter,
-                        |j| stream(seed, Purpose::Intruder, &[SWEEP_KEY, a as u64, i, j as u64]),
+                        |j, purpose| stream(seed, purpose, &[SWEEP_KEY, a as u64, i, j as u64]),
                         c.as_mut(),
                         false,
                     );

@@ -33,7 +33,8 @@ runs="$out/campaigns.jsonl"
 : > "$runs"
 for v in ideal multicopter; do
   n=$ideal; [ "$v" = multicopter ] && n=$multicopter
-  for s in opposite random head-on crossing overtaking circling intercepting two-intruders; do
+  for s in opposite random head-on crossing overtaking circling intercepting two-intruders \
+    fast-crossing overtaken three-intruders; do
     for c in unequipped rule-based mcvi mcvi-flight mcvi-informed; do
       extra=(); name=$c
       [ "$c" = mcvi-flight ] && { extra=("${flight[@]}"); c=mcvi; }

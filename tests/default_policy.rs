@@ -96,7 +96,7 @@ fn resolving_with_the_recorded_seed_reproduces_the_flight_policy() {
     resolving_reproduces("policies/flight.json", "config/model-flight.toml");
 }
 
-/// The same for the informed policy: about three minutes on 2 cores, so not in the suite
+/// The same for the informed policy: five to six minutes on 2 cores, so not in the suite
 /// either: `cargo test --release --test default_policy -- --ignored`.
 #[test]
 #[ignore]

@@ -5,8 +5,8 @@
 # Usage: scripts/experiments.sh [ENCOUNTERS_IDEAL] [ENCOUNTERS_MULTICOPTER]
 set -euo pipefail
 cd "$(dirname "$0")/.."
-ideal=${1:-100000}
-multicopter=${2:-10000}
+ideal=${1:-1000000}
+multicopter=${2:-100000}
 out=docs/results
 mkdir -p "$out"
 cargo build --release --locked --quiet

@@ -230,8 +230,8 @@ fn bad_informed_sensor_speed_and_release_settings_are_refused_naming_the_key() {
         ),
         (
             &informed,
-            "max_unseen_steps = 1",
-            "max_unseen_steps = 1\nrelease_flight = \"straight\"",
+            "release_flight = \"direct\"",
+            "release_flight = \"straight\"",
             "protocol.release_flight",
             "unknown variant `straight`, expected `turn` or `direct`",
         ),

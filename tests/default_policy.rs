@@ -120,3 +120,38 @@ fn policy_info_reports_the_walk_each_shipped_policy_was_solved_for() {
         assert_eq!(info["nodes"], p.graph.len(), "{policy}");
     }
 }
+
+/// The policy the shipped daemon configuration flies banks away from a head-on intruder
+/// first seen close ahead, on either side. The daemon re-enters the graph so after a
+/// telemetry gap (`tests/faults.rs`, "telemetry gap"); a policy whose entry flies straight
+/// collides there (docs/experiments.md, "The informed policy").
+#[test]
+fn the_daemons_policy_banks_away_from_a_close_head_on_intruder_at_first_sight() {
+    use px4_cas::cas::classifier::{classify, Intruder, Own};
+    use px4_cas::cas::executor::McviExecutor;
+    use px4_cas::cas::{Avoidance, Command};
+    use px4_cas::encounter::geometry::{Pose, Turn};
+    use std::f64::consts::FRAC_PI_2;
+
+    let text = std::fs::read_to_string(root().join("config/px4-cas.toml")).unwrap();
+    let config: toml::Value = toml::from_str(&text).unwrap();
+    let file = config["policy"]["file"].as_str().expect("[policy] file");
+    let policy = std::sync::Arc::new(EncounterPolicy::load(&root().join(file)).unwrap());
+    let own = Own::flying(Pose::new(0.0, 0.0, FRAC_PI_2), 1.0);
+    // 4 m ahead, 0.5 m to the East (right) or West (left), flying South at our speed.
+    for (x_m, away) in [(0.5, Turn::Left), (-0.5, Turn::Right)] {
+        let intruder = Intruder::flying(7, &Pose::new(x_m, 4.0, -FRAC_PI_2), 1.0);
+        let mut executor = McviExecutor::new(policy.clone());
+        let sensor = executor
+            .sensor()
+            .expect("a policy brings its sensor")
+            .clone();
+        let seen = classify(&sensor, &own, &[intruder]).observation;
+        assert_eq!(
+            executor.decide(seen),
+            Command::Bank(away),
+            "{file}: intruder 4 m ahead, {x_m} m East, seen as {}",
+            sensor.name(seen)
+        );
+    }
+}

@@ -28,7 +28,8 @@ pub struct Step<S> {
 
 /// A POMDP with finitely many actions and observations and any state type, given as a
 /// simulator. Actions and observations are indices `0..num_actions()` and
-/// `0..num_observations()`.
+/// `0..num_observations()` (the default policy may have one more action of its own, see
+/// [`Pomdp::default_action`]).
 ///
 /// The optional methods describe how a policy graph hands control to and takes it back from
 /// the problem's *default policy* (`default_action`): a graph node marked terminal, or a
@@ -62,6 +63,9 @@ pub trait Pomdp: Sync {
     fn upper_bound(&self, state: &Self::State) -> f64;
     /// The default policy: what to do when no policy graph node is in charge. It must only
     /// use the part of the state the agent knows (e.g. its own pose), never hidden parts.
+    /// It may return an action at or beyond `num_actions()` that only the default policy
+    /// takes (the encounter model's `DIRECT`): `step` must accept it, and no graph node
+    /// ever carries it.
     fn default_action(&self, state: &Self::State) -> usize;
 
     /// The observation the agent has already made in an initial state, if the problem's b0

@@ -15,19 +15,20 @@ echo "== cargo clippy (all targets, -D warnings)"
 cargo clippy --release --all-targets --locked -- -D warnings
 
 echo "== cargo test (release: the solver tests run real solves): build"
-cargo test --release --all-targets --locked --no-run
+mkdir -p target/background
+cargo test --release --all-targets --locked --no-run --message-format=json-render-diagnostics \
+    >target/background/test-build.json
 
 # The fuzz targets and cargo-deb compile in the background at the lowest priority while the
 # tests run: much of the tests' wall time is real-time flights that leave both cores idle.
 # The steps that need them wait for them, and show their log if they failed.
-mkdir -p target/background
 nice -n 19 scripts/fuzz.sh build 5 >target/background/fuzz-build.log 2>&1 &
 fuzz_build=$!
 nice -n 19 scripts/deb-test.sh --tools-only >target/background/deb-tools.log 2>&1 &
 deb_tools=$!
 # On an early exit the background steps stop too, with every process they started.
 kill_tree() { local c; for c in $(pgrep -P "$1"); do kill_tree "$c"; done; kill "$1" 2>/dev/null || true; }
-trap 'kill_tree "$fuzz_build"; kill_tree "$deb_tools"; wait' EXIT
+trap 'kill_tree "$fuzz_build"; kill_tree "$deb_tools"; [ -z "${solver_run:-}" ] || kill_tree "$solver_run"; wait' EXIT
 # await PID LOG WHAT: waits for a background step; its log and a failure if it failed.
 await() {
     if ! wait "$1"; then
@@ -37,8 +38,39 @@ await() {
     fi
 }
 
-echo "== cargo test (release: the solver tests run real solves): run"
-cargo test --release --all-targets --locked
+# The CPU-bound solver tests (each solves for a minute or two) run beside the rest, whose
+# flights are in real time and leave the cores idle; at nice 19 they do not delay a flight.
+# Cargo holds its build lock while it runs tests, so they run as their binaries, from the
+# package root as cargo would.
+solver_tests=(tiger_family default_policy)
+test_binary() {
+    python3 -c 'import json, sys
+for line in open(sys.argv[1]):
+    m = json.loads(line)
+    if m.get("reason") == "compiler-artifact" and m["target"]["name"] == sys.argv[2] and "test" in m["target"]["kind"] and m.get("executable"):
+        print(m["executable"])' target/background/test-build.json "$1"
+}
+solver_bins=()
+for t in "${solver_tests[@]}"; do
+    bin=$(test_binary "$t")
+    [ -n "$bin" ] || { echo "scripts/test.sh: no test binary for tests/$t.rs" >&2; exit 1; }
+    solver_bins+=("$bin")
+done
+(for bin in "${solver_bins[@]}"; do echo "     Running $bin"; nice -n 19 "$bin" || exit 1; done) \
+    >target/background/solver-tests.log 2>&1 &
+solver_run=$!
+other_tests=()
+for f in tests/*.rs; do
+    t=$(basename "$f" .rs)
+    [[ " ${solver_tests[*]} " == *" $t "* ]] || other_tests+=(--test "$t")
+done
+
+echo "== cargo test (release: the solver tests run real solves): run (all but ${solver_tests[*]})"
+cargo test --release --locked --lib --bins --examples --benches "${other_tests[@]}"
+
+echo "== cargo test: ${solver_tests[*]}, run beside the tests above"
+await "$solver_run" target/background/solver-tests.log "the solver tests (${solver_tests[*]})"
+cat target/background/solver-tests.log
 
 echo "== a campaign as a Slurm array job on a single-node Slurm cluster started here (installs slurm-wlm and munge)"
 scripts/slurm/campaign-test.sh

@@ -542,11 +542,7 @@ fn the_daemon_follows_the_policy_graph() {
     for r in sim.records.iter().filter(|r| r.passive.is_none()) {
         let command = executor.decide(observation_index(r.observation.as_deref().unwrap()));
         assert_eq!(executor.node(), r.node, "t = {}", r.t_s);
-        let action = match command {
-            px4_cas::cas::Command::Bank(t) => t.name(),
-            px4_cas::cas::Command::Release => "release",
-        };
-        assert_eq!(Some(action), r.action, "t = {}", r.t_s);
+        assert_eq!(Some(command.name()), r.action, "t = {}", r.t_s);
         engaged += usize::from(r.node.is_some());
         if r.node.is_some() {
             assert!(

@@ -26,7 +26,7 @@ use std::sync::Arc;
 
 use px4_cas::bench::rig::{quantile, RigSpec};
 use px4_cas::cas::executor::McviExecutor;
-use px4_cas::cas::{self, Avoidance};
+use px4_cas::cas::Avoidance;
 use px4_cas::encounter::geometry::Observation;
 use px4_cas::encounter::policy::EncounterPolicy;
 use px4_cas::sim::scenario::Scenario;
@@ -89,10 +89,7 @@ fn walked_as_the_simulator_walks(f: &Flight) -> Result<(), String> {
         };
         let command = executor.decide(o.index());
         decided += 1;
-        let action = match command {
-            cas::Command::Bank(turn) => Value::from(turn.name()),
-            cas::Command::Release => Value::from("release"),
-        };
+        let action = Value::from(command.name());
         let node = executor.node().map_or(Value::Null, Value::from);
         check(
             r["node"] == node && r["action"] == action,

@@ -142,6 +142,7 @@ fn informed() -> SensorModel {
         range_m: RANGE_M,
         sectors: 8,
         bin_edges_m: vec![4.0, 7.0],
+        altitude_edges_m: vec![],
     }
 }
 
@@ -180,6 +181,8 @@ fn classification_is_invariant_under_moving_both_aircraft_together() {
                     y_m: y + oy,
                     vx_mps: *vx_mps,
                     vy_mps: *vy_mps,
+                    z_m: 0.0,
+                    vz_mps: 0.0,
                 })
                 .collect();
             prop_assume!(!intruders.iter().any(

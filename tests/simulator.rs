@@ -404,3 +404,127 @@ fn bad_simulator_input_is_refused_with_a_reason() {
         "{err}"
     );
 }
+
+/// The 3-D model (`config/model-3d.toml`) on `vehicle`, without a policy.
+fn three_d(vehicle: VehicleModel) -> Simulator {
+    let params = px4_cas::encounter::params::ModelParams::load(&repo("config/model-3d.toml"))
+        .expect("the shipped 3-D model loads");
+    let model = px4_cas::encounter::EncounterModel::new(params).unwrap();
+    let text = std::fs::read_to_string(repo("config/sim.toml")).unwrap();
+    Simulator::new(model, toml::from_str(&text).unwrap(), vehicle, None)
+}
+
+/// Climbs whenever anything is detected, otherwise flies the mission.
+struct ClimbWhenSeen;
+
+impl px4_cas::cas::Avoidance for ClimbWhenSeen {
+    fn decide(&mut self, observation: usize) -> px4_cas::cas::Command {
+        use px4_cas::encounter::vertical::Manoeuvre;
+        match observation {
+            0 => px4_cas::cas::Command::Release,
+            _ => px4_cas::cas::Command::Manoeuvre(Manoeuvre::Climb),
+        }
+    }
+}
+
+#[test]
+fn in_3d_climbing_over_an_equal_speed_pursuer_escapes_it_and_the_flight_returns_to_altitude() {
+    use px4_cas::sim::campaign::{campaign_encounter, intruder_stream};
+    for vehicle in VehicleModel::ALL {
+        let sim = three_d(vehicle);
+        let (mut escaped, mut caught, mut completed) = (0, 0, 0);
+        for i in 0..40 {
+            let encounter = campaign_encounter(sim.model.params(), Scenario::Intercepting, 1, i);
+            let fly = |c: &mut dyn px4_cas::cas::Avoidance| {
+                let streams =
+                    |j, purpose| intruder_stream(Scenario::Intercepting, 1, i, j, purpose);
+                sim.fly(&encounter, streams, c, false).metrics
+            };
+            let unequipped = fly(&mut px4_cas::cas::Unequipped);
+            let climbing = fly(&mut ClimbWhenSeen);
+            caught += usize::from(unequipped.nmac);
+            escaped += usize::from(unequipped.nmac && !climbing.nmac);
+            completed += usize::from(climbing.completed());
+            assert!(climbing.altitude_change_m > 0.0);
+            assert_eq!(
+                unequipped.altitude_change_m, 0.0,
+                "the mission keeps its altitude"
+            );
+        }
+        // The pursuer stays at the mission's altitude: climbing clear of the ±1.5 m
+        // cylinder is an escape no turn at equal speed gives.
+        assert!(
+            caught >= 30,
+            "{vehicle}: the pursuer caught the unequipped {caught} of 40"
+        );
+        // Not always: this blind rule climbs while the pursuer is seen and descends into it
+        // on release when it is still near.
+        assert!(
+            escaped >= caught * 3 / 4,
+            "{vehicle}: escaped {escaped} of {caught}"
+        );
+        // Back at the mission's altitude and on to the destination, unless the pursuer kept
+        // it climbing until the time limit.
+        assert!(completed >= 36, "{vehicle}: {completed} of 40 completed");
+    }
+}
+
+#[test]
+fn three_d_scenarios_place_their_intruders_off_the_missions_altitude() {
+    use px4_cas::sim::campaign::campaign_encounter;
+    let sim = three_d(VehicleModel::Ideal);
+    let p = sim.model.params();
+    for i in 0..200 {
+        let offset = &campaign_encounter(p, Scenario::AltitudeOffset, 1, i).intruders[0];
+        assert!(offset.z_m.abs() <= 10.0 && offset.vz_mps == 0.0);
+        let through = &campaign_encounter(p, Scenario::ClimbingThrough, 1, i).intruders[0];
+        // Climbing or descending at 0.5–1.5 m/s, level with own track when it reaches the
+        // crossing point (after 10–20 s).
+        assert!((0.5..=1.5).contains(&through.vz_mps.abs()));
+        let crossing_s = -through.z_m / through.vz_mps;
+        assert!(
+            (10.0 - 1e-9..=20.0 + 1e-9).contains(&crossing_s),
+            "{crossing_s}"
+        );
+        let pursuer = &campaign_encounter(p, Scenario::Pursuing3d, 1, i).intruders[0];
+        assert!(pursuer.pursues_altitude && pursuer.z_m.abs() <= 5.0);
+    }
+    for s in Scenario::ALL {
+        let level = campaign_encounter(p, s, 1, 0)
+            .intruders
+            .iter()
+            .all(|i| i.z_m == 0.0 && i.vz_mps == 0.0);
+        assert_eq!(level, !s.is_3d(), "{s}");
+    }
+}
+
+#[test]
+fn a_3d_pursuer_follows_own_altitude_at_its_own_vertical_speed() {
+    use px4_cas::encounter::geometry::Pose;
+    use px4_cas::rng::{stream, Purpose};
+    use px4_cas::sim::campaign::campaign_encounter;
+    use px4_cas::sim::flight::Flying;
+    let sim = three_d(VehicleModel::Ideal);
+    let start = px4_cas::sim::scenario::IntruderStart {
+        z_m: 5.0,
+        ..campaign_encounter(sim.model.params(), Scenario::Pursuing3d, 1, 0).intruders[0]
+    };
+    let mut pursuer = Flying::new(start, stream(1, Purpose::Intruder, &[0]));
+    let own = Pose::new(0.0, 0.0, std::f64::consts::FRAC_PI_2);
+    // Own at the mission's altitude: down at its 1 m/s.
+    pursuer.decide(&own, 0.0, std::f64::consts::FRAC_PI_6, 1.0);
+    assert_eq!(pursuer.next_altitude(), (4.0, -1.0));
+    // Own climbs to 4.5 m: up at 0.5 m/s, onto it.
+    pursuer.decide(&own, 4.5, std::f64::consts::FRAC_PI_6, 1.0);
+    assert_eq!(pursuer.next_altitude(), (4.5, 0.5));
+    assert_eq!(pursuer.altitude_at(0.5), 4.25);
+    // A level intruder keeps its altitude whatever own does.
+    let level = px4_cas::sim::scenario::IntruderStart {
+        pursues_altitude: false,
+        vz_mps: 0.0,
+        ..start
+    };
+    let mut level = Flying::new(level, stream(1, Purpose::Intruder, &[0]));
+    level.decide(&own, 0.0, std::f64::consts::FRAC_PI_6, 1.0);
+    assert_eq!(level.next_altitude(), (5.0, 0.0));
+}

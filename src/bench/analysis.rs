@@ -211,7 +211,7 @@ pub fn analyze(text: &str, params: &ModelParams) -> Result<Analysis, String> {
                 .or_insert_with(|| MetricsAccumulator::new(here, destination, radius_m, &[at]));
             analysis.intruders.entry(t.icao).or_default().push(at);
         }
-        if model.at_destination(&own) {
+        if model.at_destination(&own, 0.0) {
             analysis.reached = true;
             own_metrics.arrive(line.t_s - mission_start_s.unwrap_or(0.0));
         }

@@ -355,7 +355,7 @@ impl Injector {
         // Decision k is taken at k periods; the one for the step under way is due.
         while (self.decisions as f64) * period_s <= t_s {
             for i in &mut self.intruders {
-                i.decide(&own.pose, bank, period_s);
+                i.decide(&own.pose, 0.0, bank, period_s);
             }
             self.decisions += 1;
         }

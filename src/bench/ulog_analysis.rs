@@ -762,7 +762,7 @@ pub fn analyze_ulog(log: &FlightLog, params: &ModelParams) -> Result<UlogAnalysi
             y_m: o.at.1,
             heading_rad: 0.0,
         };
-        if model.at_destination(&pose) {
+        if model.at_destination(&pose, 0.0) {
             reached = true;
             path.arrive(o.t_s - path_start_s);
             break;

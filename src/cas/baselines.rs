@@ -40,6 +40,7 @@ impl Avoidance for Unequipped {
 fn action(model: &EncounterModel, command: Command, state: &EncounterState) -> usize {
     match command {
         Command::Bank(turn) => turn.index(),
+        Command::Manoeuvre(m) => m.index(),
         Command::Release => model.default_action(state),
     }
 }

@@ -207,6 +207,7 @@ mod tests {
             range_m: 15.0,
             sectors: 8,
             bin_edges_m: vec![5.0, 10.0],
+            altitude_edges_m: vec![],
         };
         let own = Own::flying(own(), 1.0);
         // Behind and a little right, at rest while we fly away from it: opening.

@@ -10,7 +10,6 @@
 use std::sync::Arc;
 
 use super::{Avoidance, Command};
-use crate::encounter::geometry::Turn;
 use crate::encounter::policy::EncounterPolicy;
 use crate::encounter::sensor::SensorModel;
 use crate::pomdp::graph::{Cursor, NodeId};
@@ -59,8 +58,7 @@ impl Avoidance for McviExecutor {
             Cursor::Node(id, _) => p
                 .graph
                 .node(id)
-                .and_then(|n| Turn::from_index(n.action))
-                .map_or(Command::Release, Command::Bank),
+                .map_or(Command::Release, |n| Command::of_action(n.action)),
             Cursor::Default => Command::Release,
         }
     }

@@ -6,19 +6,28 @@
 //! paper's), or straight at it (`Pose::step_towards`, PX4's mission mode), so the simulated
 //! unequipped aircraft is the modelled one. The daemon streams the returned pose as a
 //! position + yaw setpoint.
+//!
+//! A 3-D model's manoeuvres (`encounter::vertical`) add the altitude: climb and descend fly
+//! straight on at their rates, a hold stays where it is, turns are flown level, and the
+//! released aircraft returns to the mission's altitude ([`Guidance::altitude`]).
 
 use super::Command;
 use crate::encounter::geometry::{Pose, Turn};
-use crate::encounter::params::{ModelParams, ReleaseFlight};
+use crate::encounter::params::{ModelParams, ReleaseFlight, Vertical};
+use crate::encounter::vertical::horizontal_after;
 
 /// The model's step geometry and the destination.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Guidance {
     pub bank_rad: f64,
     pub step_m: f64,
+    /// Δt_f, the time one step takes, s.
+    pub step_s: f64,
     pub destination: (f64, f64),
     /// How a released aircraft flies to the destination.
     pub release: ReleaseFlight,
+    /// A 3-D model's vertical rates (`None`: the plane).
+    pub vertical: Option<Vertical>,
 }
 
 impl Guidance {
@@ -28,8 +37,10 @@ impl Guidance {
         Guidance {
             bank_rad: params.dynamics.bank_angle_rad,
             step_m: params.step_length_m(),
+            step_s: params.dynamics.flight_time_s,
             destination: (0.0, params.mission.length_m),
             release: params.protocol.release_flight(),
+            vertical: params.vertical,
         }
     }
 
@@ -38,6 +49,7 @@ impl Guidance {
     pub fn turn(&self, own: &Pose, command: Command) -> Turn {
         match command {
             Command::Bank(t) => t,
+            Command::Manoeuvre(_) => Turn::Straight,
             Command::Release => {
                 own.turn_towards(self.destination.0, self.destination.1, self.bank_rad)
             }
@@ -48,8 +60,22 @@ impl Guidance {
     pub fn setpoint(&self, own: &Pose, command: Command) -> Pose {
         match (command, self.release) {
             (Command::Release, ReleaseFlight::Direct) => self.direct(own),
+            (Command::Manoeuvre(m), _) => horizontal_after(m, own, self.step_m),
             _ => own.advance(self.turn(own, command).sign() * self.bank_rad, self.step_m),
         }
+    }
+
+    /// The altitude one step ahead from `z_m` (above the mission's, m): a climb or descent
+    /// at its rate, back towards the mission's altitude on release, level otherwise (and
+    /// always in the plane).
+    pub fn altitude(&self, z_m: f64, command: Command) -> f64 {
+        let manoeuvre = match command {
+            Command::Manoeuvre(m) => Some(m),
+            _ => None,
+        };
+        self.vertical.map_or(z_m, |v| {
+            v.altitude_after(z_m, manoeuvre, command == Command::Release, self.step_s)
+        })
     }
 
     /// One step straight at the destination (or onto it), as PX4's mission mode flies.
@@ -80,6 +106,7 @@ pub const MAX_LAG_STEPS: f64 = 2.0;
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::encounter::vertical::Manoeuvre;
     use std::f64::consts::{FRAC_PI_2, FRAC_PI_6};
 
     #[test]
@@ -151,6 +178,40 @@ mod tests {
             g.turn(&slightly_east, Command::Release),
             Turn::Straight,
             "14° is closer than 30° − 14°"
+        );
+    }
+
+    #[test]
+    fn three_d_manoeuvres_climb_descend_and_hold_and_release_returns_to_altitude() {
+        let mut params = ModelParams::default();
+        params.protocol.release_flight = Some(ReleaseFlight::Direct);
+        params.vertical = Some(Vertical::default());
+        let g = Guidance::new(&params);
+        let own = Pose::new(0.0, 10.0, FRAC_PI_2);
+        let (climb, descend, hold) = (
+            Command::Manoeuvre(Manoeuvre::Climb),
+            Command::Manoeuvre(Manoeuvre::Descend),
+            Command::Manoeuvre(Manoeuvre::Hold),
+        );
+        assert_eq!(
+            g.setpoint(&own, climb),
+            own.advance(0.0, 1.0),
+            "straight on"
+        );
+        assert_eq!(g.altitude(0.0, climb), 1.5);
+        assert_eq!(g.altitude(0.0, descend), -1.0);
+        assert_eq!((g.setpoint(&own, hold), g.altitude(2.0, hold)), (own, 2.0));
+        assert_eq!(
+            g.altitude(2.0, Command::Bank(Turn::Left)),
+            2.0,
+            "turns are level"
+        );
+        assert_eq!(g.altitude(2.0, Command::Release), 1.0, "back down at 1 m/s");
+        assert_eq!(g.altitude(-1.0, Command::Release), 0.0, "up and onto it");
+        // In the plane the altitude never changes.
+        assert_eq!(
+            Guidance::new(&ModelParams::default()).altitude(2.0, climb),
+            2.0
         );
     }
 }

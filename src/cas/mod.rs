@@ -16,14 +16,43 @@ pub use baselines::{RuleBased, Unequipped};
 
 use crate::encounter::geometry::Turn;
 use crate::encounter::sensor::SensorModel;
+use crate::encounter::vertical::Manoeuvre;
 
 /// What own aircraft does for the next step.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Command {
     /// Avoid: bank this way, then fly one step.
     Bank(Turn),
+    /// Avoid (3-D policies): climb, descend or hover for one step.
+    Manoeuvre(Manoeuvre),
     /// No avoidance in charge: fly towards the destination (in flight: PX4's mission).
     Release,
+}
+
+impl Command {
+    /// The command of a policy node's action: a turn, a 3-D manoeuvre, or (any other index)
+    /// release.
+    pub fn of_action(action: usize) -> Command {
+        match (Turn::from_index(action), Manoeuvre::from_index(action)) {
+            (Some(turn), _) => Command::Bank(turn),
+            (None, Some(m)) => Command::Manoeuvre(m),
+            (None, None) => Command::Release,
+        }
+    }
+
+    /// Whether the collision avoidance is in charge (anything but release).
+    pub fn is_avoiding(self) -> bool {
+        self != Command::Release
+    }
+
+    /// The command's name in logs: the action's, or "release".
+    pub fn name(self) -> &'static str {
+        match self {
+            Command::Bank(t) => t.name(),
+            Command::Manoeuvre(m) => m.name(),
+            Command::Release => "release",
+        }
+    }
 }
 
 /// A controller fed one observation per sensor period.

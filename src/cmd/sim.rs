@@ -11,6 +11,7 @@ use std::time::Instant;
 
 use anyhow::{ensure, Context, Result};
 use clap::{Args as ClapArgs, Subcommand};
+use px4_cas::encounter::policy::EncounterPolicy;
 use px4_cas::encounter::EncounterModel;
 use px4_cas::sim::campaign::{self, CampaignId, CampaignReport, CampaignSpec, Tally};
 use px4_cas::sim::flight::{ControllerKind, Simulator, VehicleModel};
@@ -38,6 +39,11 @@ pub struct Setup {
     /// Worker threads (default: one per core); results do not depend on it.
     #[arg(long)]
     threads: Option<usize>,
+    /// Fly a policy solved for another model in this model's world (its dynamics, NMAC,
+    /// release and scenarios; the policy keeps its own sensor): e.g. a plane policy judged
+    /// by a 3-D model's NMAC cylinder. Without it such a policy is refused.
+    #[arg(long = "across-models")]
+    across_models: bool,
 }
 
 #[derive(Subcommand)]
@@ -174,14 +180,16 @@ impl Setup {
         let model = EncounterModel::new(params.clone())
             .map_err(|e| anyhow::anyhow!("the model is invalid: {e}"))?;
         let sim = super::sim_params(self.sim.as_deref(), params.dynamics.decision_period_s)?;
-        let policy = if mcvi {
-            Some(Arc::new(super::load_policy(
-                self.policy.as_deref(),
+        let policy = match (mcvi, &self.policy) {
+            (false, _) => None,
+            (true, Some(path)) if self.across_models => {
+                Some(Arc::new(EncounterPolicy::load(path)?))
+            }
+            (true, path) => Some(Arc::new(super::load_policy(
+                path.as_deref(),
                 &params,
                 self.model.as_deref(),
-            )?))
-        } else {
-            None
+            )?)),
         };
         Ok(Simulator::new(model, sim, self.vehicle, policy))
     }
@@ -435,13 +443,15 @@ fn print_report(report: &CampaignReport, extra: serde_json::Value, json: bool) -
         _ => eprintln!("  risk ratio undefined (no NMAC without avoidance)"),
     }
     eprintln!(
-        "  completion {:.4}; mean/median/p95: actNum {:.2}/{:.2}/{:.2}, engagements {:.2}/{:.2}/{:.2}, minDis {:.2}/{:.2}/{:.2} m, maxDvtDis {:.2}/{:.2}/{:.2} m, incFltDis {:.2}/{:.2}/{:.2} m",
+        "  completion {:.4}; mean/median/p95: actNum {:.2}/{:.2}/{:.2}, engagements {:.2}/{:.2}/{:.2}, minDis {:.2}/{:.2}/{:.2} m, maxDvtDis {:.2}/{:.2}/{:.2} m, incFltDis {:.2}/{:.2}/{:.2} m, altChange {:.2}/{:.2}/{:.2} m, time {:.1}/{:.1}/{:.1} s",
         report.completion.rate,
         m.act_num.mean, m.act_num.median, m.act_num.p95,
         m.engagements.mean, m.engagements.median, m.engagements.p95,
         m.min_dis_m.mean, m.min_dis_m.median, m.min_dis_m.p95,
         m.max_dvt_dis_m.mean, m.max_dvt_dis_m.median, m.max_dvt_dis_m.p95,
         m.inc_flt_dis_m.mean, m.inc_flt_dis_m.median, m.inc_flt_dis_m.p95,
+        m.altitude_change_m.mean, m.altitude_change_m.median, m.altitude_change_m.p95,
+        m.time_s.mean, m.time_s.median, m.time_s.p95,
     );
     if json {
         let mut value = serde_json::to_value(report)?;

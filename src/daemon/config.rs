@@ -605,6 +605,15 @@ impl DaemonConfig {
     /// `policy.allow_model_mismatch`, when it is returned as a warning beside the policy.
     pub fn load_policy(&self) -> anyhow::Result<(EncounterPolicy, Option<String>)> {
         let policy = EncounterPolicy::load(&self.policy.file)?;
+        if policy.model.is_3d() {
+            anyhow::bail!(
+                "{}: the policy was solved for a 3-D model ([vertical]: climb, descend, hold); \
+                 the daemon flies plane policies only so far (its setpoints keep the mission's \
+                 altitude): give [policy] file a policy without [vertical], such as \
+                 policies/flight.json",
+                self.policy.file.display()
+            );
+        }
         if self.policy.model.as_os_str().is_empty() {
             return Ok((policy, None));
         }

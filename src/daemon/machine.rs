@@ -1193,6 +1193,7 @@ impl Daemon {
                 pose: *own,
                 vx_mps,
                 vy_mps,
+                z_m: 0.0,
             },
             None => Own::flying(*own, self.speed_mps),
         };
@@ -1263,10 +1264,7 @@ impl Daemon {
             }),
             observation: classification.map(|c| self.executor.sensor_model().name(c.observation)),
             node: self.executor.node(),
-            action: own.map(|_| match command {
-                Command::Bank(t) => t.name(),
-                Command::Release => "release",
-            }),
+            action: own.map(|_| command.name()),
             setpoint: setpoint.map(|(_, step)| step.to),
             control: self.control.name(),
             passive,

@@ -669,6 +669,10 @@ impl TrafficTable {
                     y_m: t.y_m + vy * dt_s,
                     vx_mps: vx,
                     vy_mps: vy,
+                    // The daemon flies plane policies only (a 3-D one is refused at load):
+                    // altitude serves the vertical window above, not the sensor.
+                    z_m: 0.0,
+                    vz_mps: 0.0,
                 };
                 (intruder, t)
             })

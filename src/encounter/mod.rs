@@ -7,13 +7,16 @@
 //! (`reward.nmac_along_step`). Own aircraft banks left, flies straight or banks right (eq. 6);
 //! the intruder follows its behaviour model; the observation is L/R/N from eqs. (7)–(9);
 //! rewards follow Table 1. b0 is the belief *at first detection*: see
-//! [`EncounterModel::sample_initial_state`] and `docs/model.md` for why and how.
+//! [`EncounterModel::sample_initial_state`] and `docs/model.md` for why and how. A model with
+//! a `[vertical]` section is 3-D ([`vertical`]): altitudes, three more actions and the NMAC
+//! cylinder; without one, nothing of it is drawn or stored, and the plane is the paper's.
 
 pub mod geometry;
 pub mod intruder;
 pub mod params;
 pub mod policy;
 pub mod sensor;
+pub mod vertical;
 
 use rand::Rng as _;
 use std::f64::consts::FRAC_PI_2;
@@ -24,6 +27,7 @@ use geometry::{Observation, Pose, Turn};
 use intruder::intruder_turn;
 use params::{InitialBeliefKind, Invalid, ModelParams, ReleaseFlight};
 use sensor::{Intruder, Own, SensorModel, NOT_DETECTED};
+use vertical::{cylinder_intrusion, horizontal_after, Manoeuvre};
 
 /// One state of the encounter.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -44,11 +48,18 @@ pub struct EncounterState {
     /// The error of the intruder's reported position this decision, (East, North) m: drawn
     /// afresh every step when `sensor.position_sigma_m` > 0, zero otherwise.
     pub report_error_m: [f64; 2],
+    /// Own altitude above the mission's, m (3-D models; 0 in the plane).
+    pub own_z_m: f64,
+    /// The intruder's altitude above the mission's, m (3-D models; 0 in the plane).
+    pub intruder_z_m: f64,
+    /// The intruder's vertical rate, up positive, m/s (3-D models; 0 in the plane).
+    pub intruder_vz_mps: f64,
 }
 
 /// The default policy's action with `protocol.release_flight = "direct"`: straight at the
-/// destination. Not one of the policy's three actions (a node never carries it).
-pub const DIRECT: usize = 3;
+/// destination (and, 3-D, back to the mission's altitude). Beyond every model's actions (a
+/// node never carries it).
+pub const DIRECT: usize = 6;
 
 /// Attempts at drawing an encounter that reaches first detection before giving up on it.
 const MAX_SPAWN_ATTEMPTS: usize = 10_000;
@@ -90,16 +101,23 @@ impl EncounterModel {
         &self.sensor
     }
 
+    /// Whether the model is 3-D (a `[vertical]` section).
+    pub fn is_3d(&self) -> bool {
+        self.params.vertical.is_some()
+    }
+
     /// The intruder as the sensor reports it in state `s`: its position (with the
-    /// report's error) and velocity.
+    /// report's error), altitude and velocity.
     pub fn reported_intruder(&self, s: &EncounterState) -> Intruder {
-        Intruder::flying(0, &s.intruder, s.intruder_speed_mps).reported_with(s.report_error_m)
+        Intruder::flying(0, &s.intruder, s.intruder_speed_mps)
+            .at_altitude(s.intruder_z_m, s.intruder_vz_mps)
+            .reported_with(s.report_error_m)
     }
 
     /// The observation in state `s`: eqs. (7)–(9), or the informed sensor's.
     pub fn observation(&self, s: &EncounterState) -> usize {
-        self.sensor
-            .observe(&Own::flying(s.own, s.speed_mps), &self.reported_intruder(s))
+        let own = Own::flying(s.own, s.speed_mps).at_altitude(s.own_z_m);
+        self.sensor.observe(&own, &self.reported_intruder(s))
     }
 
     /// The paper's L/R/N in state `s` at the model's detection range, whatever sensor the
@@ -124,16 +142,33 @@ impl EncounterModel {
         s.own.distance_to(s.intruder.x_m, s.intruder.y_m)
     }
 
-    pub fn at_destination(&self, own: &Pose) -> bool {
+    /// Whether own aircraft at `own`, `own_z_m` above the mission's altitude, has arrived:
+    /// within the destination radius and (3-D) back at the mission's altitude.
+    pub fn at_destination(&self, own: &Pose, own_z_m: f64) -> bool {
         let r = self.params.mission.destination_radius_m;
         own.distance_squared_to(self.destination.0, self.destination.1) <= r * r
+            && self
+                .params
+                .vertical
+                .as_ref()
+                .is_none_or(|v| own_z_m.abs() <= v.altitude_tolerance_m)
     }
 
-    /// Whether the aircraft are within the NMAC radius (or passed within it on the step
-    /// that led here, when the model judges NMACs along the step).
+    /// The NMAC cylinder's half-height (infinite in the plane: every altitude is the same).
+    pub fn nmac_half_height_m(&self) -> f64 {
+        self.params
+            .vertical
+            .as_ref()
+            .map_or(f64::INFINITY, |v| v.nmac_half_height_m)
+    }
+
+    /// Whether the aircraft are within the NMAC radius (3-D: the cylinder) now, or passed
+    /// within it on the step that led here when the model judges NMACs along the step.
     pub fn is_nmac(&self, s: &EncounterState) -> bool {
         let r = self.params.reward.nmac_radius_m;
-        s.nmac_on_the_way || s.own.distance_squared_to(s.intruder.x_m, s.intruder.y_m) <= r * r
+        s.nmac_on_the_way
+            || (s.own.distance_squared_to(s.intruder.x_m, s.intruder.y_m) <= r * r
+                && (s.intruder_z_m - s.own_z_m).abs() <= self.nmac_half_height_m())
     }
 
     /// An intruder speed for a new encounter: drawn from `intruder.speed_range_mps`, or own
@@ -155,14 +190,26 @@ impl EncounterModel {
         )
     }
 
-    /// Own aircraft after `action`: a bank (or straight) then one step, or [`DIRECT`].
-    fn own_step(&self, own: &Pose, action: usize) -> Pose {
-        match Turn::from_index(action) {
-            Some(turn) => own.advance(
-                turn.sign() * self.params.dynamics.bank_angle_rad,
-                self.step_m,
+    /// Own aircraft after `action`, and its altitude: a bank (or straight) then one step,
+    /// level; a 3-D [`Manoeuvre`]; or [`DIRECT`], straight at the destination and (3-D) back
+    /// towards the mission's altitude.
+    fn own_step(&self, own: &Pose, own_z_m: f64, action: usize) -> (Pose, f64) {
+        if let Some(turn) = Turn::from_index(action) {
+            let bank = turn.sign() * self.params.dynamics.bank_angle_rad;
+            return (own.advance(bank, self.step_m), own_z_m);
+        }
+        let dt_s = self.params.dynamics.flight_time_s;
+        match (Manoeuvre::from_index(action), &self.params.vertical) {
+            (Some(m), Some(v)) => (
+                horizontal_after(m, own, self.step_m),
+                v.altitude_after(own_z_m, Some(m), false, dt_s),
             ),
-            None => own.step_towards(self.destination.0, self.destination.1, self.step_m),
+            (_, vertical) => (
+                own.step_towards(self.destination.0, self.destination.1, self.step_m),
+                vertical
+                    .as_ref()
+                    .map_or(own_z_m, |v| v.altitude_after(own_z_m, None, true, dt_s)),
+            ),
         }
     }
 
@@ -178,21 +225,40 @@ impl EncounterModel {
             bank,
             draw,
         );
-        let own = self.own_step(&s.own, action);
-        let intruder_step_m = s.intruder_speed_mps * self.params.dynamics.flight_time_s;
-        let intruder = s.intruder.advance(theirs.sign() * bank, intruder_step_m);
-        let nmac_on_the_way = self.params.nmac_along_step() && {
-            let (miss_m, _) = closest_approach_at(
-                (s.own.x_m, s.own.y_m),
-                (own.x_m, own.y_m),
-                (s.intruder.x_m, s.intruder.y_m),
-                (intruder.x_m, intruder.y_m),
-            );
-            miss_m <= self.params.reward.nmac_radius_m
-        };
+        let (own, own_z_m) = self.own_step(&s.own, s.own_z_m, action);
+        let dt_s = self.params.dynamics.flight_time_s;
+        let intruder = s
+            .intruder
+            .advance(theirs.sign() * bank, s.intruder_speed_mps * dt_s);
+        let intruder_z_m = s.intruder_z_m + s.intruder_vz_mps * dt_s;
+        let radius_m = self.params.reward.nmac_radius_m;
+        let nmac_on_the_way = self.params.nmac_along_step()
+            && if self.is_3d() {
+                let r0 = (s.intruder.x_m - s.own.x_m, s.intruder.y_m - s.own.y_m);
+                let r1 = (intruder.x_m - own.x_m, intruder.y_m - own.y_m);
+                let z0 = s.intruder_z_m - s.own_z_m;
+                cylinder_intrusion(
+                    r0,
+                    (r1.0 - r0.0, r1.1 - r0.1),
+                    z0,
+                    intruder_z_m - own_z_m - z0,
+                    radius_m,
+                    self.nmac_half_height_m(),
+                )
+            } else {
+                let (miss_m, _) = closest_approach_at(
+                    (s.own.x_m, s.own.y_m),
+                    (own.x_m, own.y_m),
+                    (s.intruder.x_m, s.intruder.y_m),
+                    (intruder.x_m, intruder.y_m),
+                );
+                miss_m <= radius_m
+            };
         EncounterState {
             own,
             intruder,
+            own_z_m,
+            intruder_z_m,
             steps: s.steps + 1,
             nmac_on_the_way,
             ..*s
@@ -201,18 +267,46 @@ impl EncounterModel {
 
     /// Table 1, judged in the state the action leads to: −100 in an NMAC, otherwise +100
     /// on arrival, otherwise −1 for banking and 0 for flying straight (or [`DIRECT`]: the
-    /// mission's own flight is not a manoeuvre).
-    fn reward(&self, next: &EncounterState, action: usize) -> f64 {
+    /// mission's own flight is not a manoeuvre). 3-D: a hold pays `vertical.hold_reward`,
+    /// and every metre of altitude changed (climbing, descending, returning) pays
+    /// `vertical.altitude_reward_per_m`, on top of the rest.
+    fn reward(&self, s: &EncounterState, next: &EncounterState, action: usize) -> f64 {
         let r = &self.params.reward;
         if self.is_nmac(next) {
-            r.nmac_reward
-        } else if self.at_destination(&next.own) {
-            r.destination_reward
-        } else if matches!(Turn::from_index(action), Some(Turn::Left | Turn::Right)) {
-            r.bank_reward
-        } else {
-            0.0
+            return r.nmac_reward;
         }
+        let altitude = self.params.vertical.as_ref().map_or(0.0, |v| {
+            v.altitude_reward_per_m * (next.own_z_m - s.own_z_m).abs()
+        });
+        altitude
+            + if self.at_destination(&next.own, next.own_z_m) {
+                r.destination_reward
+            } else if matches!(Turn::from_index(action), Some(Turn::Left | Turn::Right)) {
+                r.bank_reward
+            } else if let (Some(Manoeuvre::Hold), Some(v)) =
+                (Manoeuvre::from_index(action), &self.params.vertical)
+            {
+                v.hold_reward
+            } else {
+                0.0
+            }
+    }
+
+    /// The intruder's altitude and vertical rate at first detection (3-D), or level flight
+    /// (drawing nothing, so a plane model keeps its random streams).
+    fn intruder_altitude(&self, rng: &mut Rng) -> (f64, f64) {
+        let Some(v) = &self.params.vertical else {
+            return (0.0, 0.0);
+        };
+        let uniform = |[low, high]: [f64; 2], rng: &mut Rng| {
+            if low < high {
+                rng.gen_range(low..=high)
+            } else {
+                low
+            }
+        };
+        let z = uniform(v.intruder_altitude_m, rng);
+        (z, uniform(v.intruder_vertical_rate_mps, rng))
     }
 
     /// Whether an `approach` draw is a late detection instead (`late_fraction`); draws
@@ -246,6 +340,9 @@ impl EncounterModel {
             Turn::Right
         };
         let own = Pose::new(0.0, self.destination.1 - b.destination_ahead_m, FRAC_PI_2);
+        let intruder_speed_mps = self.intruder_speed(rng);
+        let report_error_m = self.report_error(rng);
+        let (intruder_z_m, intruder_vz_mps) = self.intruder_altitude(rng);
         EncounterState {
             intruder: Pose::new(
                 own.x_m + radius * bearing.cos(),
@@ -254,11 +351,14 @@ impl EncounterModel {
             ),
             own,
             speed_mps: self.params.dynamics.speed_mps,
-            intruder_speed_mps: self.intruder_speed(rng),
+            intruder_speed_mps,
             nmac_on_the_way: false,
             steps: 0,
             circling,
-            report_error_m: self.report_error(rng),
+            report_error_m,
+            own_z_m: 0.0,
+            intruder_z_m,
+            intruder_vz_mps,
         }
     }
 
@@ -289,6 +389,9 @@ impl EncounterModel {
             steps: 0,
             circling,
             report_error_m: self.report_error(rng),
+            own_z_m: 0.0,
+            intruder_z_m: 0.0,
+            intruder_vz_mps: 0.0,
         };
         if self.detects(&s) {
             return None;
@@ -296,11 +399,19 @@ impl EncounterModel {
         for _ in 0..b.max_approach_steps {
             s = self.advance(&s, self.default_action(&s), rng.gen());
             s.report_error_m = self.report_error(rng);
-            if self.at_destination(&s.own) {
+            if self.at_destination(&s.own, s.own_z_m) {
                 return None;
             }
             if self.detects(&s) {
-                return Some(EncounterState { steps: 0, ..s });
+                // The altitude is drawn at the detection: `vertical.intruder_altitude_m` is
+                // where b0 puts the intruder relative to own.
+                let (intruder_z_m, intruder_vz_mps) = self.intruder_altitude(rng);
+                return Some(EncounterState {
+                    steps: 0,
+                    intruder_z_m,
+                    intruder_vz_mps,
+                    ..s
+                });
             }
         }
         None
@@ -320,6 +431,9 @@ impl EncounterModel {
             steps: 0,
             circling: Turn::Left,
             report_error_m: [0.0, 0.0],
+            own_z_m: 0.0,
+            intruder_z_m: 0.0,
+            intruder_vz_mps: 0.0,
         }
     }
 }
@@ -327,17 +441,23 @@ impl EncounterModel {
 impl Pomdp for EncounterModel {
     type State = EncounterState;
 
+    /// The paper's three turns; a 3-D model adds climb, descend and hold.
     fn num_actions(&self) -> usize {
-        3
+        if self.is_3d() {
+            3 + Manoeuvre::ALL.len()
+        } else {
+            3
+        }
     }
     fn num_observations(&self) -> usize {
         self.sensor.count()
     }
     fn action_name(&self, action: usize) -> String {
-        match Turn::from_index(action) {
-            Some(turn) => turn.name(),
-            None if action == DIRECT => "direct",
-            None => "?",
+        match (Turn::from_index(action), Manoeuvre::from_index(action)) {
+            (Some(turn), _) => turn.name(),
+            (None, Some(m)) if self.is_3d() => m.name(),
+            _ if action == DIRECT => "direct",
+            _ => "?",
         }
         .to_string()
     }
@@ -372,13 +492,13 @@ impl Pomdp for EncounterModel {
         next.report_error_m = self.report_error(rng);
         Step {
             observation: self.observation(&next),
-            reward: self.reward(&next, action),
+            reward: self.reward(s, &next, action),
             state: next,
         }
     }
 
     fn is_terminal(&self, s: &EncounterState) -> bool {
-        self.at_destination(&s.own) || s.steps >= self.params.mission.max_steps
+        self.at_destination(&s.own, s.own_z_m) || s.steps >= self.params.mission.max_steps
     }
 
     /// The value of flying straight to the destination with nothing in the way: the
@@ -452,6 +572,9 @@ mod tests {
             steps: 0,
             circling: Turn::Left,
             report_error_m: [0.0, 0.0],
+            own_z_m: 0.0,
+            intruder_z_m: 0.0,
+            intruder_vz_mps: 0.0,
         }
     }
 
@@ -677,5 +800,108 @@ mod tests {
         let a = m.step(&s, 0, &mut stream(9, Purpose::Evaluation, &[0]));
         let b = m.step(&s, 2, &mut stream(9, Purpose::Evaluation, &[0]));
         assert_eq!(a.state.intruder, b.state.intruder);
+    }
+
+    /// The 3-D model with the default `[vertical]` (climb 1.5, descend 1 m/s, half-height
+    /// 1.5 m, −0.5 a metre, hold −1) and a straight intruder.
+    fn three_d() -> EncounterModel {
+        let mut p = ModelParams::default();
+        p.protocol.release_flight = Some(ReleaseFlight::Direct);
+        p.vertical = Some(params::Vertical::default());
+        p.intruder.behaviour = params::IntruderBehaviour::Straight;
+        EncounterModel::new(p).unwrap()
+    }
+
+    #[test]
+    fn a_3d_model_has_six_actions_and_climbing_clear_of_the_cylinder_is_no_nmac() {
+        let m = three_d();
+        assert_eq!(m.num_actions(), 6);
+        let names: Vec<String> = (0..6).map(|a| m.action_name(a)).collect();
+        assert_eq!(
+            names,
+            ["left", "straight", "right", "climb", "descend", "hold"]
+        );
+        assert_eq!(
+            model().num_actions(),
+            3,
+            "the plane keeps the paper's three"
+        );
+        // Head-on 4 m apart at co-altitude, closing 2 m a step: straight on is an NMAC at
+        // 2 m; two climbs put 3 m between them before the intruder is within 2 m.
+        let s = state(
+            Pose::new(0.0, 10.0, FRAC_PI_2),
+            Pose::new(0.0, 16.0, -FRAC_PI_2),
+        );
+        let mut rng = stream(0, Purpose::Evaluation, &[0]);
+        let climb = Manoeuvre::Climb.index();
+        let first = m.step(&s, climb, &mut rng);
+        assert_eq!(first.state.own_z_m, 1.5);
+        assert!((first.reward + 0.75).abs() < 1e-12, "1.5 m at −0.5 a metre");
+        let second = m.step(&first.state, climb, &mut rng);
+        assert!(m.separation_m(&second.state) <= 2.0 && !m.is_nmac(&second.state));
+        let level = m.step(&m.step(&s, 1, &mut rng).state, 1, &mut rng);
+        assert!(m.is_nmac(&level.state));
+        // Along the step: passing through each other 3 m above is clear, 1 m above is not.
+        let mut along = m.params().clone();
+        along.reward.nmac_along_step = Some(true);
+        let along = EncounterModel::new(along).unwrap();
+        let close = state(
+            Pose::new(0.0, 10.0, FRAC_PI_2),
+            Pose::new(0.0, 11.5, -FRAC_PI_2),
+        );
+        for (z, nmac) in [(3.0, false), (1.0, true)] {
+            let s = EncounterState {
+                intruder_z_m: z,
+                ..close
+            };
+            assert_eq!(along.advance(&s, 1, 0).nmac_on_the_way, nmac, "{z} m above");
+        }
+    }
+
+    #[test]
+    fn a_hold_stays_put_and_arrival_needs_the_missions_altitude() {
+        let m = three_d();
+        let far = Pose::new(50.0, 0.0, 0.0);
+        let s = state(Pose::new(0.0, 10.0, FRAC_PI_2), far);
+        let mut rng = stream(0, Purpose::Evaluation, &[0]);
+        let held = m.step(&s, Manoeuvre::Hold.index(), &mut rng);
+        assert_eq!((held.state.own, held.reward), (s.own, -1.0));
+        // On the destination 2 m up: not arrived; the release descends at 1 m/s onto it.
+        let above = EncounterState {
+            own: Pose::new(0.0, 29.0, FRAC_PI_2),
+            own_z_m: 2.0,
+            ..s
+        };
+        assert!(!m.is_terminal(&above));
+        let down = m.step(&above, m.default_action(&above), &mut rng);
+        assert_eq!(down.state.own_z_m, 1.0);
+        assert!(
+            (down.reward + 0.5).abs() < 1e-12,
+            "not arrived, 1 m descended"
+        );
+        let arrived = m.step(&down.state, m.default_action(&down.state), &mut rng);
+        assert_eq!(arrived.state.own_z_m, 0.0);
+        assert!(
+            (arrived.reward - 99.5).abs() < 1e-12,
+            "arrival less the last metre"
+        );
+        assert!(m.is_terminal(&arrived.state));
+    }
+
+    #[test]
+    fn a_3d_b0_draws_the_intruders_altitude_and_rate_from_their_ranges() {
+        let mut p = three_d().params().clone();
+        p.initial_belief.kind = InitialBeliefKind::Approach;
+        let m = EncounterModel::new(p).unwrap();
+        let draws: Vec<(f64, f64)> = (0..300)
+            .map(|i| {
+                let s = m.sample_initial_state(&mut stream(1, Purpose::InitialBelief, &[i]));
+                assert_eq!(s.own_z_m, 0.0);
+                (s.intruder_z_m, s.intruder_vz_mps)
+            })
+            .collect();
+        assert!(draws.iter().all(|(z, v)| z.abs() <= 5.0 && v.abs() <= 1.0));
+        assert!(draws.iter().any(|(z, _)| *z > 4.0) && draws.iter().any(|(z, _)| *z < -4.0));
+        assert!(draws.iter().any(|(_, v)| *v > 0.9) && draws.iter().any(|(_, v)| *v < -0.9));
     }
 }

@@ -88,6 +88,11 @@ pub struct Sensor {
     /// draws a fresh error each decision.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub position_sigma_m: Option<f64>,
+    /// Informed, 3-D models only: the inner edges of the relative-altitude bins (the
+    /// intruder's altitude above own, m, ascending), e.g. `[-2, 2]` for below, level and
+    /// above. Unset: altitude is not observed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub altitude_bins_m: Option<Vec<f64>>,
 }
 
 impl Sensor {
@@ -99,6 +104,11 @@ impl Sensor {
     /// The informed sensor's inner range-bin edges.
     pub fn bin_edges_m(&self) -> &[f64] {
         self.range_bins_m.as_deref().unwrap_or(&DEFAULT_BIN_EDGES_M)
+    }
+
+    /// The inner edges of the relative-altitude bins (none: altitude is not observed).
+    pub fn altitude_edges_m(&self) -> &[f64] {
+        self.altitude_bins_m.as_deref().unwrap_or(&[])
     }
 
     /// The reported position's error (0 for the paper's sensor).
@@ -125,6 +135,7 @@ impl Sensor {
                 ("bearing_sectors", self.bearing_sectors.is_some()),
                 ("range_bins_m", self.range_bins_m.is_some()),
                 ("position_sigma_m", self.position_sigma_m.is_some()),
+                ("altitude_bins_m", self.altitude_bins_m.is_some()),
             ];
             for (key, set) in informed_only {
                 require(!set, "sensor", key, || {
@@ -157,6 +168,21 @@ impl Sensor {
                 )
             },
         )?;
+        let altitude = self.altitude_edges_m();
+        require(
+            altitude.len() < MAX_ALTITUDE_BINS as usize
+                && altitude.iter().all(|e| e.is_finite())
+                && altitude.windows(2).all(|w| w[0] < w[1]),
+            "sensor",
+            "altitude_bins_m",
+            || {
+                format!(
+                    "altitude_bins_m = {altitude:?} is out of range: expected at most {} \
+                     ascending, finite edges (the intruder's altitude above own, m)",
+                    MAX_ALTITUDE_BINS - 1
+                )
+            },
+        )?;
         let sigma = self.position_sigma_m();
         require(
             sigma.is_finite() && sigma >= 0.0,
@@ -171,6 +197,8 @@ impl Sensor {
 pub const MAX_SECTORS: u32 = 36;
 /// The most range bins an informed sensor may have.
 pub const MAX_RANGE_BINS: u32 = 8;
+/// The most relative-altitude bins an informed sensor may have.
+pub const MAX_ALTITUDE_BINS: u32 = 8;
 
 /// Table 1 and γ.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -222,6 +250,137 @@ impl Intruder {
     /// The slowest and fastest intruder speed, m/s, for own speed `own_mps`.
     pub fn speed_bounds_mps(&self, own_mps: f64) -> [f64; 2] {
         self.speed_range_mps.unwrap_or([own_mps, own_mps])
+    }
+}
+
+/// The third dimension: own aircraft may climb, descend or stop in a hover; the intruder
+/// flies at its own altitude and vertical rate; an NMAC is a cylinder. Unset (no
+/// `[vertical]` section): the paper's plane, unchanged. Altitudes are relative to the
+/// mission's, up positive.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Vertical {
+    /// Vertical speed of the climb action and of a return to the mission's altitude from
+    /// below, m/s.
+    pub climb_rate_mps: f64,
+    /// Vertical speed of the descend action and of a return from above, m/s.
+    pub descent_rate_mps: f64,
+    /// The NMAC cylinder's half-height: an NMAC is within `reward.nmac_radius_m`
+    /// horizontally *and* this vertically, m.
+    pub nmac_half_height_m: f64,
+    /// Reward per metre of altitude changed, climbing, descending or returning (≤ 0).
+    pub altitude_reward_per_m: f64,
+    /// Reward of one step held in a hover, ≤ 0 (the time it loses is priced by the
+    /// discount as well).
+    pub hold_reward: f64,
+    /// Own aircraft is back at the mission's altitude within this, m; arrival needs it.
+    pub altitude_tolerance_m: f64,
+    /// The intruder's altitude above own at first detection, uniform in [low, high], m.
+    pub intruder_altitude_m: [f64; 2],
+    /// The intruder's vertical rate, up positive, uniform in [low, high] per encounter, m/s.
+    pub intruder_vertical_rate_mps: [f64; 2],
+}
+
+impl Default for Vertical {
+    fn default() -> Self {
+        Vertical {
+            climb_rate_mps: 1.5,
+            descent_rate_mps: 1.0,
+            nmac_half_height_m: 1.5,
+            altitude_reward_per_m: -0.5,
+            hold_reward: -1.0,
+            altitude_tolerance_m: 0.5,
+            intruder_altitude_m: [-5.0, 5.0],
+            intruder_vertical_rate_mps: [-1.0, 1.0],
+        }
+    }
+}
+
+/// The fastest vertical speed a model may describe, m/s (PX4's `MPC_Z_VEL_MAX_UP` allows 8).
+pub const MAX_VERTICAL_SPEED_MPS: f64 = 8.0;
+
+impl Vertical {
+    fn validate(&self, sensor: &Sensor, protocol: &Protocol) -> Result<(), Invalid> {
+        for (key, v) in [
+            ("climb_rate_mps", self.climb_rate_mps),
+            ("descent_rate_mps", self.descent_rate_mps),
+        ] {
+            require(
+                v.is_finite() && v > 0.0 && v <= MAX_VERTICAL_SPEED_MPS,
+                "vertical",
+                key,
+                || {
+                    format!(
+                        "{key} = {v} is out of range: expected a vertical speed above 0 and at \
+                         most {MAX_VERTICAL_SPEED_MPS} m/s"
+                    )
+                },
+            )?;
+        }
+        positive("vertical", "nmac_half_height_m", self.nmac_half_height_m)?;
+        positive(
+            "vertical",
+            "altitude_tolerance_m",
+            self.altitude_tolerance_m,
+        )?;
+        let per_m = self.altitude_reward_per_m;
+        require(
+            per_m.is_finite() && per_m <= 0.0,
+            "vertical",
+            "altitude_reward_per_m",
+            || format!("altitude_reward_per_m = {per_m} must be a finite number ≤ 0 (a cost)"),
+        )?;
+        let hold = self.hold_reward;
+        require(
+            hold.is_finite() && hold <= 0.0,
+            "vertical",
+            "hold_reward",
+            || format!("hold_reward = {hold} must be a finite number ≤ 0 (hovering must not pay)"),
+        )?;
+        for (key, [low, high]) in [
+            ("intruder_altitude_m", self.intruder_altitude_m),
+            (
+                "intruder_vertical_rate_mps",
+                self.intruder_vertical_rate_mps,
+            ),
+        ] {
+            require(
+                low.is_finite() && high.is_finite() && low <= high,
+                "vertical",
+                key,
+                || {
+                    format!("{key} = [{low}, {high}] is out of range: expected [low, high] with low ≤ high")
+                },
+            )?;
+        }
+        let [low, high] = self.intruder_vertical_rate_mps;
+        require(
+            low.abs().max(high.abs()) <= MAX_VERTICAL_SPEED_MPS,
+            "vertical",
+            "intruder_vertical_rate_mps",
+            || {
+                format!(
+                    "intruder_vertical_rate_mps = [{low}, {high}] is out of range: expected \
+                     rates within ±{MAX_VERTICAL_SPEED_MPS} m/s"
+                )
+            },
+        )?;
+        require(
+            protocol.release_flight() == ReleaseFlight::Direct,
+            "protocol",
+            "release_flight",
+            || {
+                "a 3-D model ([vertical]) needs release_flight = \"direct\": the released \
+                 aircraft flies back to the mission's altitude on its way to the destination"
+                    .into()
+            },
+        )?;
+        require(
+            sensor.altitude_bins_m.is_none() || !sensor.observations.is_lrn(),
+            "sensor",
+            "altitude_bins_m",
+            || "altitude_bins_m applies only to observations = \"informed\"".into(),
+        )
     }
 }
 
@@ -309,6 +468,9 @@ pub struct ModelParams {
     pub intruder: Intruder,
     pub initial_belief: InitialBelief,
     pub protocol: Protocol,
+    /// The third dimension (`[vertical]`); unset: the paper's plane.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vertical: Option<Vertical>,
 }
 
 impl Default for Dynamics {
@@ -329,6 +491,7 @@ impl Default for Sensor {
             bearing_sectors: None,
             range_bins_m: None,
             position_sigma_m: None,
+            altitude_bins_m: None,
         }
     }
 }
@@ -573,6 +736,15 @@ impl ModelParams {
                     format!("clear_range_m = {clear} must be 0 or one of sensor.range_bins_m = {edges:?} (a clear intruder is one a whole range bin beyond it)")
                 },
             )?;
+        }
+        match &self.vertical {
+            Some(v) => v.validate(&self.sensor, &self.protocol)?,
+            None => require(
+                self.sensor.altitude_bins_m.is_none(),
+                "sensor",
+                "altitude_bins_m",
+                || "altitude_bins_m needs a 3-D model (a [vertical] section)".into(),
+            )?,
         }
         let unseen = self.protocol.max_unseen_steps;
         require(

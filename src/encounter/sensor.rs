@@ -26,7 +26,8 @@ use super::geometry::{observe, Pose};
 use super::params::{ObservationKind, Sensor};
 
 /// An intruder as the sensor reports it: position and ground velocity in the paper's frame
-/// (x East, y North), with an identifier (the ICAO address in flight, an index in simulation).
+/// (x East, y North), altitude and vertical rate, with an identifier (the ICAO address in
+/// flight, an index in simulation).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Intruder {
     pub id: u32,
@@ -34,6 +35,10 @@ pub struct Intruder {
     pub y_m: f64,
     pub vx_mps: f64,
     pub vy_mps: f64,
+    /// Altitude above the mission's, up positive, m (0 where altitude is not modelled).
+    pub z_m: f64,
+    /// Vertical rate, up positive, m/s.
+    pub vz_mps: f64,
 }
 
 impl Intruder {
@@ -46,6 +51,8 @@ impl Intruder {
             y_m,
             vx_mps: 0.0,
             vy_mps: 0.0,
+            z_m: 0.0,
+            vz_mps: 0.0,
         }
     }
 
@@ -58,7 +65,7 @@ impl Intruder {
         }
     }
 
-    /// A track flying `pose`'s heading at `speed_mps`.
+    /// A level track flying `pose`'s heading at `speed_mps`, at the mission's altitude.
     pub fn flying(id: u32, pose: &Pose, speed_mps: f64) -> Intruder {
         let (s, c) = pose.heading_rad.sin_cos();
         Intruder {
@@ -67,27 +74,46 @@ impl Intruder {
             y_m: pose.y_m,
             vx_mps: speed_mps * c,
             vy_mps: speed_mps * s,
+            z_m: 0.0,
+            vz_mps: 0.0,
+        }
+    }
+
+    /// The track at altitude `z_m` above the mission's, climbing at `vz_mps`.
+    pub fn at_altitude(self, z_m: f64, vz_mps: f64) -> Intruder {
+        Intruder {
+            z_m,
+            vz_mps,
+            ..self
         }
     }
 }
 
-/// Own aircraft as the sensor needs it: pose and ground velocity.
+/// Own aircraft as the sensor needs it: pose, ground velocity and altitude.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Own {
     pub pose: Pose,
     pub vx_mps: f64,
     pub vy_mps: f64,
+    /// Altitude above the mission's, up positive, m.
+    pub z_m: f64,
 }
 
 impl Own {
-    /// Own aircraft flying its heading at `speed_mps`.
+    /// Own aircraft flying its heading at `speed_mps`, at the mission's altitude.
     pub fn flying(pose: Pose, speed_mps: f64) -> Own {
         let (s, c) = pose.heading_rad.sin_cos();
         Own {
             pose,
             vx_mps: speed_mps * c,
             vy_mps: speed_mps * s,
+            z_m: 0.0,
         }
+    }
+
+    /// Own aircraft `z_m` above the mission's altitude.
+    pub fn at_altitude(self, z_m: f64) -> Own {
+        Own { z_m, ..self }
     }
 }
 
@@ -96,12 +122,15 @@ impl Own {
 pub enum SensorModel {
     /// Eqs. (7)–(9): N, L, R.
     Lrn { range_m: f64 },
-    /// Bearing sector × range bin × closing/opening, all around.
+    /// Bearing sector × range bin × closing/opening (× relative-altitude bin), all around.
     Informed {
         range_m: f64,
         sectors: usize,
         /// Inner bin edges, ascending, all below `range_m`.
         bin_edges_m: Vec<f64>,
+        /// Inner edges of the relative-altitude bins, ascending (empty: one bin, altitude
+        /// not observed).
+        altitude_edges_m: Vec<f64>,
     },
 }
 
@@ -131,6 +160,11 @@ pub struct Reading {
     pub low_m: f64,
     pub high_m: f64,
     pub opening: bool,
+    /// The relative-altitude bin (0 when altitude is not observed) and its bounds, the
+    /// intruder's altitude above own, m: [low, high), unbounded at the ends.
+    pub altitude_bin: usize,
+    pub altitude_low_m: f64,
+    pub altitude_high_m: f64,
 }
 
 impl SensorModel {
@@ -143,6 +177,7 @@ impl SensorModel {
                 range_m,
                 sectors: params.sectors() as usize,
                 bin_edges_m: params.bin_edges_m().to_vec(),
+                altitude_edges_m: params.altitude_edges_m().to_vec(),
             },
         }
     }
@@ -169,8 +204,9 @@ impl SensorModel {
             SensorModel::Informed {
                 sectors,
                 bin_edges_m,
+                altitude_edges_m,
                 ..
-            } => 1 + sectors * (bin_edges_m.len() + 1) * 2,
+            } => 1 + sectors * (bin_edges_m.len() + 1) * 2 * (altitude_edges_m.len() + 1),
         }
     }
 
@@ -195,6 +231,7 @@ impl SensorModel {
             SensorModel::Informed {
                 sectors,
                 bin_edges_m,
+                altitude_edges_m,
                 ..
             } => {
                 if !self.sees(pose, intruder.x_m, intruder.y_m) {
@@ -211,7 +248,11 @@ impl SensorModel {
                 let range_rate =
                     dx * (intruder.vx_mps - own.vx_mps) + dy * (intruder.vy_mps - own.vy_mps);
                 let opening = usize::from(range_rate >= 0.0);
-                1 + (sector * (bin_edges_m.len() + 1) + bin) * 2 + opening
+                let above_m = intruder.z_m - own.z_m;
+                let altitude_bin = altitude_edges_m.iter().filter(|e| above_m >= **e).count();
+                1 + ((sector * (bin_edges_m.len() + 1) + bin) * 2 + opening)
+                    * (altitude_edges_m.len() + 1)
+                    + altitude_bin
             }
         }
     }
@@ -222,6 +263,7 @@ impl SensorModel {
         let SensorModel::Informed {
             range_m,
             bin_edges_m,
+            altitude_edges_m,
             ..
         } = self
         else {
@@ -231,7 +273,9 @@ impl SensorModel {
             return None;
         }
         let bins = bin_edges_m.len() + 1;
-        let i = observation - 1;
+        let altitudes = altitude_edges_m.len() + 1;
+        let altitude_bin = (observation - 1) % altitudes;
+        let i = (observation - 1) / altitudes;
         let bin = i / 2 % bins;
         Some(Reading {
             sector: i / 2 / bins,
@@ -239,24 +283,42 @@ impl SensorModel {
             low_m: if bin == 0 { 0.0 } else { bin_edges_m[bin - 1] },
             high_m: bin_edges_m.get(bin).copied().unwrap_or(*range_m),
             opening: i % 2 == 1,
+            altitude_bin,
+            altitude_low_m: altitude_bin
+                .checked_sub(1)
+                .map_or(f64::NEG_INFINITY, |k| altitude_edges_m[k]),
+            altitude_high_m: altitude_edges_m
+                .get(altitude_bin)
+                .copied()
+                .unwrap_or(f64::INFINITY),
         })
     }
 
     /// The observation's name in policy files and logs: "N", "L", "R"; or (informed)
     /// "b45-90/r5-10/in": the sector's bearings clockwise from ahead in degrees, the range
-    /// bin in metres, and "in" (closing) or "out" (opening).
+    /// bin in metres, and "in" (closing) or "out" (opening); with altitude bins, then
+    /// "/a-2-2" (the intruder 2 m below to 2 m above own; "a-inf-…" and "…-inf" at the ends).
     pub fn name(&self, observation: usize) -> String {
         match self {
             SensorModel::Lrn { .. } => super::geometry::Observation::from_index(observation)
                 .map_or("?", super::geometry::Observation::name)
                 .to_string(),
-            SensorModel::Informed { sectors, .. } => match self.reading(observation) {
+            SensorModel::Informed {
+                sectors,
+                altitude_edges_m,
+                ..
+            } => match self.reading(observation) {
                 None if observation == NOT_DETECTED => "N".to_string(),
                 None => "?".to_string(),
                 Some(r) => {
                     let degrees = |k: usize| (k as f64 * 360.0 / *sectors as f64).round();
+                    let altitude = if altitude_edges_m.is_empty() {
+                        String::new()
+                    } else {
+                        format!("/a{}-{}", r.altitude_low_m, r.altitude_high_m)
+                    };
                     format!(
-                        "b{}-{}/r{}-{}/{}",
+                        "b{}-{}/r{}-{}/{}{altitude}",
                         degrees(r.sector),
                         degrees(r.sector + 1),
                         r.low_m,
@@ -280,6 +342,7 @@ mod tests {
             range_m: 15.0,
             sectors: 8,
             bin_edges_m: vec![5.0, 10.0],
+            altitude_edges_m: vec![],
         }
     }
 
@@ -371,5 +434,50 @@ mod tests {
         assert_eq!(named(&s, &own, Intruder::at(1, 1.0, 5.0)), "R");
         assert_eq!(named(&s, &own, Intruder::at(1, 1.0, -5.0)), "N");
         assert!(!s.sees(&own.pose, 1.0, -5.0) && informed().sees(&own.pose, 1.0, -5.0));
+    }
+
+    #[test]
+    fn altitude_bins_tell_above_level_and_below_without_moving_the_plane_indices() {
+        let plane = informed();
+        let s = SensorModel::Informed {
+            range_m: 15.0,
+            sectors: 8,
+            bin_edges_m: vec![5.0, 10.0],
+            altitude_edges_m: vec![-2.0, 2.0],
+        };
+        assert_eq!(s.count(), 1 + 8 * 3 * 2 * 3);
+        let own = north().at_altitude(10.0);
+        let ahead = Intruder::flying(1, &Pose::new(1e-9, 8.0, -FRAC_PI_2), 1.0);
+        // 3 m above own, level with it, 2 m below (an edge belongs to the bin above), 2.1 m below.
+        assert_eq!(
+            named(&s, &own, ahead.at_altitude(13.0, 0.0)),
+            "b0-45/r5-10/in/a2-inf"
+        );
+        assert_eq!(
+            named(&s, &own, ahead.at_altitude(10.0, 0.0)),
+            "b0-45/r5-10/in/a-2-2"
+        );
+        assert_eq!(
+            named(&s, &own, ahead.at_altitude(8.0, 0.0)),
+            "b0-45/r5-10/in/a-2-2"
+        );
+        assert_eq!(
+            named(&s, &own, ahead.at_altitude(7.9, -1.0)),
+            "b0-45/r5-10/in/a-inf--2"
+        );
+        // Every reading decodes to the horizontal cell the plane sensor gives.
+        for o in 1..s.count() {
+            let (r, p) = (
+                s.reading(o).unwrap(),
+                plane.reading(1 + (o - 1) / 3).unwrap(),
+            );
+            assert_eq!(
+                (r.sector, r.bin, r.opening),
+                (p.sector, p.bin, p.opening),
+                "{o}"
+            );
+        }
+        let names: std::collections::HashSet<String> = (0..s.count()).map(|o| s.name(o)).collect();
+        assert_eq!(names.len(), s.count(), "names are unique");
     }
 }

@@ -157,6 +157,7 @@ pub struct Tally {
     inc_flt_dis_m: Column,
     /// Over the flights that reached the destination.
     time_s: Column,
+    altitude_change_m: Column,
 }
 
 /// How a [`Tally`] is written into a campaign part.
@@ -183,6 +184,8 @@ pub struct MetricRecords {
     #[serde(rename = "incFltDis")]
     pub inc_flt_dis_m: ColumnRecord,
     pub time_s: ColumnRecord,
+    #[serde(rename = "altChange")]
+    pub altitude_change_m: ColumnRecord,
 }
 
 impl Default for Tally {
@@ -197,6 +200,7 @@ impl Default for Tally {
             max_dvt_dis_m: Column::new(METRE_RESOLUTION),
             inc_flt_dis_m: Column::new(METRE_RESOLUTION),
             time_s: Column::new(SECOND_RESOLUTION),
+            altitude_change_m: Column::new(METRE_RESOLUTION),
         }
     }
 }
@@ -217,6 +221,7 @@ impl Tally {
         self.min_dis_m.record(flight.min_dis_m);
         self.max_dvt_dis_m.record(flight.max_dvt_dis_m);
         self.inc_flt_dis_m.record(flight.inc_flt_dis_m);
+        self.altitude_change_m.record(flight.altitude_change_m);
         if let Some(t) = flight.time_s {
             self.completed += 1;
             self.time_s.record(t);
@@ -236,6 +241,7 @@ impl Tally {
         self.max_dvt_dis_m.merge(&other.max_dvt_dis_m);
         self.inc_flt_dis_m.merge(&other.inc_flt_dis_m);
         self.time_s.merge(&other.time_s);
+        self.altitude_change_m.merge(&other.altitude_change_m);
     }
 
     pub fn record_of(&self) -> TallyRecord {
@@ -250,6 +256,7 @@ impl Tally {
                 max_dvt_dis_m: self.max_dvt_dis_m.record_of(),
                 inc_flt_dis_m: self.inc_flt_dis_m.record_of(),
                 time_s: self.time_s.record_of(),
+                altitude_change_m: self.altitude_change_m.record_of(),
             },
         }
     }
@@ -270,6 +277,7 @@ impl Tally {
             max_dvt_dis_m: column("maxDvtDis", &m.max_dvt_dis_m, METRE_RESOLUTION)?,
             inc_flt_dis_m: column("incFltDis", &m.inc_flt_dis_m, METRE_RESOLUTION)?,
             time_s: column("time_s", &m.time_s, SECOND_RESOLUTION)?,
+            altitude_change_m: column("altChange", &m.altitude_change_m, METRE_RESOLUTION)?,
         };
         let p = &r.pairs;
         let counts = [
@@ -277,6 +285,7 @@ impl Tally {
             ("metrics.minDis.n", m.min_dis_m.n, r.encounters),
             ("metrics.maxDvtDis.n", m.max_dvt_dis_m.n, r.encounters),
             ("metrics.incFltDis.n", m.inc_flt_dis_m.n, r.encounters),
+            ("metrics.altChange.n", m.altitude_change_m.n, r.encounters),
             ("metrics.time_s.n", m.time_s.n, r.completed),
         ];
         for (name, n, expected) in counts {
@@ -310,6 +319,9 @@ pub struct MetricSummary {
     pub inc_flt_dis_m: Distribution,
     /// Over the flights that reached the destination.
     pub time_s: Distribution,
+    /// Altitude own aircraft climbed and descended, m (3-D flights; 0 in the plane).
+    #[serde(rename = "altChange")]
+    pub altitude_change_m: Distribution,
 }
 
 /// A campaign's results.
@@ -353,6 +365,7 @@ impl CampaignReport {
                 max_dvt_dis_m: tally.max_dvt_dis_m.distribution(),
                 inc_flt_dis_m: tally.inc_flt_dis_m.distribution(),
                 time_s: tally.time_s.distribution(),
+                altitude_change_m: tally.altitude_change_m.distribution(),
             },
         }
     }

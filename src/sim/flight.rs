@@ -22,7 +22,7 @@ use super::metrics::{Metrics, MetricsAccumulator, Point};
 use super::params::SimParams;
 use super::parse_named;
 use super::scenario::{Encounter, IntruderStart};
-use super::vehicle::{PointMass, Setpoint};
+use super::vehicle::{PointMass, Setpoint, VerticalAxis};
 use crate::cas::classifier::{classify, Intruder, Own};
 use crate::cas::executor::McviExecutor;
 use crate::cas::guidance::Guidance;
@@ -31,6 +31,7 @@ use crate::encounter::geometry::{Pose, Turn};
 use crate::encounter::intruder::intruder_turn;
 use crate::encounter::policy::EncounterPolicy;
 use crate::encounter::sensor::{report_error, SensorModel};
+use crate::encounter::vertical::Manoeuvre;
 use crate::encounter::EncounterModel;
 use crate::rng::{Purpose, Rng};
 
@@ -80,6 +81,11 @@ pub struct Flying {
     start: IntruderStart,
     pose: Pose,
     next: Pose,
+    /// Altitude above the mission's at the last decision and at the next one, m, and the
+    /// climb rate in between, m/s.
+    z_m: f64,
+    next_z_m: f64,
+    vz_mps: f64,
     draws: Rng,
 }
 
@@ -90,6 +96,9 @@ impl Flying {
             start,
             pose: start.pose,
             next: start.pose,
+            z_m: start.z_m,
+            next_z_m: start.z_m,
+            vz_mps: start.vz_mps,
             draws,
         }
     }
@@ -108,9 +117,23 @@ impl Flying {
         self.start.speed_mps
     }
 
-    /// Chooses the turn for the coming step and where it leads.
-    pub fn decide(&mut self, own: &Pose, bank_rad: f64, step_s: f64) {
+    /// The altitude (above the mission's, m) at the next decision and the climb rate that
+    /// led there: what a track reports then.
+    pub fn next_altitude(&self) -> (f64, f64) {
+        (self.next_z_m, self.vz_mps)
+    }
+
+    /// Chooses the turn (and climb) for the coming step and where it leads; own aircraft
+    /// is at `own` and `own_z_m` above the mission's altitude.
+    pub fn decide(&mut self, own: &Pose, own_z_m: f64, bank_rad: f64, step_s: f64) {
         self.pose = self.next;
+        self.z_m = self.next_z_m;
+        if self.start.pursues_altitude {
+            // Towards own altitude at up to |vz_mps|, onto it if that is closer than a step.
+            let fastest = self.start.vz_mps.abs();
+            self.vz_mps = ((own_z_m - self.z_m) / step_s).clamp(-fastest, fastest);
+        }
+        self.next_z_m = self.z_m + self.vz_mps * step_s;
         let turn = intruder_turn(
             self.start.behaviour,
             &self.pose,
@@ -130,6 +153,11 @@ impl Flying {
             self.pose.x_m + f * (self.next.x_m - self.pose.x_m),
             self.pose.y_m + f * (self.next.y_m - self.pose.y_m),
         )
+    }
+
+    /// Altitude above the mission's a fraction `f` of the way through the step.
+    pub fn altitude_at(&self, f: f64) -> f64 {
+        self.z_m + f * (self.next_z_m - self.z_m)
     }
 }
 
@@ -208,6 +236,7 @@ impl Simulator {
             .map(|j| streams(j, Purpose::ReportError))
             .collect();
         let mut positions: Vec<Point> = intruders.iter().map(|i| i.at(0.0)).collect();
+        let mut altitudes: Vec<f64> = intruders.iter().map(|i| i.altitude_at(0.0)).collect();
         let mut tracks: Vec<Intruder> = Vec::with_capacity(intruders.len());
         let home = Pose::new(0.0, 0.0, FRAC_PI_2);
         let mut acc = MetricsAccumulator::new(
@@ -216,21 +245,29 @@ impl Simulator {
             p.reward.nmac_radius_m,
             &positions,
         );
+        if self.model.is_3d() {
+            acc = acc.in_3d(self.model.nmac_half_height_m(), &altitudes);
+        }
         let mut recorder = Recorder(trace.then(|| Trace {
             own: vec![(home.x_m, home.y_m)],
             intruders: positions.iter().map(|p| vec![*p]).collect(),
         }));
         let mut vehicle = PointMass::cruising(0.0, 0.0, FRAC_PI_2, speed_mps);
+        let mut vertical = VerticalAxis::default();
         let ticks = self.params.ticks_per_decision(period_s);
         let decisions = (self.params.run.max_time_s / period_s).ceil() as u32;
-        // The end of the avoidance step being flown (multicopter), where the next one starts.
-        let mut step_end: Option<Pose> = None;
+        // The end of the avoidance step being flown (multicopter), where the next one starts,
+        // and its altitude.
+        let mut step_end: Option<(Pose, f64)> = None;
         'flight: for k in 0..decisions {
             let own = Pose::new(vehicle.x_m, vehicle.y_m, vehicle.heading_rad);
+            let t0 = f64::from(k) * period_s;
             tracks.clear();
             tracks.extend(intruders.iter().zip(&mut report_errors).zip(0u32..).map(
                 |((i, errors), id)| {
+                    let (z_m, vz_mps) = i.next_altitude();
                     Intruder::flying(id, &i.next, i.speed_mps())
+                        .at_altitude(z_m, vz_mps)
                         .reported_with(report_error(sigma_m, errors))
                 },
             ));
@@ -240,22 +277,24 @@ impl Simulator {
                     pose: own,
                     vx_mps: vehicle.vx_mps,
                     vy_mps: vehicle.vy_mps,
+                    z_m: 0.0,
                 },
-            };
+            }
+            .at_altitude(vertical.z_m);
             let sensor = controller.sensor().unwrap_or(&paper);
             let observation = classify(sensor, &own_motion, &tracks).observation;
             let command = controller.decide(observation);
-            acc.control(matches!(command, Command::Bank(_)));
-            if matches!(command, Command::Bank(t) if t != Turn::Straight) {
+            acc.control(command.is_avoiding());
+            if command.is_avoiding() && command != Command::Bank(Turn::Straight) {
                 acc.bank();
             }
             for i in &mut intruders {
-                i.decide(&own, bank, period_s);
+                i.decide(&own, vertical.z_m, bank, period_s);
             }
-            let t0 = f64::from(k) * period_s;
             match self.vehicle {
                 VehicleModel::Ideal => {
                     let next = self.guidance.setpoint(&own, command);
+                    vertical.z_m = self.guidance.altitude(vertical.z_m, command);
                     vehicle = PointMass {
                         x_m: next.x_m,
                         y_m: next.y_m,
@@ -264,24 +303,40 @@ impl Simulator {
                     };
                     positions.clear();
                     positions.extend(intruders.iter().map(|i| i.at(1.0)));
-                    acc.sample((next.x_m, next.y_m), &positions);
+                    altitudes.clear();
+                    altitudes.extend(intruders.iter().map(|i| i.altitude_at(1.0)));
+                    acc.sample_at_altitudes(
+                        (next.x_m, next.y_m),
+                        vertical.z_m,
+                        &positions,
+                        &altitudes,
+                    );
                     recorder.push((next.x_m, next.y_m), &positions);
-                    if self.model.at_destination(&next) {
+                    if self.model.at_destination(&next, vertical.z_m) {
                         acc.arrive(t0 + period_s);
                         break 'flight;
                     }
                 }
                 VehicleModel::Multicopter => {
-                    let origin = match command {
-                        Command::Bank(_) => self.guidance.step_origin(&own, step_end.as_ref()),
-                        Command::Release => own,
+                    let (origin, z_origin) = match (command, step_end) {
+                        (Command::Release | Command::Manoeuvre(Manoeuvre::Hold), _) => {
+                            (own, vertical.z_m)
+                        }
+                        (_, end) => (
+                            self.guidance
+                                .step_origin(&own, end.as_ref().map(|(p, _)| p)),
+                            end.map_or(vertical.z_m, |(_, z)| z),
+                        ),
                     };
                     let target = self.reference(&origin, command);
-                    step_end = matches!(command, Command::Bank(_)).then_some(target);
-                    let (vx, vy) = (
+                    let z_target = self.guidance.altitude(z_origin, command);
+                    step_end = command.is_avoiding().then_some((target, z_target));
+                    let (vx, vy, vz) = (
                         (target.x_m - origin.x_m) / period_s,
                         (target.y_m - origin.y_m) / period_s,
+                        (z_target - z_origin) / period_s,
                     );
+                    let dt_s = period_s / f64::from(ticks);
                     for j in 1..=ticks {
                         let f = f64::from(j) / f64::from(ticks);
                         // The moving reference at the start of the tick.
@@ -293,13 +348,18 @@ impl Simulator {
                             vy_mps: vy,
                             heading_rad: target.heading_rad,
                         };
-                        vehicle.step(&self.params.point_mass, &sp, period_s / f64::from(ticks));
+                        vehicle.step(&self.params.point_mass, &sp, dt_s);
+                        let z_sp = z_origin + r * (z_target - z_origin);
+                        vertical.step(&self.params.vertical_loop, z_sp, vz, dt_s);
                         positions.clear();
                         positions.extend(intruders.iter().map(|i| i.at(f)));
-                        acc.sample((vehicle.x_m, vehicle.y_m), &positions);
-                        recorder.push((vehicle.x_m, vehicle.y_m), &positions);
+                        altitudes.clear();
+                        altitudes.extend(intruders.iter().map(|i| i.altitude_at(f)));
+                        let here = (vehicle.x_m, vehicle.y_m);
+                        acc.sample_at_altitudes(here, vertical.z_m, &positions, &altitudes);
+                        recorder.push(here, &positions);
                         let pose = Pose::new(vehicle.x_m, vehicle.y_m, vehicle.heading_rad);
-                        if self.model.at_destination(&pose) {
+                        if self.model.at_destination(&pose, vertical.z_m) {
                             acc.arrive(t0 + f * period_s);
                             break 'flight;
                         }
@@ -317,7 +377,7 @@ impl Simulator {
     /// along the commanded heading, or (released) one step straight at the destination.
     fn reference(&self, own: &Pose, command: Command) -> Pose {
         match command {
-            Command::Bank(_) => self.guidance.setpoint(own, command),
+            Command::Bank(_) | Command::Manoeuvre(_) => self.guidance.setpoint(own, command),
             Command::Release => self.guidance.direct(own),
         }
     }

@@ -5,11 +5,16 @@
 //! per step), the multicopter model (one per physics tick) and, in `analyze`, a flight
 //! recorder log. Between two samples both aircraft are taken to move in straight lines,
 //! which is exact for the ideal model (eq. 6 turns first, then flies straight), so the
-//! closest approach is found *between* samples as well as at them.
+//! closest approach is found *between* samples as well as at them. In a 3-D flight
+//! ([`MetricsAccumulator::in_3d`]) the samples carry altitudes: an NMAC is then an intrusion
+//! into the cylinder (horizontal radius and vertical half-height) between samples, minDis
+//! stays the horizontal closest approach (as in the paper), and the altitude own aircraft
+//! changed is counted.
 
 use serde::Serialize;
 
 pub use crate::encounter::geometry::closest_approach_at;
+use crate::encounter::vertical::cylinder_intrusion;
 
 /// A point in the plane, metres (x East, y North).
 pub type Point = (f64, f64);
@@ -29,10 +34,12 @@ pub struct Metrics {
     /// incFltDis: distance flown (plus what remained to the destination's centre) beyond
     /// the mission's straight distance, m.
     pub inc_flt_dis_m: f64,
-    /// Closest approach within the NMAC radius.
+    /// Closest approach within the NMAC radius (3-D: within the NMAC cylinder).
     pub nmac: bool,
     /// Time to reach the destination, s (`None`: not reached before the time limit).
     pub time_s: Option<f64>,
+    /// Altitude own aircraft climbed and descended in all, m (0 in the plane).
+    pub altitude_change_m: f64,
 }
 
 impl Metrics {
@@ -74,6 +81,13 @@ pub struct MetricsAccumulator {
     max_dvt_dis_m: f64,
     flown_m: f64,
     time_s: Option<f64>,
+    /// The NMAC cylinder's half-height (infinite in the plane), and the altitudes of the
+    /// last sample.
+    half_height_m: f64,
+    own_z_m: f64,
+    intruder_z_m: Vec<f64>,
+    cylinder_nmac: bool,
+    altitude_change_m: f64,
 }
 
 impl MetricsAccumulator {
@@ -102,18 +116,64 @@ impl MetricsAccumulator {
             max_dvt_dis_m: 0.0,
             flown_m: 0.0,
             time_s: None,
+            half_height_m: f64::INFINITY,
+            own_z_m: 0.0,
+            intruder_z_m: vec![0.0; intruders.len()],
+            cylinder_nmac: false,
+            altitude_change_m: 0.0,
+        }
+    }
+
+    /// A 3-D flight: NMACs are intrusions into the cylinder of half-height
+    /// `half_height_m`, with own aircraft at the mission's altitude and the intruders at
+    /// `intruder_z_m` (above it, m) at time zero.
+    pub fn in_3d(self, half_height_m: f64, intruder_z_m: &[f64]) -> MetricsAccumulator {
+        debug_assert_eq!(intruder_z_m.len(), self.intruders.len());
+        MetricsAccumulator {
+            half_height_m,
+            intruder_z_m: intruder_z_m.to_vec(),
+            ..self
         }
     }
 
     /// The next sample: where everyone is now. Intruders are matched by position in the
     /// slice; a flight keeps the same intruders throughout.
     pub fn sample(&mut self, own: Point, intruders: &[Point]) {
+        self.sample_at_altitudes(own, 0.0, intruders, &[]);
+    }
+
+    /// [`MetricsAccumulator::sample`] with altitudes above the mission's, m: own
+    /// `own_z_m` and the intruders' `intruder_z_m` (empty: all at the mission's altitude).
+    pub fn sample_at_altitudes(
+        &mut self,
+        own: Point,
+        own_z_m: f64,
+        intruders: &[Point],
+        intruder_z_m: &[f64],
+    ) {
         debug_assert_eq!(intruders.len(), self.intruders.len());
-        for (before, now) in self.intruders.iter_mut().zip(intruders) {
+        for (j, (before, now)) in self.intruders.iter_mut().zip(intruders).enumerate() {
             let d = closest_approach(self.own, own, *before, *now);
             self.min_dis_m = self.min_dis_m.min(d);
+            if self.half_height_m.is_finite() {
+                let z_now = intruder_z_m.get(j).copied().unwrap_or(0.0);
+                let r0 = (before.0 - self.own.0, before.1 - self.own.1);
+                let r1 = (now.0 - own.0, now.1 - own.1);
+                let z0 = self.intruder_z_m[j] - self.own_z_m;
+                self.cylinder_nmac |= cylinder_intrusion(
+                    r0,
+                    (r1.0 - r0.0, r1.1 - r0.1),
+                    z0,
+                    z_now - own_z_m - z0,
+                    self.nmac_radius_m,
+                    self.half_height_m,
+                );
+                self.intruder_z_m[j] = z_now;
+            }
             *before = *now;
         }
+        self.altitude_change_m += (own_z_m - self.own_z_m).abs();
+        self.own_z_m = own_z_m;
         self.flown_m += (own.0 - self.own.0).hypot(own.1 - self.own.1);
         self.max_dvt_dis_m =
             self.max_dvt_dis_m
@@ -148,8 +208,13 @@ impl MetricsAccumulator {
             min_dis_m: self.min_dis_m,
             max_dvt_dis_m: self.max_dvt_dis_m,
             inc_flt_dis_m: self.flown_m + remaining - mission,
-            nmac: self.min_dis_m <= self.nmac_radius_m,
+            nmac: if self.half_height_m.is_finite() {
+                self.cylinder_nmac
+            } else {
+                self.min_dis_m <= self.nmac_radius_m
+            },
             time_s: self.time_s,
+            altitude_change_m: self.altitude_change_m,
         }
     }
 }
@@ -224,5 +289,29 @@ mod tests {
             distance_to_segment((3.0, 10.0), (0.0, 0.0), (0.0, 30.0)),
             3.0
         );
+    }
+
+    #[test]
+    fn in_3d_an_nmac_is_the_cylinder_and_climbing_over_is_not_one() {
+        // Head-on straight through each other horizontally, the intruder 3 m above: no NMAC
+        // (half-height 1.5 m), though minDis is 0.
+        let mut over = MetricsAccumulator::new((0.0, 0.0), (0.0, 30.0), 2.0, &[(0.0, 10.0)])
+            .in_3d(1.5, &[3.0]);
+        for k in 1..=10 {
+            let y = f64::from(k);
+            over.sample_at_altitudes((0.0, y), 0.0, &[(0.0, 10.0 - y)], &[3.0]);
+        }
+        let r = over.finish();
+        assert!(r.min_dis_m < 1e-12 && !r.nmac, "{r:?}");
+        // The same, own aircraft climbing 0.5 m a step into it: the cylinder is entered.
+        let mut into = MetricsAccumulator::new((0.0, 0.0), (0.0, 30.0), 2.0, &[(0.0, 10.0)])
+            .in_3d(1.5, &[3.0]);
+        for k in 1..=10 {
+            let y = f64::from(k);
+            into.sample_at_altitudes((0.0, y), 0.5 * y, &[(0.0, 10.0 - y)], &[3.0]);
+        }
+        let r = into.finish();
+        assert!(r.nmac, "{r:?}");
+        assert!((r.altitude_change_m - 5.0).abs() < 1e-12);
     }
 }

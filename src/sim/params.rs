@@ -5,7 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::vehicle::PointMassParams;
+use super::vehicle::{PointMassParams, VerticalLoopParams};
 use crate::encounter::params::{positive, require, Invalid};
 
 /// How long a flight may take.
@@ -31,6 +31,9 @@ pub struct SimParams {
     pub run: Run,
     pub multicopter: Multicopter,
     pub point_mass: PointMassParams,
+    /// The multicopter's vertical loop, for 3-D models (PX4's defaults when absent).
+    #[serde(default)]
+    pub vertical_loop: VerticalLoopParams,
 }
 
 impl SimParams {
@@ -69,6 +72,17 @@ impl SimParams {
         positive("point_mass", "max_yaw_rate_rad_s", p.max_yaw_rate_rad_s)?;
         positive("point_mass", "position_gain_per_s", p.position_gain_per_s)?;
         positive("point_mass", "velocity_gain_per_s", p.velocity_gain_per_s)?;
+        let z = &self.vertical_loop;
+        for (key, v) in [
+            ("position_gain_per_s", z.position_gain_per_s),
+            ("velocity_gain_per_s", z.velocity_gain_per_s),
+            ("max_up_mps", z.max_up_mps),
+            ("max_down_mps", z.max_down_mps),
+            ("max_accel_up_mps2", z.max_accel_up_mps2),
+            ("max_accel_down_mps2", z.max_accel_down_mps2),
+        ] {
+            positive("vertical_loop", key, v)?;
+        }
         Ok(())
     }
 

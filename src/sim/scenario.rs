@@ -25,6 +25,14 @@ pub struct IntruderStart {
     pub speed_mps: f64,
     /// The direction a circling intruder keeps turning.
     pub circling: Turn,
+    /// Altitude above the mission's at the start, m (0: co-altitude).
+    pub z_m: f64,
+    /// Vertical rate, up positive, m/s, kept throughout; for a pursuer in altitude, the
+    /// fastest it climbs or descends.
+    pub vz_mps: f64,
+    /// Whether it pursues own aircraft in altitude too: each step it climbs or descends
+    /// towards own altitude at up to |`vz_mps`|.
+    pub pursues_altitude: bool,
 }
 
 /// The intruders of one encounter.
@@ -61,6 +69,15 @@ pub enum Scenario {
     Overtaken,
     /// A head-on intruder and one crossing from each side at 45°–135°, all at once.
     ThreeIntruders,
+    /// [`Scenario::HeadOn`] with the intruder level at an altitude offset uniform in
+    /// ±[`ALTITUDE_OFFSET_M`]: most pass clear above or below.
+    AltitudeOffset,
+    /// [`Scenario::Crossing`] by an intruder climbing or descending at
+    /// [`THROUGH_RATE_MPS`], through own altitude as it crosses own track.
+    ClimbingThrough,
+    /// [`Scenario::Intercepting`] by a pursuer that starts up to [`PURSUER_ALTITUDE_M`] above
+    /// or below and follows own altitude at up to [`PURSUER_VERTICAL_MPS`].
+    Pursuing3d,
 }
 
 /// Largest lateral offset of the head-on scenario, m.
@@ -83,10 +100,18 @@ pub const FAST_SPEED_RATIO: [f64; 2] = [1.0, 3.0];
 pub const OVERTAKER_SPEED_RATIO: [f64; 2] = [1.5, 3.0];
 /// When the overtaking intruder would catch up with own aircraft if neither turned, s.
 pub const OVERTAKER_CATCH_UP_S: [f64; 2] = [8.0, 20.0];
+/// Largest altitude offset of the altitude-offset intruder, m.
+pub const ALTITUDE_OFFSET_M: f64 = 10.0;
+/// The climbing-through intruder's vertical speed range, m/s.
+pub const THROUGH_RATE_MPS: [f64; 2] = [0.5, 1.5];
+/// Largest altitude offset of the 3-D pursuer's start, m.
+pub const PURSUER_ALTITUDE_M: f64 = 5.0;
+/// The 3-D pursuer's fastest climb or descent, m/s.
+pub const PURSUER_VERTICAL_MPS: f64 = 1.0;
 
 impl Scenario {
     /// Every scenario, in the order of their stream keys (new ones go at the end).
-    pub const ALL: [Scenario; 11] = [
+    pub const ALL: [Scenario; 14] = [
         Scenario::Opposite,
         Scenario::Random,
         Scenario::HeadOn,
@@ -98,7 +123,19 @@ impl Scenario {
         Scenario::FastCrossing,
         Scenario::Overtaken,
         Scenario::ThreeIntruders,
+        Scenario::AltitudeOffset,
+        Scenario::ClimbingThrough,
+        Scenario::Pursuing3d,
     ];
+
+    /// Whether the scenario's intruders leave the mission's altitude (the rest fly level
+    /// at it).
+    pub fn is_3d(self) -> bool {
+        matches!(
+            self,
+            Scenario::AltitudeOffset | Scenario::ClimbingThrough | Scenario::Pursuing3d
+        )
+    }
 
     pub fn name(self) -> &'static str {
         match self {
@@ -113,6 +150,9 @@ impl Scenario {
             Scenario::FastCrossing => "fast-crossing",
             Scenario::Overtaken => "overtaken",
             Scenario::ThreeIntruders => "three-intruders",
+            Scenario::AltitudeOffset => "altitude-offset",
+            Scenario::ClimbingThrough => "climbing-through",
+            Scenario::Pursuing3d => "pursuing-3d",
         }
     }
 
@@ -158,14 +198,7 @@ impl Scenario {
                     Turn::Right
                 },
             )],
-            Scenario::Intercepting => {
-                let x = rng.gen_range(-PURSUER_OFFSET_M..=PURSUER_OFFSET_M);
-                let start = Pose::new(x, g.length_m, 0.0);
-                vec![g.straight(
-                    Pose::new(x, g.length_m, start.bearing_to(0.0, 0.0)),
-                    IntruderBehaviour::Intercepting,
-                )]
-            }
+            Scenario::Intercepting => vec![g.pursuer(rng)],
             Scenario::TwoIntruders => vec![
                 g.head_on(
                     rng.gen_range(-HEAD_ON_OFFSET_M..=HEAD_ON_OFFSET_M),
@@ -207,6 +240,37 @@ impl Scenario {
                     g.crossing(from_left, -1.0, rng.gen_range(-1.0..=1.0)),
                 ]
             }
+            Scenario::AltitudeOffset => vec![IntruderStart {
+                z_m: rng.gen_range(-ALTITUDE_OFFSET_M..=ALTITUDE_OFFSET_M),
+                ..g.head_on(
+                    rng.gen_range(-HEAD_ON_OFFSET_M..=HEAD_ON_OFFSET_M),
+                    IntruderBehaviour::Straight,
+                )
+            }],
+            Scenario::ClimbingThrough => {
+                let angle = rng.gen_range(0.0..=PI);
+                let side = side(rng);
+                let jitter = rng.gen_range(-1.0..=1.0);
+                let [slow, fast] = THROUGH_RATE_MPS;
+                let vz_mps =
+                    rng.gen_range(slow..=fast) * if rng.gen_bool(0.5) { 1.0 } else { -1.0 };
+                // It reaches the crossing point (and own altitude) when the jitter says.
+                let crossing_s = g.length_m / 2.0 / g.speed_mps + jitter * ARRIVAL_JITTER_S;
+                vec![IntruderStart {
+                    z_m: -vz_mps * crossing_s,
+                    vz_mps,
+                    ..g.crossing(angle, side, jitter)
+                }]
+            }
+            Scenario::Pursuing3d => {
+                let pursuer = g.pursuer(rng);
+                vec![IntruderStart {
+                    z_m: rng.gen_range(-PURSUER_ALTITUDE_M..=PURSUER_ALTITUDE_M),
+                    vz_mps: PURSUER_VERTICAL_MPS,
+                    pursues_altitude: true,
+                    ..pursuer
+                }]
+            }
         };
         Encounter { intruders }
     }
@@ -246,7 +310,21 @@ impl Geometry {
             behaviour,
             speed_mps: self.speed_mps,
             circling: Turn::Left,
+            z_m: 0.0,
+            vz_mps: 0.0,
+            pursues_altitude: false,
         }
+    }
+
+    /// A pursuer up to [`PURSUER_OFFSET_M`] East or West of the destination, heading for
+    /// home and turning towards own aircraft every step.
+    fn pursuer(&self, rng: &mut Rng) -> IntruderStart {
+        let x = rng.gen_range(-PURSUER_OFFSET_M..=PURSUER_OFFSET_M);
+        let start = Pose::new(x, self.length_m, 0.0);
+        self.straight(
+            Pose::new(x, self.length_m, start.bearing_to(0.0, 0.0)),
+            IntruderBehaviour::Intercepting,
+        )
     }
 
     /// At the destination shifted `offset_m` East, flying South.

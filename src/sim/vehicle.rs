@@ -42,6 +42,60 @@ impl Default for PointMassParams {
     }
 }
 
+/// PX4's vertical position loop (MulticopterPositionControl, defaults PX4's): a climb rate
+/// from the altitude error plus the setpoint's feed-forward (`MPC_Z_P`), clamped to
+/// `MPC_Z_VEL_MAX_UP` / `MPC_Z_VEL_MAX_DN`; an acceleration from the rate error
+/// (`MPC_Z_VEL_P_ACC`), clamped to `MPC_ACC_UP_MAX` / `MPC_ACC_DOWN_MAX`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VerticalLoopParams {
+    /// Altitude error → climb rate, 1/s (`MPC_Z_P`).
+    pub position_gain_per_s: f64,
+    /// Climb-rate error → acceleration, 1/s (`MPC_Z_VEL_P_ACC`).
+    pub velocity_gain_per_s: f64,
+    /// Fastest climb, m/s (`MPC_Z_VEL_MAX_UP`).
+    pub max_up_mps: f64,
+    /// Fastest descent, m/s (`MPC_Z_VEL_MAX_DN`).
+    pub max_down_mps: f64,
+    /// Largest upward acceleration, m/s² (`MPC_ACC_UP_MAX`).
+    pub max_accel_up_mps2: f64,
+    /// Largest downward acceleration, m/s² (`MPC_ACC_DOWN_MAX`).
+    pub max_accel_down_mps2: f64,
+}
+
+impl Default for VerticalLoopParams {
+    fn default() -> Self {
+        VerticalLoopParams {
+            position_gain_per_s: 1.0,
+            velocity_gain_per_s: 4.0,
+            max_up_mps: 3.0,
+            max_down_mps: 1.5,
+            max_accel_up_mps2: 4.0,
+            max_accel_down_mps2: 3.0,
+        }
+    }
+}
+
+/// The vehicle's vertical state: altitude above the mission's and climb rate, up positive.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct VerticalAxis {
+    pub z_m: f64,
+    pub vz_mps: f64,
+}
+
+impl VerticalAxis {
+    /// Advances `dt_s` towards altitude `z_sp_m` moving at `vz_ff_mps` (semi-implicit Euler,
+    /// as the horizontal loop).
+    pub fn step(&mut self, p: &VerticalLoopParams, z_sp_m: f64, vz_ff_mps: f64, dt_s: f64) {
+        let vz_cmd = (vz_ff_mps + p.position_gain_per_s * (z_sp_m - self.z_m))
+            .clamp(-p.max_down_mps, p.max_up_mps);
+        let az = (p.velocity_gain_per_s * (vz_cmd - self.vz_mps))
+            .clamp(-p.max_accel_down_mps2, p.max_accel_up_mps2);
+        self.vz_mps = (self.vz_mps + az * dt_s).clamp(-p.max_down_mps, p.max_up_mps);
+        self.z_m += self.vz_mps * dt_s;
+    }
+}
+
 /// Where the vehicle should be, how fast it should be going there, and where to point.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Setpoint {
@@ -183,5 +237,60 @@ mod tests {
             v.step(&p, &hold, 0.01);
         }
         assert!((v.x_m - 2.0).abs() < 1e-3 && (v.y_m - 3.0).abs() < 1e-3 && v.speed_mps() < 1e-3);
+    }
+
+    #[test]
+    fn the_vertical_loop_climbs_at_its_limits_and_settles_on_the_altitude() {
+        let p = VerticalLoopParams::default();
+        let mut v = VerticalAxis::default();
+        let dt = 0.02;
+        let mut last = v;
+        for i in 1..=500 {
+            v.step(&p, 20.0, 0.0, dt);
+            assert!(v.vz_mps <= p.max_up_mps + 1e-12);
+            assert!(v.vz_mps - last.vz_mps <= p.max_accel_up_mps2 * dt + 1e-12);
+            if i == 250 {
+                // 5 s: at MPC_Z_VEL_MAX_UP (the rate loop settles in about a second).
+                assert!((v.vz_mps - p.max_up_mps).abs() < 1e-6, "{v:?}");
+            }
+            last = v;
+        }
+        let mut down = VerticalAxis::default();
+        for _ in 0..500 {
+            down.step(&p, -20.0, 0.0, dt);
+            assert!(down.vz_mps >= -p.max_down_mps - 1e-12);
+        }
+        assert!(
+            (down.vz_mps + p.max_down_mps).abs() < 1e-9,
+            "descends at MPC_Z_VEL_MAX_DN"
+        );
+        let mut hold = VerticalAxis {
+            z_m: 0.0,
+            vz_mps: 1.5,
+        };
+        for _ in 0..1000 {
+            hold.step(&p, 2.0, 0.0, dt);
+        }
+        assert!(
+            (hold.z_m - 2.0).abs() < 1e-3 && hold.vz_mps.abs() < 1e-3,
+            "{hold:?}"
+        );
+    }
+
+    #[test]
+    fn the_vertical_loop_tracks_a_moving_altitude_setpoint_with_its_feed_forward() {
+        let p = VerticalLoopParams::default();
+        let mut v = VerticalAxis {
+            z_m: 0.0,
+            vz_mps: 1.0,
+        };
+        for i in 0..100 {
+            let t = f64::from(i) * 0.05;
+            v.step(&p, t, 1.0, 0.05);
+        }
+        assert!(
+            (v.z_m - 5.0).abs() < 1e-9 && (v.vz_mps - 1.0).abs() < 1e-12,
+            "{v:?}"
+        );
     }
 }

@@ -263,6 +263,115 @@ fn bad_informed_sensor_speed_and_release_settings_are_refused_naming_the_key() {
     assert!(!out.exists(), "nothing written on bad input");
 }
 
+fn model_3d() -> String {
+    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("config/model-3d.toml"))
+        .unwrap()
+}
+
+#[test]
+fn bad_3d_settings_are_refused_naming_the_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("p.json");
+    let (three_d, informed) = (model_3d(), informed_model());
+    // (model, from, to, key, expected)
+    let cases = [
+        (
+            &three_d,
+            "climb_rate_mps = 1.5",
+            "climb_rate_mps = -1.5",
+            "vertical.climb_rate_mps",
+            "above 0 and at most 8 m/s",
+        ),
+        (
+            &three_d,
+            "descent_rate_mps = 1.0",
+            "descent_rate_mps = 0.0",
+            "vertical.descent_rate_mps",
+            "above 0 and at most 8 m/s",
+        ),
+        (
+            &three_d,
+            "nmac_half_height_m = 1.5",
+            "nmac_half_height_m = -1.0",
+            "vertical.nmac_half_height_m",
+            "positive, finite",
+        ),
+        (
+            &three_d,
+            "hold_reward = -1.0",
+            "hold_reward = 2.0",
+            "vertical.hold_reward",
+            "≤ 0",
+        ),
+        (
+            &three_d,
+            "intruder_altitude_m = [-5.0, 5.0]",
+            "intruder_altitude_m = [5.0, -5.0]",
+            "vertical.intruder_altitude_m",
+            "low ≤ high",
+        ),
+        (
+            &three_d,
+            "altitude_bins_m = [-2.5, 0.0, 2.5]",
+            "altitude_bins_m = [2.5, 0.0]",
+            "sensor.altitude_bins_m",
+            "ascending",
+        ),
+        (
+            &three_d,
+            "release_flight = \"direct\"",
+            "release_flight = \"turn\"",
+            "protocol.release_flight",
+            "needs release_flight = \"direct\"",
+        ),
+        (
+            &informed,
+            "range_bins_m = []",
+            "range_bins_m = []\naltitude_bins_m = [0.0]",
+            "sensor.altitude_bins_m",
+            "needs a 3-D model",
+        ),
+    ];
+    for (model, from, to, key, expected) in cases {
+        assert!(model.contains(from), "{from:?} is in the model");
+        let m = write(dir.path(), "model.toml", &model.replace(from, to));
+        let o = px4_cas(&words(&format!(
+            "solve --model {} --out {}",
+            m.display(),
+            out.display()
+        )));
+        assert_fails_with(&o, &["model.toml:", key, expected]);
+    }
+    assert!(!out.exists(), "nothing written on bad input");
+    // A floor on the simulator's vertical loop too.
+    let sim =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("config/sim.toml"))
+            .unwrap();
+    let s = write(
+        dir.path(),
+        "sim.toml",
+        &format!("{sim}\n[vertical_loop]\nmax_up_mps = -3.0\n"),
+    );
+    let o = px4_cas(&words(&format!(
+        "sim campaign --model config/model-3d.toml --sim {} --scenario random --controller unequipped --encounters 10",
+        s.display()
+    )));
+    assert_fails_with(&o, &["sim.toml", "vertical_loop", "max_up_mps"]);
+}
+
+#[test]
+fn a_plane_policy_and_a_3d_model_are_refused_for_each_other_naming_both() {
+    // A 3-D model file given with a plane policy: the actions differ, named in one line.
+    let o = px4_cas(&words(
+        "policy check policies/informed.json --model config/model-3d.toml",
+    ));
+    assert_fails_on_one_line(&o, &["policies/informed.json", "config/model-3d.toml"]);
+    let o = px4_cas(&words(
+        "sim campaign --policy policies/informed.json --model config/model-3d.toml --scenario random --controller mcvi --encounters 10",
+    ));
+    assert_fails_on_one_line(&o, &["policies/informed.json", "--across-models"]);
+}
+
 #[test]
 fn unknown_solver_key_names_file_line_and_key() {
     let dir = tempfile::tempdir().unwrap();

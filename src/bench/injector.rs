@@ -47,8 +47,9 @@ use crate::sim::scenario::{Encounter, Scenario};
 pub const ICAO_BASE: u32 = 0x4840D6;
 
 /// An ADS-B report of an aircraft at `lat_lon_e7`, `altitude_mm` AMSL, on `course_cdeg` at
-/// `speed_mps`, flying level, every one of those fields flagged valid — what the bench's
-/// intruders, its flood and the daemon's tests send. No callsign.
+/// `speed_mps`, flying level (set `ver_velocity` for a climb), every one of those fields
+/// flagged valid — what the bench's intruders, its flood and the daemon's tests send. No
+/// callsign.
 pub fn adsb_report(
     icao: u32,
     (lat, lon): (i32, i32),
@@ -420,16 +421,21 @@ impl Injector {
                 .to_degrees()
                 .rem_euclid(360.0);
             let course_cdeg = (course_deg * 100.0).round() as u16;
-            // Same altitude as own vehicle: the paper's encounters are horizontal.
+            // The scenario's altitude above own vehicle's (the mission's: the daemon flies
+            // plane policies, level), 0 in the paper's horizontal encounters.
+            let (z_m, vz_mps) = (i.altitude_at(f), i.next_altitude().1);
+            let alt_mm = own.alt_mm.saturating_add((z_m * 1000.0).round() as i32);
             let message = match self.params.broadcast {
                 Broadcast::Adsb => {
                     let mut report = adsb_report(
                         ICAO_BASE + j as u32,
                         at.to_e7(),
-                        own.alt_mm,
+                        alt_mm,
                         course_cdeg,
                         i.speed_mps(),
                     );
+                    // Up positive, cm/s.
+                    report.ver_velocity = (vz_mps * 100.0).round() as i16;
                     report.flags |=
                         AdsbFlags::ADSB_FLAGS_VALID_CALLSIGN | AdsbFlags::ADSB_FLAGS_SIMULATED;
                     report.callsign = format!("INTRUDR{}", j + 1).as_str().into();
@@ -438,7 +444,7 @@ impl Injector {
                 Broadcast::RemoteId => MavMessage::OPEN_DRONE_ID_LOCATION(remote_id_location(
                     remote_id_mac(j as u32),
                     at.to_e7(),
-                    own.alt_mm as f32 / 1000.0,
+                    alt_mm as f32 / 1000.0,
                     course_cdeg,
                     i.speed_mps(),
                     seconds_after_the_hour(now_s),

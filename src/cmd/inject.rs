@@ -19,7 +19,8 @@ use px4_cas::sim::scenario::Scenario;
 #[derive(clap::Args)]
 pub struct Args {
     /// opposite, random, head-on, crossing, overtaking, circling, intercepting,
-    /// two-intruders, fast-crossing, overtaken, three-intruders
+    /// two-intruders, fast-crossing, overtaken, three-intruders; 3-D (reported at their
+    /// altitude above own and vertical rate): altitude-offset, climbing-through, pursuing-3d
     #[arg(long)]
     scenario: Scenario,
     /// The campaign seed: the injector flies encounter 0 of `sim campaign --seed K`.

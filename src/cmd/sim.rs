@@ -70,7 +70,8 @@ pub enum Command {
         #[command(flatten)]
         setup: Setup,
         /// opposite, random, head-on, crossing, overtaking, circling, intercepting,
-        /// two-intruders, fast-crossing, overtaken, three-intruders.
+        /// two-intruders, fast-crossing, overtaken, three-intruders; 3-D: altitude-offset,
+        /// climbing-through, pursuing-3d.
         #[arg(long)]
         scenario: Scenario,
         /// unequipped, rule-based or mcvi.
@@ -182,15 +183,22 @@ impl Setup {
         let sim = super::sim_params(self.sim.as_deref(), params.dynamics.decision_period_s)?;
         let policy = match (mcvi, &self.policy) {
             (false, _) => None,
-            (true, Some(path)) if self.across_models => {
-                Some(Arc::new(EncounterPolicy::load(path)?))
+            (true, None) => Some(super::load_policy(None, &params, self.model.as_deref())?),
+            (true, Some(path)) => {
+                let policy = EncounterPolicy::load(path)?;
+                if !self.across_models {
+                    let label = super::model_label(self.model.as_deref());
+                    policy.check_model(&params, &label).map_err(|e| {
+                        anyhow::anyhow!(
+                            "{}: {e}; to fly it in this model's world anyway, pass --across-models",
+                            path.display()
+                        )
+                    })?;
+                }
+                Some(policy)
             }
-            (true, path) => Some(Arc::new(super::load_policy(
-                path.as_deref(),
-                &params,
-                self.model.as_deref(),
-            )?)),
-        };
+        }
+        .map(Arc::new);
         Ok(Simulator::new(model, sim, self.vehicle, policy))
     }
 }

@@ -46,25 +46,5 @@ for v in ideal multicopter; do
   done
 done
 
-python3 - "$runs" > "$out/campaigns.md" <<'PY'
-import json, sys
-rows = [json.loads(l) for l in open(sys.argv[1])]
-def p(x):
-    return f"{x:.4f}" if x == 0 or x >= 1e-3 else f"{x:.1e}"
-def rr(r):
-    v, ci = r["risk_ratio"]["value"], r["risk_ratio"]["ci95"]
-    if v is None: return "undefined"
-    return f"{v:.3f}" + (f" [{ci[0]:.3f}, {ci[1]:.3f}]" if ci else "")
-for vehicle in ["ideal", "multicopter"]:
-    sel = [r for r in rows if r["vehicle"] == vehicle]
-    if not sel: continue
-    print(f"\n### {vehicle} vehicle, {sel[0]['encounters']:,} encounters per row, seed {sel[0]['seed']}\n")
-    print("| scenario | controller | NMAC rate [95% CI] | risk ratio vs unequipped [95% CI] | minDis mean / median, m | maxDvtDis mean, m | incFltDis mean, m | actNum mean | engagements mean / p95 | completion |")
-    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for r in sel:
-        n, m = r["nmac"], r["metrics"]
-        print(f"| {r['scenario']} | {r['controller']} | {p(n['rate'])} [{p(n['ci95'][0])}, {p(n['ci95'][1])}] | {rr(r)} "
-              f"| {m['minDis']['mean']:.2f} / {m['minDis']['median']:.2f} | {m['maxDvtDis']['mean']:.2f} | {m['incFltDis']['mean']:.2f} "
-              f"| {m['actNum']['mean']:.2f} | {m['engagements']['mean']:.2f} / {m['engagements']['p95']:.0f} | {r['completion']['rate']:.4f} |")
-PY
+python3 scripts/plots/campaign_table.py "$runs" > "$out/campaigns.md"
 echo "wrote $out"

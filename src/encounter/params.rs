@@ -89,8 +89,8 @@ pub struct Sensor {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub position_sigma_m: Option<f64>,
     /// Informed, 3-D models only: the inner edges of the relative-altitude bins (the
-    /// intruder's altitude above own, m, ascending), e.g. `[-2, 2]` for below, level and
-    /// above. Unset: altitude is not observed.
+    /// intruder's altitude above own at their horizontal closest approach, m, ascending),
+    /// e.g. `[-2, 2]` for below, level and above. Unset: altitude is not observed.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub altitude_bins_m: Option<Vec<f64>>,
 }

@@ -148,6 +148,26 @@ pub fn report_error(sigma_m: f64, rng: &mut Rng) -> [f64; 2] {
     [r * c, r * s]
 }
 
+/// The furthest ahead the informed sensor predicts an intruder's altitude, s.
+pub const ALTITUDE_HORIZON_S: f64 = 15.0;
+
+/// The intruder's altitude above own at their horizontal closest approach, m: where it will
+/// be then (its reported altitude and vertical rate, at most [`ALTITUDE_HORIZON_S`] ahead)
+/// against own altitude now — what deciding to climb or descend needs, as TCAS judges the
+/// vertical miss at the closest point of approach. An opening intruder is at its closest
+/// now; a level one is where it is.
+pub fn altitude_above_at_closest_approach(own: &Own, intruder: &Intruder) -> f64 {
+    let (dx, dy) = (intruder.x_m - own.pose.x_m, intruder.y_m - own.pose.y_m);
+    let (dvx, dvy) = (intruder.vx_mps - own.vx_mps, intruder.vy_mps - own.vy_mps);
+    let v2 = dvx * dvx + dvy * dvy;
+    let tau_s = if v2 > 0.0 {
+        (-(dx * dvx + dy * dvy) / v2).clamp(0.0, ALTITUDE_HORIZON_S)
+    } else {
+        0.0
+    };
+    intruder.z_m + intruder.vz_mps * tau_s - own.z_m
+}
+
 /// The observation index of "nothing detected" in every sensor model.
 pub const NOT_DETECTED: usize = 0;
 
@@ -248,7 +268,7 @@ impl SensorModel {
                 let range_rate =
                     dx * (intruder.vx_mps - own.vx_mps) + dy * (intruder.vy_mps - own.vy_mps);
                 let opening = usize::from(range_rate >= 0.0);
-                let above_m = intruder.z_m - own.z_m;
+                let above_m = altitude_above_at_closest_approach(own, intruder);
                 let altitude_bin = altitude_edges_m.iter().filter(|e| above_m >= **e).count();
                 1 + ((sector * (bin_edges_m.len() + 1) + bin) * 2 + opening)
                     * (altitude_edges_m.len() + 1)
@@ -448,7 +468,8 @@ mod tests {
         assert_eq!(s.count(), 1 + 8 * 3 * 2 * 3);
         let own = north().at_altitude(10.0);
         let ahead = Intruder::flying(1, &Pose::new(1e-9, 8.0, -FRAC_PI_2), 1.0);
-        // 3 m above own, level with it, 2 m below (an edge belongs to the bin above), 2.1 m below.
+        // Level intruders: 3 m above own, level with it, 2 m below (an edge belongs to the bin
+        // above), 2.1 m below.
         assert_eq!(
             named(&s, &own, ahead.at_altitude(13.0, 0.0)),
             "b0-45/r5-10/in/a2-inf"
@@ -465,6 +486,20 @@ mod tests {
             named(&s, &own, ahead.at_altitude(7.9, -1.0)),
             "b0-45/r5-10/in/a-inf--2"
         );
+        // Closing at 2 m/s from 8 m: at the closest approach in 4 s. Descending at 1 m/s from
+        // 3 m above, it will be 1 m below by then.
+        assert_eq!(
+            named(&s, &own, ahead.at_altitude(13.0, -1.0)),
+            "b0-45/r5-10/in/a-2-2"
+        );
+        assert!(
+            (altitude_above_at_closest_approach(&own, &ahead.at_altitude(13.0, -1.0)) + 1.0).abs()
+                < 1e-9
+        );
+        // Opening: at its closest now, wherever it climbs.
+        let away =
+            Intruder::flying(1, &Pose::new(1e-9, 8.0, FRAC_PI_2), 2.0).at_altitude(13.0, -1.0);
+        assert_eq!(named(&s, &own, away), "b0-45/r5-10/out/a2-inf");
         // Every reading decodes to the horizontal cell the plane sensor gives.
         for o in 1..s.count() {
             let (r, p) = (

@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# Regenerates the 3-D tables of docs/experiments.md (docs/results/campaigns-3d.*): every
+# scenario, the co-altitude ones and those at altitude, flown in the 3-D model's world
+# (config/model-3d.toml: its NMAC cylinder, direct release and vertical loop) by the
+# unequipped aircraft, the rule-based controller, the plane policies (L/R/N flight and
+# informed, --across-models) and the 3-D policy.
+# Usage: scripts/experiments-3d.sh [ENCOUNTERS_IDEAL] [ENCOUNTERS_MULTICOPTER]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ideal=${1:-1000000}
+multicopter=${2:-100000}
+out=docs/results
+mkdir -p "$out"
+cargo build --release --locked --quiet
+bin=target/release/px4-cas
+world=(--model config/model-3d.toml)
+
+runs="$out/campaigns-3d.jsonl"
+: > "$runs"
+for v in ideal multicopter; do
+  n=$ideal; [ "$v" = multicopter ] && n=$multicopter
+  for s in opposite random head-on crossing overtaking circling intercepting two-intruders \
+    fast-crossing overtaken three-intruders altitude-offset climbing-through pursuing-3d; do
+    for c in unequipped rule-based mcvi-flight mcvi-informed mcvi-3d; do
+      case $c in
+        mcvi-3d) extra=(--controller mcvi --policy policies/3d.json) ;;
+        mcvi-*) extra=(--controller mcvi --policy "policies/${c#mcvi-}.json" --across-models) ;;
+        *) extra=(--controller "$c") ;;
+      esac
+      "$bin" sim campaign --vehicle "$v" --scenario "$s" "${world[@]}" "${extra[@]}" \
+        --encounters "$n" --json 2>/dev/null |
+        python3 -c 'import json,sys; r=json.load(sys.stdin); r["controller"]=sys.argv[1]; print(json.dumps(r))' "$c" >> "$runs"
+    done
+  done
+done
+python3 scripts/plots/campaign_table.py "$runs" > "$out/campaigns-3d.md"
+echo "wrote $out/campaigns-3d.md"

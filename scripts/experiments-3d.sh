@@ -3,7 +3,9 @@
 # scenario, the co-altitude ones and those at altitude, flown in the 3-D model's world
 # (config/model-3d.toml: its NMAC cylinder, direct release and vertical loop) by the
 # unequipped aircraft, the rule-based controller, the plane policies (L/R/N flight and
-# informed, --across-models) and the 3-D policy.
+# informed, --across-models), the 3-D policy, and the vertical rule written as a graph for the
+# 3-D policy's sensor (scripts/plots/vertical_rule.py: climb or descend away from a closing
+# intruder predicted just below or above; not shipped, a yardstick for the solver).
 # Usage: scripts/experiments-3d.sh [ENCOUNTERS_IDEAL] [ENCOUNTERS_MULTICOPTER]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -12,8 +14,9 @@ multicopter=${2:-100000}
 out=docs/results
 mkdir -p "$out"
 cargo build --release --locked --quiet
-bin=target/release/px4-cas
+bin=${CARGO_TARGET_DIR:-target}/release/px4-cas
 world=(--model config/model-3d.toml)
+python3 scripts/plots/vertical_rule.py policies/3d.json "$out/vertical-rule.json"
 
 runs="$out/campaigns-3d.jsonl"
 : > "$runs"
@@ -21,9 +24,10 @@ for v in ideal multicopter; do
   n=$ideal; [ "$v" = multicopter ] && n=$multicopter
   for s in opposite random head-on crossing overtaking circling intercepting two-intruders \
     fast-crossing overtaken three-intruders altitude-offset climbing-through pursuing-3d; do
-    for c in unequipped rule-based mcvi-flight mcvi-informed mcvi-3d; do
+    for c in unequipped rule-based mcvi-flight mcvi-informed mcvi-3d vertical-rule; do
       case $c in
         mcvi-3d) extra=(--controller mcvi --policy policies/3d.json) ;;
+        vertical-rule) extra=(--controller mcvi --policy "$out/vertical-rule.json") ;;
         mcvi-*) extra=(--controller mcvi --policy "policies/${c#mcvi-}.json" --across-models) ;;
         *) extra=(--controller "$c") ;;
       esac

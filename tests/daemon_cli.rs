@@ -104,6 +104,42 @@ fn a_bad_policy_stops_start_up() {
 }
 
 #[test]
+fn a_3d_policy_is_refused_until_the_daemon_flies_the_third_dimension() {
+    // A quick solve of the shipped 3-D model (two trials): a valid 3-D policy file.
+    let dir = tempfile::tempdir().unwrap();
+    let solver = write(
+        dir.path(),
+        "solver.toml",
+        &std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("config/solver.toml"))
+            .unwrap()
+            .replace("max_iterations = 140", "max_iterations = 2")
+            .replace("check_runs = 200000", "check_runs = 1000"),
+    );
+    let policy = dir.path().join("3d.json");
+    let o = px4_cas(&[
+        "solve",
+        "--model",
+        "config/model-3d.toml",
+        "--solver",
+        solver.to_str().unwrap(),
+        "--out",
+        policy.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = shipped()
+        .replace("policies/flight.json", policy.to_str().unwrap())
+        .replace("config/model-flight.toml", "config/model-3d.toml");
+    refused(
+        &text,
+        &[
+            policy.to_str().unwrap(),
+            "solved for a 3-D model ([vertical]: climb, descend, hold)",
+            "the daemon flies plane policies only",
+        ],
+    );
+}
+
+#[test]
 fn a_policy_for_another_sensor_is_refused_even_when_overridden() {
     let text = shipped()
         .replace("policies/flight.json", "policies/informed.json")

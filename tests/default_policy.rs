@@ -1,9 +1,10 @@
 //! The shipped policies are what `config/` says they are: `policies/default.json` solved for
 //! the paper's model (`config/model.toml`), `policies/flight.json` for the flight model
 //! (`config/model-flight.toml`), `policies/informed.json` for the informed sensor's model
-//! (`config/model-informed.toml`), all with `config/solver.toml` (each with its own seed),
-//! and each reproduced bit for bit by re-solving with its recorded seed (the flight and
-//! informed policies' re-solves are `--ignored`).
+//! (`config/model-informed.toml`), `policies/3d.json` for the 3-D model
+//! (`config/model-3d.toml`), all with `config/solver.toml` (each with its own seed), and each
+//! reproduced bit for bit by re-solving with its recorded seed (the flight, informed and
+//! 3-D policies' re-solves are `--ignored`).
 
 use std::path::Path;
 use std::process::Command;
@@ -13,10 +14,11 @@ use px4_cas::encounter::policy::EncounterPolicy;
 use px4_cas::pomdp::mcvi::SolverParams;
 
 /// (policy, the model it was solved for).
-const SHIPPED: [(&str, &str); 3] = [
+const SHIPPED: [(&str, &str); 4] = [
     ("policies/default.json", "config/model.toml"),
     ("policies/flight.json", "config/model-flight.toml"),
     ("policies/informed.json", "config/model-informed.toml"),
+    ("policies/3d.json", "config/model-3d.toml"),
 ];
 
 fn root() -> &'static Path {
@@ -104,9 +106,17 @@ fn resolving_with_the_recorded_seed_reproduces_the_informed_policy() {
     resolving_reproduces("policies/informed.json", "config/model-informed.toml");
 }
 
+/// The same for the 3-D policy: seven to eight minutes on 2 cores:
+/// `cargo test --release --test default_policy -- --ignored`.
+#[test]
+#[ignore]
+fn resolving_with_the_recorded_seed_reproduces_the_3d_policy() {
+    resolving_reproduces("policies/3d.json", "config/model-3d.toml");
+}
+
 #[test]
 fn policy_info_reports_the_walk_each_shipped_policy_was_solved_for() {
-    for ((policy, _), unseen) in SHIPPED.into_iter().zip([3, 4, 1]) {
+    for ((policy, _), unseen) in SHIPPED.into_iter().zip([3, 4, 1, 1]) {
         let o = Command::new(env!("CARGO_BIN_EXE_px4-cas"))
             .current_dir(root())
             .args(["policy", "info", policy, "--json"])

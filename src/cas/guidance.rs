@@ -66,15 +66,16 @@ impl Guidance {
     }
 
     /// The altitude one step ahead from `z_m` (above the mission's, m): a climb or descent
-    /// at its rate, back towards the mission's altitude on release, level otherwise (and
-    /// always in the plane).
-    pub fn altitude(&self, z_m: f64, command: Command) -> f64 {
+    /// at its rate; on release, back towards the mission's altitude once no intruder is
+    /// `seen` (the altitude kept while one is); level otherwise, and always in the plane.
+    pub fn altitude(&self, z_m: f64, command: Command, seen: bool) -> f64 {
         let manoeuvre = match command {
             Command::Manoeuvre(m) => Some(m),
             _ => None,
         };
+        let returning = command == Command::Release && !seen;
         self.vertical.map_or(z_m, |v| {
-            v.altitude_after(z_m, manoeuvre, command == Command::Release, self.step_s)
+            v.altitude_after(z_m, manoeuvre, returning, self.step_s)
         })
     }
 
@@ -198,19 +199,35 @@ mod tests {
             own.advance(0.0, 1.0),
             "straight on"
         );
-        assert_eq!(g.altitude(0.0, climb), 1.5);
-        assert_eq!(g.altitude(0.0, descend), -1.0);
-        assert_eq!((g.setpoint(&own, hold), g.altitude(2.0, hold)), (own, 2.0));
+        assert_eq!(g.altitude(0.0, climb, true), 1.5);
+        assert_eq!(g.altitude(0.0, descend, true), -1.0);
         assert_eq!(
-            g.altitude(2.0, Command::Bank(Turn::Left)),
+            (g.setpoint(&own, hold), g.altitude(2.0, hold, true)),
+            (own, 2.0)
+        );
+        assert_eq!(
+            g.altitude(2.0, Command::Bank(Turn::Left), false),
             2.0,
             "turns are level"
         );
-        assert_eq!(g.altitude(2.0, Command::Release), 1.0, "back down at 1 m/s");
-        assert_eq!(g.altitude(-1.0, Command::Release), 0.0, "up and onto it");
+        assert_eq!(
+            g.altitude(2.0, Command::Release, false),
+            1.0,
+            "back down at 1 m/s"
+        );
+        assert_eq!(
+            g.altitude(-1.0, Command::Release, false),
+            0.0,
+            "up and onto it"
+        );
+        assert_eq!(
+            g.altitude(2.0, Command::Release, true),
+            2.0,
+            "kept while one is seen"
+        );
         // In the plane the altitude never changes.
         assert_eq!(
-            Guidance::new(&ModelParams::default()).altitude(2.0, climb),
+            Guidance::new(&ModelParams::default()).altitude(2.0, climb, true),
             2.0
         );
     }

@@ -190,10 +190,12 @@ impl EncounterModel {
         )
     }
 
-    /// Own aircraft after `action`, and its altitude: a bank (or straight) then one step,
-    /// level; a 3-D [`Manoeuvre`]; or [`DIRECT`], straight at the destination and (3-D) back
-    /// towards the mission's altitude.
-    fn own_step(&self, own: &Pose, own_z_m: f64, action: usize) -> (Pose, f64) {
+    /// Own aircraft after `action` from `s`, and its altitude: a bank (or straight) then one
+    /// step, level; a 3-D [`Manoeuvre`]; or [`DIRECT`], straight at the destination and (3-D)
+    /// back towards the mission's altitude once no intruder is detected (while one is, the
+    /// released aircraft keeps the altitude the avoidance left it at).
+    fn own_step(&self, s: &EncounterState, action: usize) -> (Pose, f64) {
+        let (own, own_z_m) = (&s.own, s.own_z_m);
         if let Some(turn) = Turn::from_index(action) {
             let bank = turn.sign() * self.params.dynamics.bank_angle_rad;
             return (own.advance(bank, self.step_m), own_z_m);
@@ -206,9 +208,9 @@ impl EncounterModel {
             ),
             (_, vertical) => (
                 own.step_towards(self.destination.0, self.destination.1, self.step_m),
-                vertical
-                    .as_ref()
-                    .map_or(own_z_m, |v| v.altitude_after(own_z_m, None, true, dt_s)),
+                vertical.as_ref().map_or(own_z_m, |v| {
+                    v.altitude_after(own_z_m, None, !self.detects(s), dt_s)
+                }),
             ),
         }
     }
@@ -225,7 +227,7 @@ impl EncounterModel {
             bank,
             draw,
         );
-        let (own, own_z_m) = self.own_step(&s.own, s.own_z_m, action);
+        let (own, own_z_m) = self.own_step(s, action);
         let dt_s = self.params.dynamics.flight_time_s;
         let intruder = s
             .intruder

@@ -305,8 +305,8 @@ fn bad_3d_settings_are_refused_naming_the_key() {
         ),
         (
             &three_d,
-            "intruder_altitude_m = [-5.0, 5.0]",
-            "intruder_altitude_m = [5.0, -5.0]",
+            "intruder_altitude_m = [-4.0, 4.0]",
+            "intruder_altitude_m = [4.0, -4.0]",
             "vertical.intruder_altitude_m",
             "low ≤ high",
         ),

@@ -7,6 +7,9 @@ import json, sys
 rows = [json.loads(l) for l in open(sys.argv[1])]
 def p(x):
     return f"{x:.4f}" if x == 0 or x >= 1e-3 else f"{x:.1e}"
+def time(m):
+    t = m["time_s"]["mean"]
+    return "—" if t is None else f"{t:.1f}"
 def rr(r):
     v, ci = r["risk_ratio"]["value"], r["risk_ratio"]["ci95"]
     if v is None: return "undefined"
@@ -24,4 +27,4 @@ for vehicle in ["ideal", "multicopter"]:
         print(f"| {r['scenario']} | {r['controller']} | {p(n['rate'])} [{p(n['ci95'][0])}, {p(n['ci95'][1])}] | {rr(r)} "
               f"| {m['minDis']['mean']:.2f} / {m['minDis']['median']:.2f} | {m['maxDvtDis']['mean']:.2f} | {m['incFltDis']['mean']:.2f} "
               f"| {m['actNum']['mean']:.2f} | {m['engagements']['mean']:.2f} / {m['engagements']['p95']:.0f} | {r['completion']['rate']:.4f} |"
-              + (f" {m['altChange']['mean']:.2f} / {m['altChange']['p95']:.1f} | {m['time_s']['mean']:.1f} |" if alt else ""))
+              + (f" {m['altChange']['mean']:.2f} / {m['altChange']['p95']:.1f} | {time(m)} |" if alt else ""))

@@ -172,6 +172,24 @@ fn out_of_range_parameters_are_refused_with_the_expected_range() {
     assert!(!out.exists(), "nothing written on bad input");
 }
 
+/// `solve` refuses each (model, from, to, key, expected): the model with `from` replaced by
+/// `to` is refused naming the file, the key and what was expected, and nothing is written.
+fn solve_refuses(cases: &[(&String, &str, &str, &str, &str)]) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("p.json");
+    for (model, from, to, key, expected) in cases {
+        assert!(model.contains(from), "{from:?} is in the model");
+        let m = write(dir.path(), "model.toml", &model.replace(from, to));
+        let o = px4_cas(&words(&format!(
+            "solve --model {} --out {}",
+            m.display(),
+            out.display()
+        )));
+        assert_fails_with(&o, &["model.toml:", key, expected]);
+    }
+    assert!(!out.exists(), "nothing written on bad input");
+}
+
 fn informed_model() -> String {
     std::fs::read_to_string(
         Path::new(env!("CARGO_MANIFEST_DIR")).join("config/model-informed.toml"),
@@ -181,8 +199,6 @@ fn informed_model() -> String {
 
 #[test]
 fn bad_informed_sensor_speed_and_release_settings_are_refused_naming_the_key() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("p.json");
     let (informed, paper) = (informed_model(), shipped_model());
     // (model, from, to, key, expected)
     let cases = [
@@ -250,17 +266,7 @@ fn bad_informed_sensor_speed_and_release_settings_are_refused_naming_the_key() {
             "applies only to observations = \"informed\"",
         ),
     ];
-    for (model, from, to, key, expected) in cases {
-        assert!(model.contains(from), "{from:?} is in the model");
-        let m = write(dir.path(), "model.toml", &model.replace(from, to));
-        let o = px4_cas(&words(&format!(
-            "solve --model {} --out {}",
-            m.display(),
-            out.display()
-        )));
-        assert_fails_with(&o, &["model.toml:", key, expected]);
-    }
-    assert!(!out.exists(), "nothing written on bad input");
+    solve_refuses(&cases);
 }
 
 fn model_3d() -> String {
@@ -270,8 +276,6 @@ fn model_3d() -> String {
 
 #[test]
 fn bad_3d_settings_are_refused_naming_the_key() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("p.json");
     let (three_d, informed) = (model_3d(), informed_model());
     // (model, from, to, key, expected)
     let cases = [
@@ -332,18 +336,9 @@ fn bad_3d_settings_are_refused_naming_the_key() {
             "needs a 3-D model",
         ),
     ];
-    for (model, from, to, key, expected) in cases {
-        assert!(model.contains(from), "{from:?} is in the model");
-        let m = write(dir.path(), "model.toml", &model.replace(from, to));
-        let o = px4_cas(&words(&format!(
-            "solve --model {} --out {}",
-            m.display(),
-            out.display()
-        )));
-        assert_fails_with(&o, &["model.toml:", key, expected]);
-    }
-    assert!(!out.exists(), "nothing written on bad input");
-    // A floor on the simulator's vertical loop too.
+    solve_refuses(&cases);
+    // The simulator's vertical loop is checked too.
+    let dir = tempfile::tempdir().unwrap();
     let sim =
         std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("config/sim.toml"))
             .unwrap();

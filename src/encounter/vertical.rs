@@ -186,43 +186,16 @@ mod tests {
 
     #[test]
     fn hand_worked_cylinder_intrusions() {
-        // Head-on through each other (4 m ahead, closing 8 m), 3 m above and level: the
-        // horizontal window is t ∈ [0.25, 0.75]; 3 m > 1.5 m never intrudes.
-        assert!(!cylinder_intrusion(
-            (0.0, 4.0),
-            (0.0, -8.0),
-            3.0,
-            0.0,
-            2.0,
-            1.5
-        ));
-        assert!(cylinder_intrusion(
-            (0.0, 4.0),
-            (0.0, -8.0),
-            1.0,
-            0.0,
-            2.0,
-            1.5
-        ));
-        // Descending from 3 m to −1 m over the step: within ±1.5 m for t ∈ [0.375, 1],
-        // which overlaps [0.25, 0.75].
-        assert!(cylinder_intrusion(
-            (0.0, 4.0),
-            (0.0, -8.0),
-            3.0,
-            -4.0,
-            2.0,
-            1.5
-        ));
+        // Head-on 4 m ahead closing 8 m over the step (horizontally within 2 m for
+        // t ∈ [0.25, 0.75]), at the intruder's altitude above own z0 changing by dz.
+        let head_on =
+            |z0: f64, dz: f64| cylinder_intrusion((0.0, 4.0), (0.0, -8.0), z0, dz, 2.0, 1.5);
+        assert!(!head_on(3.0, 0.0), "3 m above throughout: clear of ±1.5 m");
+        assert!(head_on(1.0, 0.0), "1 m above throughout");
+        // Descending from 3 m to −1 m: within ±1.5 m for t ∈ [0.375, 1], overlapping.
+        assert!(head_on(3.0, -4.0));
         // Descending only from 3 m to 2 m: still above the cylinder when they pass.
-        assert!(!cylinder_intrusion(
-            (0.0, 4.0),
-            (0.0, -8.0),
-            3.0,
-            -1.0,
-            2.0,
-            1.5
-        ));
+        assert!(!head_on(3.0, -1.0));
         // Level but passing 2.5 m abeam: horizontally never within 2 m.
         assert!(!cylinder_intrusion(
             (2.5, 4.0),

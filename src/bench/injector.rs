@@ -562,6 +562,48 @@ mod tests {
     }
 
     #[test]
+    fn a_3d_intruder_is_reported_at_its_altitude_above_own_with_its_vertical_rate() {
+        let model = ModelParams::default();
+        let start =
+            crate::sim::campaign::campaign_encounter(&model, Scenario::ClimbingThrough, 2026, 0)
+                .intruders[0];
+        let mut inj = Injector::new(InjectorParams {
+            scenario: Scenario::ClimbingThrough,
+            seed: 2026,
+            model,
+            rate_hz: 2.0,
+            duration_s: 60.0,
+            report_link: 0,
+            flood_per_s: 0.0,
+            broadcast: Broadcast::Adsb,
+        });
+        let mut out = vec![];
+        for (t_s, y_m) in [(10.0, 2.0), (12.5, 4.5)] {
+            let s = state(y_m, Px4Mode::MISSION);
+            for kind in [Kind::Heartbeat, Kind::HomePosition, Kind::GlobalPosition] {
+                inj.handle(Duration::from_secs_f64(t_s), VEHICLE, &message(kind, &s));
+            }
+            out.clear();
+            inj.poll(Duration::from_secs_f64(t_s), &mut out);
+        }
+        let [(0, MavMessage::ADSB_VEHICLE(a))] = out.as_slice() else {
+            panic!("{out:?}")
+        };
+        // 4.5 s into the encounter (to GLOBAL_POSITION_INT's centimetre), at a constant rate.
+        let z_m = start.z_m + start.vz_mps * 4.5;
+        assert!(
+            start.vz_mps.abs() >= 0.5,
+            "a climbing-through intruder climbs"
+        );
+        assert!(
+            (f64::from(a.altitude - 499_109) / 1000.0 - z_m).abs() < 0.02,
+            "{}",
+            a.altitude
+        );
+        assert_eq!(a.ver_velocity, (start.vz_mps * 100.0).round() as i16);
+    }
+
+    #[test]
     fn as_remote_id_the_intruder_goes_out_as_open_drone_id_the_daemon_takes() {
         let mut inj = Injector::new(InjectorParams {
             scenario: Scenario::Opposite,

@@ -22,7 +22,8 @@ pub type Point = (f64, f64);
 /// The metrics of one flight.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Metrics {
-    /// actNum: bank commands the collision avoidance gave (left or right).
+    /// actNum: manoeuvres the collision avoidance commanded: banks (left or right) and, in
+    /// 3-D, climbs, descents and holds.
     pub act_num: u32,
     /// How many times the collision avoidance took control (from the mission, or from
     /// nothing at the start): one per engagement, however long.
@@ -188,7 +189,7 @@ impl MetricsAccumulator {
         self.engaged = engaged;
     }
 
-    /// The collision avoidance commanded a bank.
+    /// The collision avoidance commanded a manoeuvre (a bank, or a 3-D climb, descent or hold).
     pub fn bank(&mut self) {
         self.act_num += 1;
     }

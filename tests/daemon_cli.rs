@@ -103,38 +103,63 @@ fn a_bad_policy_stops_start_up() {
     );
 }
 
+/// The settings of a configuration file: its lines without comments or blanks.
+fn settings(text: &str) -> Vec<String> {
+    text.lines()
+        .map(|l| l.split(" #").next().unwrap().trim().to_string())
+        .filter(|l| !l.is_empty() && !l.starts_with('#'))
+        .collect()
+}
+
 #[test]
-fn a_3d_policy_is_refused_until_the_daemon_flies_the_third_dimension() {
-    // A quick solve of the shipped 3-D model (two trials): a valid 3-D policy file.
-    let dir = tempfile::tempdir().unwrap();
-    let solver = write(
-        dir.path(),
-        "solver.toml",
-        &std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("config/solver.toml"))
-            .unwrap()
-            .replace("max_iterations = 140", "max_iterations = 2")
-            .replace("check_runs = 200000", "check_runs = 1000"),
-    );
-    let policy = dir.path().join("3d.json");
-    let o = px4_cas(&[
-        "solve",
-        "--model",
-        "config/model-3d.toml",
-        "--solver",
-        solver.to_str().unwrap(),
-        "--out",
-        policy.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let text = shipped()
-        .replace("policies/flight.json", policy.to_str().unwrap())
+fn a_3d_policy_flies_with_its_model_and_is_refused_with_a_plane_one() {
+    // The shipped 3-D configuration is the shipped one but for its policy and model.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let three_d = std::fs::read_to_string(root.join("config/px4-cas-3d.toml")).unwrap();
+    let expected = shipped()
+        .replace("policies/flight.json", "policies/3d.json")
         .replace("config/model-flight.toml", "config/model-3d.toml");
+    assert_eq!(settings(&three_d), settings(&expected));
+    let o = px4_cas(&["config", "check", "config/px4-cas-3d.toml", "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for (policy, model, theirs, ours) in [
+        (
+            "policies/3d.json",
+            "config/model-informed.toml",
+            "3-D ([vertical]: climb, descend, hold)",
+            "plane (no [vertical])",
+        ),
+        (
+            "policies/informed.json",
+            "config/model-3d.toml",
+            "plane (no [vertical])",
+            "3-D ([vertical]: climb, descend, hold)",
+        ),
+    ] {
+        let text = shipped()
+            .replace("policies/flight.json", policy)
+            .replace("config/model-flight.toml", model)
+            .replace(
+                "allow_model_mismatch = false",
+                "allow_model_mismatch = true",
+            );
+        refused(
+            &text,
+            &[&format!(
+                "{policy}: the policy was solved for a {theirs} model, {model} is a {ours} model"
+            )],
+        );
+    }
+}
+
+#[test]
+fn a_negative_floor_is_refused() {
+    let text = shipped().replace("min_height_m = 5.0", "min_height_m = -2.0");
     refused(
         &text,
         &[
-            policy.to_str().unwrap(),
-            "solved for a 3-D model ([vertical]: climb, descend, hold)",
-            "the daemon flies plane policies only",
+            "key `floor.min_height_m`",
+            "-2 must be between 0.5 and 1000",
         ],
     );
 }

@@ -40,6 +40,14 @@ fn policy() -> Arc<EncounterPolicy> {
     )
 }
 
+/// The shipped 3-D policy (climb, descend, hold beside the turns).
+fn policy_3d() -> Arc<EncounterPolicy> {
+    Arc::new(
+        EncounterPolicy::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("policies/3d.json"))
+            .unwrap(),
+    )
+}
+
 /// The index of the observation a record names, in the shipped policy's sensor model.
 fn observation_index(name: &str) -> usize {
     let sensor = policy().model.sensor().clone();
@@ -75,6 +83,8 @@ struct Sim {
     down_m: f64,
     yaw_rad: f64,
     intruder: Option<(f64, f64, f64, f64)>, // north, east, v_north, v_east
+    /// The intruder's height above home and vertical rate (up positive), m, m/s.
+    intruder_up: (f64, f64),
     /// One-off ADS-B addresses around the vehicle, fed with the intruder's reports.
     flood: Option<Flood>,
     adsb_flags: AdsbFlags,
@@ -113,8 +123,13 @@ impl Sim {
     }
 
     fn with(config: DaemonConfig) -> Sim {
+        Sim::flying(config, policy())
+    }
+
+    /// The daemon flying `policy` (home 489 m AMSL, the mission 10 m above it).
+    fn flying(config: DaemonConfig, policy: Arc<EncounterPolicy>) -> Sim {
         Sim {
-            daemon: Daemon::new(&config, policy()),
+            daemon: Daemon::new(&config, policy),
             t_s: 0.0,
             mode: Px4Mode::MISSION,
             armed: true,
@@ -123,11 +138,13 @@ impl Sim {
             down_m: -10.0,
             yaw_rad: 0.0,
             intruder: Some((20.0, 1.0, -1.0, 0.0)),
+            intruder_up: (10.0, 0.0),
             flood: None,
             adsb_flags: AdsbFlags::ADSB_FLAGS_VALID_COORDS
                 | AdsbFlags::ADSB_FLAGS_VALID_ALTITUDE
                 | AdsbFlags::ADSB_FLAGS_VALID_HEADING
-                | AdsbFlags::ADSB_FLAGS_VALID_VELOCITY,
+                | AdsbFlags::ADSB_FLAGS_VALID_VELOCITY
+                | AdsbFlags::ADSB_FLAGS_VERTICAL_VELOCITY_VALID,
             telemetry: true,
             heartbeats: true,
             boot_s: 0.0,
@@ -168,6 +185,11 @@ impl Sim {
         self.records.extend(out.records);
         self.notices
             .extend(out.notices.into_iter().map(|n| (self.t_s, n.text)));
+    }
+
+    /// AMSL altitude, mm, of a height above home (489 m AMSL; PX4's local origin too).
+    fn altitude_mm(up_m: f64) -> i32 {
+        489_000 + (up_m * 1000.0).round() as i32
     }
 
     fn geodetic(north_m: f64, east_m: f64) -> (i32, i32) {
@@ -273,6 +295,7 @@ impl Sim {
                         yaw_rad: s.yaw.into(),
                         north_mps: s.vx.into(),
                         east_mps: s.vy.into(),
+                        down_mps: s.vz.into(),
                     },
                 ));
                 self.setpoints_seen += 1;
@@ -352,6 +375,9 @@ impl Sim {
                         self.north_m += dn / d * step;
                         self.east_m += de / d * step;
                     }
+                    let climb_mps = 1.5;
+                    self.down_m +=
+                        (sp.down_m - self.down_m).clamp(-climb_mps * DT_S, climb_mps * DT_S);
                     self.yaw_rad = sp.yaw_rad;
                 }
                 _ => self.mode = Px4Mode { main: 3, sub: 0 }, // offboard loss: POSCTL
@@ -360,6 +386,7 @@ impl Sim {
         if let Some((n, e, vn, ve)) = self.intruder.as_mut() {
             *n += *vn * DT_S;
             *e += *ve * DT_S;
+            self.intruder_up.0 += self.intruder_up.1 * DT_S;
         }
         if self.telemetry {
             let (lat, lon) = Sim::geodetic(self.north_m, self.east_m);
@@ -368,7 +395,7 @@ impl Sim {
                 time_boot_ms,
                 lat,
                 lon,
-                alt: 499_000,
+                alt: Sim::altitude_mm(-self.down_m),
                 vx: 100,
                 ..Default::default()
             }));
@@ -419,7 +446,8 @@ impl Sim {
                     ICAO_address: 0x4840D6,
                     lat,
                     lon,
-                    altitude: 499_000,
+                    altitude: Sim::altitude_mm(self.intruder_up.0),
+                    ver_velocity: (self.intruder_up.1 * 100.0).round() as i16,
                     heading: (course * 100.0).round() as u16,
                     hor_velocity: (vn.hypot(ve) * 100.0).round() as u16,
                     flags: self.adsb_flags,
@@ -1458,5 +1486,117 @@ fn the_hand_back_waits_until_no_intruder_near_is_closing_in() {
         flapping.set_mode_commands().len() > 2,
         "{:?}",
         flapping.notices
+    );
+}
+
+/// Setpoints sent: (when, LOCAL_NED z, vz).
+fn vertical_setpoints(sim: &Sim) -> Vec<(f64, f64, f64)> {
+    sim.sent
+        .iter()
+        .filter_map(|s| match &s.message {
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(p) => {
+                Some((s.t_s, f64::from(p.z), f64::from(p.vz)))
+            }
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn a_3d_policy_changes_altitude_says_so_and_is_back_on_the_missions_before_handing_back() {
+    // The head-on intruder at our altitude (10 m above home): the shipped 3-D policy
+    // descends under it (to the floor, 5 m above home), climbs back once it is past, and
+    // the release flies the rest of the way up before AUTO.MISSION is asked for.
+    let mut sim = Sim::flying(DaemonConfig::default(), policy_3d());
+    sim.run_until_that(20.0, avoiding);
+    sim.run_until_that(40.0, |s| s.daemon.control() == Control::Idle);
+    let setpoints = vertical_setpoints(&sim);
+    // LOCAL_NED z is down: the lowest setpoint has the largest z.
+    let lowest = setpoints.iter().map(|s| s.1).fold(f64::MIN, f64::max);
+    assert!(lowest > -9.0, "no vertical manoeuvre: lowest z {lowest}");
+    assert!(lowest <= -5.0 + 1e-6, "z {lowest}: below the floor");
+    assert!(
+        setpoints.iter().any(|s| (s.2 - 1.0).abs() < 1e-6),
+        "a descent streams its 1 m/s as feed-forward (z down positive)"
+    );
+    for text in [
+        "CAS: descending",
+        "CAS: at the floor (5.0 m below the mission), not descending",
+        "CAS: climbing",
+        "CAS: returning to the mission's altitude",
+    ] {
+        assert!(sim.noticed(text), "{text:?} not said: {:#?}", sim.notices);
+    }
+    let (handed_back_s, mode) = *sim.set_mode_commands().last().unwrap();
+    assert_eq!(mode, Px4Mode::MISSION);
+    let at_hand_back = sim
+        .records
+        .iter()
+        .rfind(|r| r.t_s <= handed_back_s)
+        .and_then(|r| r.own_local)
+        .unwrap();
+    assert!(
+        (at_hand_back.down_m + 10.0).abs() <= 0.5,
+        "handed back {:.2} m off the mission's altitude",
+        at_hand_back.down_m + 10.0
+    );
+    assert_eq!(sim.mode, Px4Mode::MISSION);
+}
+
+#[test]
+fn a_3d_policy_never_commands_below_the_floor() {
+    // Random encounters: the mission 3–20 m above home, an intruder ahead within 12–20 m
+    // closing at 0.5–2 m/s from any side of the nose, 0–4 m above or below, climbing or
+    // descending at up to 1 m/s; the floor 5 m above home and at most 3 m under the mission.
+    use proptest::prelude::*;
+    use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
+    let mut runner = TestRunner::new_with_rng(
+        Config {
+            cases: 40,
+            failure_persistence: None,
+            ..Config::default()
+        },
+        TestRng::from_seed(RngAlgorithm::ChaCha, &[14; 32]),
+    );
+    let encounters = (
+        3.0..20.0f64,
+        12.0..20.0f64,
+        -1.0..1.0f64,
+        0.5..2.0f64,
+        -4.0..4.0f64,
+        -1.0..1.0f64,
+    );
+    let descended = std::cell::Cell::new(0);
+    runner
+        .run(
+            &encounters,
+            |(mission_m, ahead_m, bearing, speed, above_m, vz)| {
+                let mut config = DaemonConfig::default();
+                config.floor.max_below_mission_m = 3.0;
+                let floor_m = mission_m.min(5f64.max(mission_m - 3.0));
+                let mut sim = Sim::flying(config, policy_3d());
+                sim.down_m = -mission_m;
+                let (n, e) = (ahead_m * bearing.cos(), ahead_m * bearing.sin());
+                let (vn, ve) = (-speed * bearing.cos(), -speed * bearing.sin());
+                sim.intruder = Some((n, e, vn, ve));
+                sim.intruder_up = (mission_m + above_m, vz);
+                sim.run_until(40.0);
+                let z = vertical_setpoints(&sim);
+                let deepest = z.iter().map(|s| s.1).fold(f64::MIN, f64::max);
+                descended.set(descended.get() + usize::from(deepest > -mission_m + 0.5));
+                // Within GLOBAL_POSITION_INT's millimetre, which the height above home comes from.
+                prop_assert!(
+                    deepest <= -floor_m + 1e-3,
+                    "commanded {:.3} m above home, the floor is {floor_m:.3}",
+                    -deepest
+                );
+                Ok(())
+            },
+        )
+        .unwrap();
+    let descended = descended.get();
+    assert!(
+        descended >= 5,
+        "only {descended} of 40 encounters descended"
     );
 }

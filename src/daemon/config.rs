@@ -270,6 +270,35 @@ pub struct Offboard {
     pub warm_range_m: f64,
 }
 
+/// The altitude a 3-D policy's descent stops at (plane policies never change altitude):
+/// never below `min_height_m` above home, and never more than `max_below_mission_m` below
+/// the altitude the mission flew at when the daemon took over. A mission flown lower than
+/// `min_height_m` is never descended from: the floor is then the mission's altitude.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Floor {
+    /// Height above home (HOME_POSITION; PX4's local origin until it is heard), m.
+    pub min_height_m: f64,
+    /// How far below the mission's altitude a descent may go, m.
+    pub max_below_mission_m: f64,
+}
+
+impl Default for Floor {
+    fn default() -> Self {
+        Floor {
+            min_height_m: 5.0,
+            max_below_mission_m: 10.0,
+        }
+    }
+}
+
+impl Floor {
+    /// The floor's height above home for a mission flown `mission_m` above home.
+    pub fn height_m(&self, mission_m: f64) -> f64 {
+        mission_m.min(self.min_height_m.max(mission_m - self.max_below_mission_m))
+    }
+}
+
 /// What the start-up check of PX4's failsafe settings lets pass (docs/safety.md).
 #[derive(Clone, Debug, Default, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -315,6 +344,7 @@ pub struct DaemonConfig {
     pub decision: Decision,
     pub traffic: Traffic,
     pub offboard: Offboard,
+    pub floor: Floor,
     pub px4: Px4,
     pub watchdog: Watchdog,
     pub recorder: Recorder,
@@ -338,6 +368,7 @@ impl Default for DaemonConfig {
             decision: Decision::default(),
             traffic: Traffic::default(),
             offboard: Offboard::default(),
+            floor: Floor::default(),
             px4: Px4::default(),
             watchdog: Watchdog::default(),
             recorder: Recorder::default(),
@@ -605,15 +636,6 @@ impl DaemonConfig {
     /// `policy.allow_model_mismatch`, when it is returned as a warning beside the policy.
     pub fn load_policy(&self) -> anyhow::Result<(EncounterPolicy, Option<String>)> {
         let policy = EncounterPolicy::load(&self.policy.file)?;
-        if policy.model.is_3d() {
-            anyhow::bail!(
-                "{}: the policy was solved for a 3-D model ([vertical]: climb, descend, hold); \
-                 the daemon flies plane policies only so far (its setpoints keep the mission's \
-                 altitude): give [policy] file a policy without [vertical], such as \
-                 policies/flight.json",
-                self.policy.file.display()
-            );
-        }
         if self.policy.model.as_os_str().is_empty() {
             return Ok((policy, None));
         }
@@ -630,6 +652,25 @@ impl DaemonConfig {
                 theirs.observations.name(),
                 self.policy.model.display(),
                 ours.observations.name()
+            );
+        }
+        let dimensions = |three_d: bool| {
+            if three_d {
+                "3-D ([vertical]: climb, descend, hold)"
+            } else {
+                "plane (no [vertical])"
+            }
+        };
+        let (theirs, ours) = (policy.model.is_3d(), params.vertical.is_some());
+        if theirs != ours {
+            anyhow::bail!(
+                "{}: the policy was solved for a {} model, {} is a {} model; its actions only \
+                 mean what they were solved for (allow_model_mismatch does not cover this): set \
+                 [policy] model to the policy's model file",
+                self.policy.file.display(),
+                dimensions(theirs),
+                self.policy.model.display(),
+                dimensions(ours)
             );
         }
         match policy.check_model(&params, &self.policy.model) {
@@ -773,6 +814,15 @@ impl DaemonConfig {
             o.denied_sidestep_m,
             0.0,
             50.0,
+        )?;
+        let f = &self.floor;
+        within("floor", "min_height_m", f.min_height_m, 0.5, 1000.0)?;
+        within(
+            "floor",
+            "max_below_mission_m",
+            f.max_below_mission_m,
+            0.0,
+            1000.0,
         )?;
         if let Some(unknown) = self
             .px4

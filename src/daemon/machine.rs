@@ -10,7 +10,10 @@
 //! `prestream_s`, then DO_SET_MODE OFFBOARD, confirmed by the HEARTBEAT's mode → `Avoiding`:
 //! the shared executor walks the policy graph, the shared guidance gives each step's
 //! setpoint → (release) `Releasing`: DO_SET_MODE AUTO.MISSION, streaming the last setpoint
-//! until the HEARTBEAT confirms → `Idle`. A mode change we did not command → `Holdoff`
+//! until the HEARTBEAT confirms → `Idle`. A 3-D policy's climbs, descents and holds move the
+//! setpoint's altitude too, never below the `[floor]`; its release first flies back to the
+//! mission's altitude (along the mission's course, altitude kept while an intruder is seen),
+//! and hands back once there. A mode change we did not command → `Holdoff`
 //! (hands off for `pilot_holdoff_s`); a stale input or a late loop → the watchdog stops the
 //! stream and commands the fallback mode. Every mode request is retried with backoff a
 //! bounded number of times, then given up loudly. An autopilot whose clock went back
@@ -37,6 +40,7 @@ use crate::cas::{Avoidance, Command};
 use crate::encounter::geometry::{Observation, Pose, Turn};
 use crate::encounter::policy::EncounterPolicy;
 use crate::encounter::sensor::NOT_DETECTED;
+use crate::encounter::vertical::Manoeuvre;
 
 /// A message's sender.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -160,6 +164,15 @@ impl Trip {
     }
 }
 
+/// What a command would do, for advisory texts.
+fn advice(command: Command) -> String {
+    match command {
+        Command::Bank(t) => format!("turn {}", t.name()),
+        Command::Manoeuvre(m) => m.name().to_string(),
+        Command::Release => "return to the mission's altitude".to_string(),
+    }
+}
+
 fn side(o: Observation) -> &'static str {
     match o {
         Observation::Left => "LEFT",
@@ -182,8 +195,15 @@ pub struct Daemon {
     request: Option<ModeRequest>,
     /// The step being streamed, if any.
     stream: Option<StepReference>,
-    /// The altitude (LOCAL_NED down) held while avoiding.
-    hold_down_m: f64,
+    /// The mission's altitude (LOCAL_NED down) when the daemon took over: plane policies
+    /// hold it, a 3-D policy's altitudes are relative to it and its release returns to it.
+    mission_down_m: f64,
+    /// The mission's course then (paper-frame heading): a 3-D return flies along it.
+    mission_course_rad: f64,
+    /// The lowest altitude a 3-D policy may command, relative to the mission's (≤ 0), m.
+    floor_z_m: f64,
+    /// What the last STATUSTEXT said the vertical manoeuvre was ("climbing", ...).
+    doing: Option<&'static str>,
     next_setpoint_s: f64,
     next_heartbeat_s: f64,
     next_decision_s: Option<f64>,
@@ -259,7 +279,10 @@ impl Daemon {
             control: Control::Idle,
             request: None,
             stream: None,
-            hold_down_m: 0.0,
+            mission_down_m: 0.0,
+            mission_course_rad: 0.0,
+            floor_z_m: 0.0,
+            doing: None,
             next_setpoint_s: 0.0,
             next_heartbeat_s: 0.0,
             next_decision_s: None,
@@ -676,6 +699,7 @@ impl Daemon {
     }
 
     fn stop(&mut self) {
+        self.doing = None;
         self.stream = None;
         self.request = None;
         self.control = Control::Idle;
@@ -965,14 +989,10 @@ impl Daemon {
         }
         let here = self.vehicle.local?.value;
         let yaw = self.vehicle.yaw?.value;
-        Some(Setpoint {
-            north_m: here.north_m,
-            east_m: here.east_m,
-            down_m: here.down_m,
-            yaw_rad: yaw,
-            north_mps: 0.0,
-            east_mps: 0.0,
-        })
+        Some(Setpoint::hold(
+            (here.north_m, here.east_m, here.down_m),
+            yaw,
+        ))
     }
 
     /// The nearest intruder within `offboard.release_clear_m` that is closing in (its
@@ -1108,31 +1128,45 @@ impl Daemon {
     }
 
     /// The LOCAL_NED step for `command` from `own`, starting at `now_s`: continuing the
-    /// step being flown while avoiding (`Guidance::step_origin`), else from where we are.
-    fn step(&self, now_s: f64, own: &Pose, command: Command) -> Option<StepReference> {
+    /// step being flown while avoiding (`Guidance::step_origin`), else from where we are (a
+    /// hold always: it stops where the vehicle is, as the simulator's multicopter does).
+    /// Its altitude: the mission's for a plane policy; a 3-D policy's from the previous
+    /// step's end (or where the vehicle is), moved as the guidance says (`seen`: an intruder
+    /// is detected, which keeps a return where it is) and never below the floor.
+    fn step(&self, now_s: f64, own: &Pose, command: Command, seen: bool) -> Option<StepReference> {
         let local = self.vehicle.local?.value;
-        let previous = self
-            .stream
-            .filter(|_| matches!(self.control, Control::Engaging | Control::Avoiding));
+        let previous = self.stream.filter(|_| {
+            matches!(self.control, Control::Engaging | Control::Avoiding)
+                && command != Command::Manoeuvre(Manoeuvre::Hold)
+        });
         let origin = self
             .guidance
             .step_origin(own, previous.as_ref().map(|s| &s.end_pose));
         let from_m = match previous {
-            Some(p) if origin == p.end_pose => (p.to.north_m, p.to.east_m),
+            Some(p) if origin == p.end_pose => (p.to.north_m, p.to.east_m, p.to.down_m),
             // Apply the step as a displacement from where PX4 thinks we are, so that an
             // offset between PX4's global and local estimates does not move the setpoint.
-            _ => (local.north_m, local.east_m),
+            _ if self.guidance.vertical.is_some() => (local.north_m, local.east_m, local.down_m),
+            _ => (local.north_m, local.east_m, self.mission_down_m),
         };
-        let next = self.guidance.setpoint(&origin, command);
+        // Never below the floor, not even where the vehicle sagged under it.
+        let from_m = (from_m.0, from_m.1, from_m.2.min(self.floor_down_m()));
+        let next = match command {
+            // A 3-D release still off the mission's altitude: straight on along its course.
+            Command::Release => Pose::new(origin.x_m, origin.y_m, self.mission_course_rad)
+                .advance(0.0, self.guidance.step_m),
+            _ => self.guidance.setpoint(&origin, command),
+        };
+        let z_from_m = self.mission_down_m - from_m.2;
+        let z_to_m = self
+            .guidance
+            .altitude(z_from_m, command, seen)
+            .max(self.floor_z_m);
         let (dn, de) = ned_from_paper(next.x_m - origin.x_m, next.y_m - origin.y_m);
-        let to = Setpoint {
-            north_m: from_m.0 + dn,
-            east_m: from_m.1 + de,
-            down_m: self.hold_down_m,
-            yaw_rad: yaw_from_heading(next.heading_rad),
-            north_mps: 0.0,
-            east_mps: 0.0,
-        };
+        let to = Setpoint::hold(
+            (from_m.0 + dn, from_m.1 + de, self.mission_down_m - z_to_m),
+            yaw_from_heading(next.heading_rad),
+        );
         Some(StepReference::new(
             from_m,
             to,
@@ -1140,6 +1174,41 @@ impl Daemon {
             now_s,
             self.config.decision.period_s,
         ))
+    }
+
+    /// The floor in LOCAL_NED (down), m.
+    fn floor_down_m(&self) -> f64 {
+        self.mission_down_m - self.floor_z_m
+    }
+
+    /// While PX4 flies the mission: its altitude, course and the floor below it, for an
+    /// engagement that may start now. Without a height above home the floor is the mission's
+    /// altitude (no descent).
+    fn take_mission_altitude(&mut self, own: Option<&Pose>) {
+        self.mission_down_m = self.vehicle.local.map_or(0.0, |l| l.value.down_m);
+        if let Some(own) = own {
+            self.mission_course_rad = own.heading_rad;
+        }
+        self.floor_z_m = self
+            .vehicle
+            .height_above_home_m()
+            .map_or(0.0, |h| self.config.floor.height_m(h) - h);
+    }
+
+    /// Own altitude above the mission's (the one the daemon took over at), m.
+    fn mission_z_m(&self) -> Option<f64> {
+        Some(self.mission_down_m - self.vehicle.local?.value.down_m)
+    }
+
+    /// A 3-D policy released while the vehicle is still off the mission's altitude (beyond
+    /// the model's `altitude_tolerance_m`): the daemon flies it back before handing back.
+    fn returning(&self) -> bool {
+        let off = |tolerance_m: f64| self.mission_z_m().is_some_and(|z| z.abs() > tolerance_m);
+        matches!(self.control, Control::Engaging | Control::Avoiding)
+            && self
+                .guidance
+                .vertical
+                .is_some_and(|v| off(v.altitude_tolerance_m))
     }
 
     fn threat(&self, own: &Pose, c: &Classification, acting: bool) -> Option<Threat> {
@@ -1186,7 +1255,8 @@ impl Daemon {
     }
 
     /// `intruders` as the policy's sensor sees them from `own`, moving with the vehicle's
-    /// reported ground velocity (flying its heading at the model's speed until one is known).
+    /// reported ground velocity (flying its heading at the model's speed until one is known),
+    /// at its height above the reference point (as the tracks' altitudes are).
     fn classify(&self, own: &Pose, intruders: &[Intruder]) -> Classification {
         let own = match self.vehicle.velocity_mps {
             Some((vx_mps, vy_mps)) => Own {
@@ -1196,7 +1266,8 @@ impl Daemon {
                 z_m: 0.0,
             },
             None => Own::flying(*own, self.speed_mps),
-        };
+        }
+        .at_altitude(self.vehicle.up_m().unwrap_or(0.0));
         classify(self.executor.sensor_model(), &own, intruders)
     }
 
@@ -1225,12 +1296,17 @@ impl Daemon {
             }
         };
         if matches!(self.control, Control::Idle) {
-            self.hold_down_m = self.vehicle.local.map_or(0.0, |l| l.value.down_m);
+            self.take_mission_altitude(own.as_ref());
         }
+        let seen = classification.is_some_and(|c| c.observation != NOT_DETECTED);
         let setpoint = match (command, own) {
-            (Command::Bank(turn), Some(p)) => self.step(now_s, &p, command).map(|sp| (turn, sp)),
-            _ => None,
-        };
+            (Command::Release, Some(p)) if passive.is_none() && self.returning() => {
+                self.step(now_s, &p, command, seen)
+            }
+            (Command::Release, _) | (_, None) => None,
+            (_, Some(p)) => self.step(now_s, &p, command, seen),
+        }
+        .map(|sp| (command, sp));
         self.act(now_s, classification.as_ref(), setpoint, out);
         if let (Some(p), Some(c)) = (own, classification.as_ref()) {
             if let Some(threat) = self.threat(&p, c, self.stream.is_some() && !self.advisory()) {
@@ -1284,7 +1360,7 @@ impl Daemon {
         &mut self,
         now_s: f64,
         classification: Option<&Classification>,
-        setpoint: Option<(Turn, StepReference)>,
+        setpoint: Option<(Command, StepReference)>,
         out: &mut Outputs,
     ) {
         let seen = classification.and_then(|c| Some((c.threat?.id, c.side)));
@@ -1293,14 +1369,14 @@ impl Daemon {
         self.reported = seen;
         if self.advisory() {
             match (changed, seen, setpoint) {
-                (true, Some((i, o)), Some((turn, _))) => self.notify(
+                (true, Some((i, o)), Some((command, _))) => self.notify(
                     out,
                     MavSeverity::MAV_SEVERITY_INFO,
                     format!(
-                        "CAS advisory: {} {}, would turn {}",
+                        "CAS advisory: {} {}, would {}",
                         track_name(i),
                         side(o),
-                        turn.name()
+                        advice(command)
                     ),
                 ),
                 (true, Some((i, o)), None) => self.notify(
@@ -1308,15 +1384,15 @@ impl Daemon {
                     MavSeverity::MAV_SEVERITY_INFO,
                     format!("CAS advisory: {} {}, would hold", track_name(i), side(o)),
                 ),
-                (true, None, Some((turn, _))) => {
+                (true, None, Some((command, _))) => {
                     if let Some((i, _)) = previous {
                         self.notify(
                             out,
                             MavSeverity::MAV_SEVERITY_INFO,
                             format!(
-                                "CAS advisory: {} unseen, would turn {}",
+                                "CAS advisory: {} unseen, would {}",
                                 track_name(i),
-                                turn.name()
+                                advice(command)
                             ),
                         );
                     }
@@ -1356,7 +1432,7 @@ impl Daemon {
             return;
         }
         let closing = self.closing_in(now_s);
-        if let Some((turn, _)) = setpoint {
+        if let Some((Command::Bank(turn), _)) = setpoint {
             self.last_turn = Some(turn);
         }
         match (self.control, setpoint) {
@@ -1366,7 +1442,8 @@ impl Daemon {
                     self.clear_back_to_mission(now_s, previous, false, out);
                 }
             }
-            (Control::Idle, Some((_, sp))) => {
+            (Control::Idle, Some((command, sp))) => {
+                self.say_doing(command, &sp, out);
                 self.stream = Some(sp);
                 self.next_setpoint_s = now_s;
                 self.control = Control::Engaging;
@@ -1384,7 +1461,8 @@ impl Daemon {
                     );
                 }
             }
-            (Control::Engaging | Control::Avoiding, Some((_, sp))) => {
+            (Control::Engaging | Control::Avoiding, Some((command, sp))) => {
+                self.say_doing(command, &sp, out);
                 self.stream = Some(sp);
                 self.waiting_for = None;
                 match (changed, seen, previous) {
@@ -1406,8 +1484,9 @@ impl Daemon {
                 Control::Releasing {
                     streaming: true, ..
                 },
-                Some((_, sp)),
+                Some((command, sp)),
             ) if self.vehicle.mode == Some(Px4Mode::OFFBOARD) => {
+                self.say_doing(command, &sp, out);
                 self.stream = Some(sp);
                 // PX4 may have switched to the mission already: its HEARTBEAT says so up to
                 // a second later. Ask for OFFBOARD again (the stream never stopped) and let
@@ -1453,6 +1532,32 @@ impl Daemon {
             }
             _ => {}
         }
+    }
+
+    /// Tells the pilot when a 3-D policy's vertical manoeuvre changes (a turn says nothing
+    /// here: the intruder's side is reported already); a descent stopped by the floor says so.
+    fn say_doing(&mut self, command: Command, step: &StepReference, out: &mut Outputs) {
+        let at_floor = step.to.down_m >= self.floor_down_m() - 1e-6;
+        let doing = match command {
+            Command::Manoeuvre(Manoeuvre::Descend) if at_floor => Some("at the floor"),
+            Command::Manoeuvre(Manoeuvre::Climb) => Some("climbing"),
+            Command::Manoeuvre(Manoeuvre::Descend) => Some("descending"),
+            Command::Manoeuvre(Manoeuvre::Hold) => Some("holding"),
+            Command::Release => Some("returning to the mission's altitude"),
+            Command::Bank(_) => None,
+        };
+        if let (Some(d), true) = (doing, doing != self.doing) {
+            let text = if d == "at the floor" {
+                format!(
+                    "CAS: at the floor ({:.1} m below the mission), not descending",
+                    -self.floor_z_m
+                )
+            } else {
+                format!("CAS: {d}")
+            };
+            self.notify(out, MavSeverity::MAV_SEVERITY_INFO, text);
+        }
+        self.doing = doing;
     }
 
     /// Clear of the encounter: says so, notes the hand-back (for `reengage_held`) and asks

@@ -26,6 +26,23 @@ pub struct Setpoint {
     pub yaw_rad: f64,
     pub north_mps: f64,
     pub east_mps: f64,
+    /// Down positive, as LOCAL_NED's z (a climb is negative).
+    pub down_mps: f64,
+}
+
+impl Setpoint {
+    /// Holding `at` (LOCAL_NED) facing `yaw_rad`: no velocity feed-forward.
+    pub fn hold(at: (f64, f64, f64), yaw_rad: f64) -> Setpoint {
+        Setpoint {
+            north_m: at.0,
+            east_m: at.1,
+            down_m: at.2,
+            yaw_rad,
+            north_mps: 0.0,
+            east_mps: 0.0,
+            down_mps: 0.0,
+        }
+    }
 }
 
 /// Our 1 Hz HEARTBEAT: an onboard controller, not an autopilot.
@@ -114,7 +131,7 @@ pub fn setpoint(vehicle: Ids, time_boot_ms: u32, sp: &Setpoint) -> MavMessage {
         z: sp.down_m as f32,
         vx: sp.north_mps as f32,
         vy: sp.east_mps as f32,
-        vz: 0.0,
+        vz: sp.down_mps as f32,
         afx: 0.0,
         afy: 0.0,
         afz: 0.0,
@@ -272,12 +289,17 @@ mod tests {
                 yaw_rad: 0.5,
                 north_mps: 0.8,
                 east_mps: -0.6,
+                down_mps: -1.5,
             },
         ) else {
             unreachable!()
         };
         assert_eq!(s.type_mask.bits(), 0x09C0);
-        assert_eq!((s.vx, s.vy, s.vz), (0.8, -0.6, 0.0));
+        assert_eq!(
+            (s.vx, s.vy, s.vz),
+            (0.8, -0.6, -1.5),
+            "a climb is up: negative z"
+        );
         assert_eq!(s.coordinate_frame, MavFrame::MAV_FRAME_LOCAL_NED);
         let MavMessage::COMMAND_LONG(c) = set_mode(ids, Px4Mode::OFFBOARD, 0) else {
             unreachable!()

@@ -1,7 +1,7 @@
 //! The moving reference PX4 is given for one decision period: from where the step starts
 //! (where the vehicle was, or the end of the previous step while avoiding) to the end of
 //! the guidance's step, travelled at the step's speed, with that speed as velocity
-//! feed-forward.
+//! feed-forward; a 3-D policy's climb or descent moves the altitude the same way.
 //!
 //! A fixed position setpoint one step ahead would make PX4's position controller slow down
 //! towards it (it covers about 60% of a 1 m step in the 1 s period with PX4's default gains),
@@ -15,8 +15,8 @@ use crate::encounter::geometry::Pose;
 /// One step as a reference moving in time.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StepReference {
-    /// Where the step starts (LOCAL_NED north, east).
-    pub from_m: (f64, f64),
+    /// Where the step starts (LOCAL_NED north, east, down).
+    pub from_m: (f64, f64, f64),
     /// The step's end in the paper frame, where a following step continues from
     /// (`Guidance::step_origin`).
     pub end_pose: Pose,
@@ -30,7 +30,7 @@ impl StepReference {
     /// A step from `from_m` to `to` (`end_pose` in the paper frame) over `period_s`
     /// starting at `start_s`.
     pub fn new(
-        from_m: (f64, f64),
+        from_m: (f64, f64, f64),
         to: Setpoint,
         end_pose: Pose,
         start_s: f64,
@@ -49,20 +49,19 @@ impl StepReference {
     /// step's end with zero velocity after it (if the next decision is late).
     pub fn at(&self, now_s: f64) -> Setpoint {
         let f = ((now_s - self.start_s) / self.period_s).clamp(0.0, 1.0);
-        let (dn, de) = (
+        let (dn, de, dd) = (
             self.to.north_m - self.from_m.0,
             self.to.east_m - self.from_m.1,
+            self.to.down_m - self.from_m.2,
         );
-        let (vn, ve) = if f < 1.0 {
-            (dn / self.period_s, de / self.period_s)
-        } else {
-            (0.0, 0.0)
-        };
+        let moving = if f < 1.0 { 1.0 / self.period_s } else { 0.0 };
         Setpoint {
             north_m: self.from_m.0 + f * dn,
             east_m: self.from_m.1 + f * de,
-            north_mps: vn,
-            east_mps: ve,
+            down_m: self.from_m.2 + f * dd,
+            north_mps: dn * moving,
+            east_mps: de * moving,
+            down_mps: dd * moving,
             ..self.to
         }
     }
@@ -72,28 +71,45 @@ impl StepReference {
 mod tests {
     use super::*;
 
-    fn end() -> Setpoint {
-        Setpoint {
-            north_m: 11.0,
-            east_m: 5.0,
-            down_m: -10.0,
-            yaw_rad: 0.3,
-            north_mps: 0.0,
-            east_mps: 0.0,
-        }
+    fn end(down_m: f64) -> Setpoint {
+        Setpoint::hold((11.0, 5.0, down_m), 0.3)
     }
 
     #[test]
     fn the_reference_moves_at_the_steps_speed_then_holds_the_end() {
-        let r = StepReference::new((10.0, 5.0), end(), Pose::new(5.0, 11.0, 1.3), 100.0, 1.0);
+        let r = StepReference::new(
+            (10.0, 5.0, -10.0),
+            end(-10.0),
+            Pose::new(5.0, 11.0, 1.3),
+            100.0,
+            1.0,
+        );
         let start = r.at(100.0);
         assert_eq!((start.north_m, start.east_m), (10.0, 5.0));
-        assert_eq!((start.north_mps, start.east_mps), (1.0, 0.0));
+        assert_eq!(
+            (start.north_mps, start.east_mps, start.down_mps),
+            (1.0, 0.0, 0.0)
+        );
         let mid = r.at(100.5);
         assert_eq!((mid.north_m, mid.down_m, mid.yaw_rad), (10.5, -10.0, 0.3));
         let late = r.at(101.7);
         assert_eq!((late.north_m, late.east_m), (11.0, 5.0));
         assert_eq!((late.north_mps, late.east_mps), (0.0, 0.0), "holds the end");
         assert_eq!(r.at(99.0).north_m, 10.0, "never before the start");
+    }
+
+    #[test]
+    fn a_climb_moves_the_altitude_with_its_rate_as_feed_forward() {
+        let r = StepReference::new(
+            (10.0, 5.0, -10.0),
+            end(-11.5),
+            Pose::new(5.0, 11.0, 1.3),
+            100.0,
+            1.0,
+        );
+        let mid = r.at(100.5);
+        assert_eq!((mid.down_m, mid.down_mps), (-10.75, -1.5), "up at 1.5 m/s");
+        let late = r.at(101.2);
+        assert_eq!((late.down_m, late.down_mps), (-11.5, 0.0), "holds the end");
     }
 }

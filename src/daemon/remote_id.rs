@@ -137,6 +137,8 @@ pub fn location(l: &OPEN_DRONE_ID_LOCATION_DATA, settings: &Settings) -> Result<
         altitude_amsl_m: None,
         course: (direction_known && speed_known)
             .then(|| (l.direction, f64::from(l.speed_horizontal) / 100.0)),
+        // Its altitude is not used (above the ellipsoid), so neither is its vertical rate.
+        vertical_mps: None,
         // A hovering aircraft repeats its position; its timestamp still moves on.
         raw: (l.latitude, l.longitude, l.timestamp.to_bits() as i32),
     })

@@ -76,6 +76,8 @@ pub struct Track {
     pub up_m: Option<f64>,
     /// Velocity (east, north), if heading and speed were valid.
     pub velocity_mps: Option<(f64, f64)>,
+    /// Vertical rate, up positive, if the report vouched for it (ADS-B only), m/s.
+    pub vz_mps: Option<f64>,
     pub seen_s: f64,
     /// When the first report arrived.
     pub first_seen_s: f64,
@@ -190,6 +192,8 @@ pub struct Report {
     /// Course over ground (cdeg clockwise from true North) and ground speed (m/s), when
     /// both are known.
     pub course: Option<(u16, f64)>,
+    /// Vertical rate, up positive, m/s, when known.
+    pub vertical_mps: Option<f64>,
     /// What tells an echo of the same report from a new one.
     pub raw: (i32, i32, i32),
 }
@@ -252,6 +256,9 @@ fn adsb(report: &ADSB_VEHICLE_DATA, settings: &Settings) -> Result<Report, Rejec
             .contains(AdsbFlags::ADSB_FLAGS_VALID_ALTITUDE)
             .then(|| f64::from(report.altitude) / 1000.0),
         course: moving.then(|| (report.heading, f64::from(report.hor_velocity) / 100.0)),
+        vertical_mps: f
+            .contains(AdsbFlags::ADSB_FLAGS_VERTICAL_VELOCITY_VALID)
+            .then(|| f64::from(report.ver_velocity) / 100.0),
         raw: (report.lat, report.lon, report.altitude),
     })
 }
@@ -509,6 +516,7 @@ impl TrafficTable {
                 return Err(Rejected::Jump); // the last good state stays, unrefreshed
             }
             (old.x_m, old.y_m, old.up_m, old.velocity_mps) = (x_m, y_m, up_m, velocity_mps);
+            old.vz_mps = report.vertical_mps;
             (old.seen_s, old.raw) = (now_s, report.raw);
             if !old.has_history() {
                 self.one_off.remove(&one_off_key(old));
@@ -530,6 +538,7 @@ impl TrafficTable {
             y_m,
             up_m,
             velocity_mps,
+            vz_mps: report.vertical_mps,
             seen_s: now_s,
             first_seen_s: now_s,
             reports: 1,
@@ -663,16 +672,17 @@ impl TrafficTable {
                 let dt_s = (now_s - t.seen_s).clamp(0.0, self.settings.stale_s);
                 let (vx, vy) = t.velocity_mps.unwrap_or((0.0, 0.0));
                 // An unknown velocity is at rest: closing or opening is then own motion's.
+                let vz = t.vz_mps.unwrap_or(0.0);
                 let intruder = Intruder {
                     id: t.icao,
                     x_m: t.x_m + vx * dt_s,
                     y_m: t.y_m + vy * dt_s,
                     vx_mps: vx,
                     vy_mps: vy,
-                    // The daemon flies plane policies only (a 3-D one is refused at load):
-                    // altitude serves the vertical window above, not the sensor.
-                    z_m: 0.0,
-                    vz_mps: 0.0,
+                    // Height above the reference point, as own's. An unknown altitude is
+                    // ours: a 3-D policy then takes it for co-altitude traffic.
+                    z_m: t.up_m.or(own_up_m).unwrap_or(0.0) + vz * dt_s,
+                    vz_mps: vz,
                 };
                 (intruder, t)
             })

@@ -82,6 +82,8 @@ pub struct Vehicle {
     /// Ground velocity (east, north) from GLOBAL_POSITION_INT, m/s.
     pub velocity_mps: Option<(f64, f64)>,
     pub origin: Option<(Geodetic, OriginSource)>,
+    /// Home's altitude (HOME_POSITION), AMSL, m: what the floor is measured from.
+    pub home_alt_m: Option<f64>,
     /// MISSION_CURRENT.seq.
     pub mission_item: Option<u16>,
     /// The latest `time_boot_ms` the autopilot stamped a message with.
@@ -186,6 +188,7 @@ impl Vehicle {
                 }
             }
             MavMessage::HOME_POSITION(h) => {
+                self.home_alt_m = Some(f64::from(h.altitude) / 1000.0);
                 let from_origin = matches!(
                     self.origin,
                     Some((_, OriginSource::GlobalOrigin | OriginSource::Derived))
@@ -236,6 +239,12 @@ impl Vehicle {
     /// Height above the reference point, metres.
     pub fn up_m(&self) -> Option<f64> {
         Some(self.global?.value.alt_m - self.origin?.0.alt_m)
+    }
+
+    /// Height above home (PX4's local origin until HOME_POSITION is heard), m.
+    pub fn height_above_home_m(&self) -> Option<f64> {
+        let home_alt_m = self.home_alt_m.or(self.origin.map(|(o, _)| o.alt_m))?;
+        Some(self.global?.value.alt_m - home_alt_m)
     }
 
     /// Age of the oldest of the samples the daemon flies on (local and global position,

@@ -16,6 +16,7 @@ use px4_cas::bench::vehicle::{BenchVehicle, Link, VehicleParams};
 use px4_cas::daemon::frames::Px4Mode;
 use px4_cas::daemon::{Daemon, DaemonConfig, Dest, Outputs, Sender};
 use px4_cas::encounter::params::ModelParams;
+use px4_cas::sim::campaign::campaign_encounter;
 use px4_cas::sim::scenario::Scenario;
 
 const STEP_S: f64 = 0.0005;
@@ -47,13 +48,39 @@ struct Flight {
     reached: bool,
     /// The daemon's recorder log, as the file would hold it.
     log: String,
+    /// Every setpoint's LOCAL_NED z (down), as the vehicle received them.
+    setpoint_down_m: Vec<f64>,
 }
 
-/// Flies the opposite encounter; the vehicle boots `vehicle_boot_s` after the daemon and
-/// starts its mission `mission_start_s` after boot.
+/// One in-memory flight: the daemon's configuration (a file under config/), the
+/// injector's encounter, the vehicle's parameters, and when it boots after the daemon.
+struct Spec {
+    config: &'static str,
+    scenario: Scenario,
+    seed: u64,
+    vehicle: VehicleParams,
+    vehicle_boot_s: f64,
+}
+
+/// Flies the opposite encounter with the shipped configuration; the vehicle boots
+/// `vehicle_boot_s` after the daemon and starts its mission `mission_start_s` after boot.
 fn fly(vehicle_boot_s: f64, mission_start_s: f64) -> Flight {
+    fly_spec(&Spec {
+        config: "config/px4-cas.toml",
+        scenario: Scenario::Opposite,
+        seed: 2026,
+        vehicle: VehicleParams {
+            mission_start_s: Some(mission_start_s),
+            ..VehicleParams::default()
+        },
+        vehicle_boot_s,
+    })
+}
+
+fn fly_spec(spec: &Spec) -> Flight {
+    let vehicle_boot_s = spec.vehicle_boot_s;
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let config = DaemonConfig::load(&root.join("config/px4-cas.toml")).unwrap();
+    let config = DaemonConfig::load(&root.join(spec.config)).unwrap();
     let config = DaemonConfig {
         policy: px4_cas::daemon::config::Policy {
             file: root.join(&config.policy.file),
@@ -64,13 +91,10 @@ fn fly(vehicle_boot_s: f64, mission_start_s: f64) -> Flight {
     };
     let (policy, _) = config.load_policy().unwrap();
     let mut daemon = Daemon::new(&config, Arc::new(policy));
-    let mut vehicle = BenchVehicle::new(VehicleParams {
-        mission_start_s: Some(mission_start_s),
-        ..VehicleParams::default()
-    });
+    let mut vehicle = BenchVehicle::new(spec.vehicle.clone());
     let mut injector = Injector::new(InjectorParams {
-        scenario: Scenario::Opposite,
-        seed: 2026,
+        scenario: spec.scenario,
+        seed: spec.seed,
         model: ModelParams::default(),
         rate_hz: 2.0,
         duration_s: 60.0,
@@ -81,6 +105,7 @@ fn fly(vehicle_boot_s: f64, mission_start_s: f64) -> Flight {
     let mut queue: VecDeque<(f64, To, Sender, MavMessage)> = VecDeque::new();
     let mut out = Outputs::default();
     let mut notices = vec![];
+    let mut setpoint_down_m = vec![];
     let mut log = String::new();
     let (mut vehicle_out, mut injector_out) = (vec![], vec![]);
     let since = |t: f64, t0: f64| Duration::from_secs_f64((t - t0).max(0.0));
@@ -118,6 +143,9 @@ fn fly(vehicle_boot_s: f64, mission_start_s: f64) -> Flight {
         }
         let at = t + LATENCY_S;
         for o in out.messages.drain(..) {
+            if let MavMessage::SET_POSITION_TARGET_LOCAL_NED(s) = &o.message {
+                setpoint_down_m.push(f64::from(s.z));
+            }
             if o.to == Dest::Autopilot || o.to == Dest::All {
                 queue.push_back((at, To::VehicleOnboard, DAEMON, o.message));
             }
@@ -146,6 +174,7 @@ fn fly(vehicle_boot_s: f64, mission_start_s: f64) -> Flight {
         modes: report.modes.iter().map(|m| m.mode.clone()).collect(),
         reached: report.reached_s.is_some(),
         log,
+        setpoint_down_m,
     }
 }
 
@@ -213,4 +242,102 @@ fn the_opposite_encounter_over_the_decision_phase() {
         too_close.is_empty(),
         "closer than 3 m at phases {too_close:?}\n{table}"
     );
+}
+
+/// The shipped 3-D model: its cylinder judges the flights' NMACs.
+fn model_3d() -> ModelParams {
+    ModelParams::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("config/model-3d.toml")).unwrap()
+}
+
+/// The shipped 3-D configuration flying `scenario` for `seed` on the default bench vehicle.
+fn fly_3d(scenario: Scenario, seed: u64, vehicle: VehicleParams) -> Flight {
+    fly_spec(&Spec {
+        config: "config/px4-cas-3d.toml",
+        scenario,
+        seed,
+        vehicle,
+        vehicle_boot_s: 0.5,
+    })
+}
+
+#[test]
+fn the_3d_policy_flies_the_bench_encounters_and_hands_back_on_the_missions_altitude() {
+    let model = model_3d();
+    let tolerance_m = model.vertical.unwrap().altitude_tolerance_m;
+    let mut table = String::new();
+    let mut failures = vec![];
+    for (scenario, seed) in [
+        (Scenario::Opposite, 2026),
+        (Scenario::HeadOn, 2026),
+        (Scenario::Crossing, 2026),
+        (Scenario::Random, 2026),
+        (Scenario::AltitudeOffset, 2026),
+    ] {
+        let f = fly_3d(scenario, seed, VehicleParams::default());
+        let a = analyze(&f.log, &model).unwrap();
+        let m = &a.metrics;
+        let off_m = a.hand_back_off_altitude_m.unwrap_or(0.0);
+        table += &format!(
+            "| {} | {:.2} | {} | {} | {:.1} | {off_m:.2} |\n",
+            scenario.name(),
+            m.min_dis_m,
+            if m.nmac { "yes" } else { "no" },
+            m.engagements,
+            m.altitude_change_m,
+        );
+        // Handed back within the model's tolerance (a quarter metre more: PX4 confirms the
+        // mode up to a second later, the vehicle still moving).
+        let back = f.modes.last().map(String::as_str) == Some(Px4Mode::MISSION.name().as_str());
+        if m.nmac || !f.reached || !a.reached || !back || off_m > tolerance_m + 0.25 {
+            failures.push(format!("{}: {:?}", scenario.name(), f.modes));
+        }
+    }
+    eprintln!("| scenario | minDis (m) | NMAC | engagements | altChange (m) | hand-back off (m) |\n{table}");
+    assert!(failures.is_empty(), "{failures:#?}\n{table}");
+}
+
+#[test]
+fn at_the_floor_an_intruder_descending_from_above_is_not_escaped_below_it() {
+    // The mission flown at the floor (5 m above home, [floor] min_height_m): against
+    // climbing-through intruders that start above and descend through our altitude (the
+    // first three such encounters among seeds 1–40), the daemon never commands a descent.
+    let model = model_3d();
+    let seeds: Vec<u64> = (1..=40)
+        .filter(|&seed| {
+            let start = campaign_encounter(&model, Scenario::ClimbingThrough, seed, 0).intruders[0];
+            start.z_m > 1.0 && start.vz_mps < -0.3
+        })
+        .take(3)
+        .collect();
+    assert_eq!(seeds.len(), 3, "{seeds:?}");
+    for seed in seeds {
+        let f = fly_3d(
+            Scenario::ClimbingThrough,
+            seed,
+            VehicleParams {
+                flight_up_m: 5.0,
+                ..VehicleParams::default()
+            },
+        );
+        let lowest_up_m = f
+            .setpoint_down_m
+            .iter()
+            .map(|z| -z)
+            .fold(f64::INFINITY, f64::min);
+        assert!(
+            lowest_up_m >= 5.0 - 1e-3,
+            "seed {seed}: commanded {lowest_up_m:.3} m above home, under the floor"
+        );
+        let a = analyze(&f.log, &model).unwrap();
+        eprintln!(
+            "seed {seed}: lowest setpoint {lowest_up_m:.2} m, minDis {:.2} m, NMAC {}, said {:?}",
+            a.metrics.min_dis_m,
+            a.metrics.nmac,
+            f.notices
+                .iter()
+                .filter(|n| n.contains("floor") || n.contains("climbing"))
+                .collect::<Vec<_>>()
+        );
+        assert!(f.reached, "seed {seed}: {:?}", f.modes);
+    }
 }

@@ -1521,7 +1521,7 @@ fn a_3d_policy_changes_altitude_says_so_and_is_back_on_the_missions_before_handi
     );
     for text in [
         "CAS: descending",
-        "CAS: at the floor (5.0 m below the mission), not descending",
+        "CAS: at the floor (5.0 m above home), not descending",
         "CAS: climbing",
         "CAS: returning to the mission's altitude",
     ] {

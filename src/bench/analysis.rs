@@ -8,6 +8,11 @@
 //! with the closest approach found between ticks as well as at them. A log that ends in a
 //! broken line (a killed daemon, a full disk) is analysed up to the last complete line, and
 //! the result says so.
+//!
+//! For a 3-D model, NMACs are intrusions into its cylinder, judged on the heights the log
+//! carries (own `own_up_m`, each track's `up_m`; a track without one is taken to be at our
+//! altitude), and altitudes count from the mission's: the altitude of the latest tick at
+//! which the daemon was idle, which is what it takes over at and returns to.
 
 use std::collections::BTreeMap;
 
@@ -27,6 +32,9 @@ struct Line {
     t_s: f64,
     mode: Option<String>,
     own: Option<Pose>,
+    /// Absent from logs older than the field.
+    #[serde(default)]
+    own_up_m: Option<f64>,
     tracks: Vec<TrackLine>,
     action: Option<String>,
     control: String,
@@ -45,6 +53,7 @@ struct TrackLine {
     icao: u32,
     x_m: f64,
     y_m: f64,
+    up_m: Option<f64>,
 }
 
 #[derive(Deserialize)]
@@ -97,6 +106,9 @@ pub struct Analysis {
     pub tick_late: Option<Lateness>,
     /// ADS-B reports the daemon refused, by reason, at the last line.
     pub rejected: Option<Rejections>,
+    /// 3-D: how far off the mission's altitude the vehicle was when the daemon handed back
+    /// (the worst hand-back), m; `None` without one or without heights in the log.
+    pub hand_back_off_altitude_m: Option<f64>,
     /// Own positions at each tick up to arrival, paper frame.
     #[serde(skip)]
     pub own: Vec<Point>,
@@ -130,10 +142,15 @@ pub fn analyze(text: &str, params: &ModelParams) -> Result<Analysis, String> {
         timeline: vec![],
         tick_late: None,
         rejected: None,
+        hand_back_off_altitude_m: None,
         own: vec![],
         controlled: vec![],
         intruders: BTreeMap::new(),
     };
+    let half_height_m = model.nmac_half_height_m();
+    let three_d = model.is_3d();
+    // The mission's height above the reference point (the latest idle tick's).
+    let mut mission_up_m: Option<f64> = None;
     let mut mission_start_s = None;
     let mut late_s = vec![];
     let mut last: (Option<String>, String, Option<String>) = (None, String::new(), None);
@@ -179,6 +196,23 @@ pub fn analyze(text: &str, params: &ModelParams) -> Result<Analysis, String> {
                 what: "said",
                 value: text.clone(),
             }));
+        let handed_back = line.control == "idle" && !matches!(last.1.as_str(), "" | "idle");
+        if let (true, true, Some(up), Some(mission)) =
+            (three_d, handed_back, line.own_up_m, mission_up_m)
+        {
+            let off_m = (up - mission).abs();
+            let worst = analysis.hand_back_off_altitude_m.get_or_insert(off_m);
+            *worst = worst.max(off_m);
+        }
+        if line.control == "idle" {
+            mission_up_m = line.own_up_m.or(mission_up_m);
+        }
+        // Altitude above the mission's, m (0 in the plane, or while the log has none).
+        let z_of = |up_m: Option<f64>, otherwise_m: f64| match (three_d, up_m, mission_up_m) {
+            (true, Some(up), Some(mission)) => up - mission,
+            _ => otherwise_m,
+        };
+        let own_z_m = z_of(line.own_up_m, 0.0);
         last = (
             line.mode.clone(),
             line.control.clone(),
@@ -191,27 +225,35 @@ pub fn analyze(text: &str, params: &ModelParams) -> Result<Analysis, String> {
             continue;
         };
         let here = (own.x_m, own.y_m);
-        own_metrics.sample(here, &[]);
+        own_metrics.sample_at_altitudes(here, own_z_m, &[], &[]);
         analysis.own.push(here);
         if line.control != "idle" && line.control != "holdoff" {
             analysis.controlled.push(here);
         }
-        own_metrics.control(matches!(
-            line.action.as_deref(),
-            Some("left" | "straight" | "right")
-        ));
-        if matches!(line.action.as_deref(), Some("left" | "right")) {
+        // As the simulator counts them: any action but release is the avoidance in charge,
+        // any but straight on (and release) a manoeuvre.
+        let action = line.action.as_deref();
+        own_metrics.control(action.is_some_and(|a| a != "release"));
+        if action.is_some_and(|a| a != "release" && a != "straight") {
             own_metrics.bank();
         }
         for t in &line.tracks {
             let at = (t.x_m, t.y_m);
+            let z_m = z_of(t.up_m, own_z_m);
             intruder_metrics
                 .entry(t.icao)
-                .and_modify(|m| m.sample(here, &[at]))
-                .or_insert_with(|| MetricsAccumulator::new(here, destination, radius_m, &[at]));
+                .and_modify(|m| m.sample_at_altitudes(here, own_z_m, &[at], &[z_m]))
+                .or_insert_with(|| {
+                    let m = MetricsAccumulator::new(here, destination, radius_m, &[at]);
+                    if three_d {
+                        m.in_3d(half_height_m, own_z_m, &[z_m])
+                    } else {
+                        m
+                    }
+                });
             analysis.intruders.entry(t.icao).or_default().push(at);
         }
-        if model.at_destination(&own, 0.0) {
+        if model.at_destination(&own, own_z_m) {
             analysis.reached = true;
             own_metrics.arrive(line.t_s - mission_start_s.unwrap_or(0.0));
         }
@@ -331,6 +373,61 @@ mod tests {
             .collect();
         assert_eq!(controls, ["idle", "avoiding", "idle"]);
         assert!(a.plot("t").starts_with("<svg"));
+    }
+
+    #[test]
+    fn a_3d_log_judges_nmac_by_the_cylinder_and_the_altitude_of_the_hand_back() {
+        // Head-on through the same point (x = 0): at co-altitude an NMAC; with own aircraft
+        // climbed 3 m over the intruder (half-height 1.5 m) none, and the hand-back 0.2 m
+        // above the mission's altitude (10 m).
+        let params = ModelParams::load(
+            &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/model-3d.toml"),
+        )
+        .unwrap();
+        let log = |climbed_m: f64| {
+            (0..=30)
+                .map(|k| {
+                    let control = if (10..20).contains(&k) {
+                        "avoiding"
+                    } else {
+                        "idle"
+                    };
+                    let own_up_m = match k {
+                        10..=19 => 10.0 + climbed_m,
+                        20 => 10.2,
+                        _ => 10.0,
+                    };
+                    line(
+                        f64::from(k),
+                        f64::from(k),
+                        30.0 - f64::from(k),
+                        "climb",
+                        control,
+                    )
+                    .replace("\"x_m\":3.0", "\"x_m\":0.0")
+                    .replace("\"up_m\":null", "\"up_m\":10.0")
+                    .replace("\"tracks\"", &format!("\"own_up_m\":{own_up_m},\"tracks\""))
+                })
+                .collect::<String>()
+        };
+        let level = analyze(&log(0.0), &params).unwrap();
+        assert!(level.metrics.nmac, "{:?}", level.metrics);
+        let over = analyze(&log(3.0), &params).unwrap();
+        assert!(!over.metrics.nmac, "{:?}", over.metrics);
+        assert_eq!(
+            over.metrics.min_dis_m, 0.0,
+            "horizontally through each other"
+        );
+        // Up 3 m and back down to the hand-back; what the mission flies after is its own.
+        assert!((over.metrics.altitude_change_m - 6.0).abs() < 1e-9);
+        assert!((over.hand_back_off_altitude_m.unwrap() - 0.2).abs() < 1e-9);
+        // The same log read for the plane: an NMAC, whatever the altitudes.
+        assert!(
+            analyze(&log(3.0), &ModelParams::default())
+                .unwrap()
+                .metrics
+                .nmac
+        );
     }
 
     #[test]

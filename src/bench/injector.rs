@@ -231,6 +231,9 @@ pub struct Injector {
     flood: Option<Flood>,
     home: Option<(LatLon, i32)>,
     own: Option<Own>,
+    /// Own altitude when the encounter started (the mission's), AMSL, mm: the scenario's
+    /// altitudes are above it.
+    mission_alt_mm: Option<i32>,
     mode: Option<Px4Mode>,
     clock0_s: Option<f64>,
     decisions: u64,
@@ -270,6 +273,7 @@ impl Injector {
             flood,
             home: None,
             own: None,
+            mission_alt_mm: None,
             mode: None,
             clock0_s: None,
             decisions: 0,
@@ -331,6 +335,7 @@ impl Injector {
             let speed = self.params.model.dynamics.speed_mps;
             let clock0_s = now_s - own.pose.y_m.max(0.0) / speed;
             self.clock0_s = Some(clock0_s);
+            self.mission_alt_mm = Some(own.alt_mm);
             self.report.encounter_start_s = Some(clock0_s);
             self.next_report_s = now_s;
             self.next_basic_id_s = now_s;
@@ -353,10 +358,12 @@ impl Injector {
         };
         let period_s = self.params.model.dynamics.decision_period_s;
         let bank = self.params.model.dynamics.bank_angle_rad;
+        let mission_alt_mm = self.mission_alt_mm.unwrap_or(own.alt_mm);
+        let own_z_m = f64::from(own.alt_mm - mission_alt_mm) / 1000.0;
         // Decision k is taken at k periods; the one for the step under way is due.
         while (self.decisions as f64) * period_s <= t_s {
             for i in &mut self.intruders {
-                i.decide(&own.pose, 0.0, bank, period_s);
+                i.decide(&own.pose, own_z_m, bank, period_s);
             }
             self.decisions += 1;
         }
@@ -376,7 +383,7 @@ impl Injector {
         }
         if now_s >= self.next_report_s {
             self.next_report_s = (self.next_report_s + 1.0 / self.params.rate_hz).max(now_s);
-            self.report_intruders(now_s, t_s, own, home, out);
+            self.report_intruders(now_s, t_s, mission_alt_mm, home, out);
         }
         // The flood goes after the intruders' reports: a burst that overflows a socket
         // buffer loses its tail, and the bench is to measure the daemon, not that.
@@ -408,7 +415,7 @@ impl Injector {
         &mut self,
         now_s: f64,
         t_s: f64,
-        own: Own,
+        mission_alt_mm: i32,
         home: LatLon,
         out: &mut Vec<(usize, MavMessage)>,
     ) {
@@ -421,10 +428,10 @@ impl Injector {
                 .to_degrees()
                 .rem_euclid(360.0);
             let course_cdeg = (course_deg * 100.0).round() as u16;
-            // The scenario's altitude above own vehicle's (the mission's: the daemon flies
-            // plane policies, level), 0 in the paper's horizontal encounters.
+            // The scenario's altitude above the mission's (own altitude at the encounter's
+            // start, whatever own does since), 0 in the paper's horizontal encounters.
             let (z_m, vz_mps) = (i.altitude_at(f), i.next_altitude().1);
-            let alt_mm = own.alt_mm.saturating_add((z_m * 1000.0).round() as i32);
+            let alt_mm = mission_alt_mm.saturating_add((z_m * 1000.0).round() as i32);
             let message = match self.params.broadcast {
                 Broadcast::Adsb => {
                     let mut report = adsb_report(
@@ -509,11 +516,13 @@ mod tests {
             armed: true,
             body: PointMass::cruising(0.0, y_m, std::f64::consts::FRAC_PI_2, 1.0),
             up_m: 10.0,
+            up_mps: 0.0,
             home: LatLon {
                 lat_deg: 47.397_744_6,
                 lon_deg: 8.545_593_7,
             },
             home_alt_m: 489.109,
+            target: (0.0, 30.0, 10.0),
             mission_item: 0,
             rc: false,
         }
@@ -562,7 +571,7 @@ mod tests {
     }
 
     #[test]
-    fn a_3d_intruder_is_reported_at_its_altitude_above_own_with_its_vertical_rate() {
+    fn a_3d_intruder_is_reported_at_its_altitude_above_the_missions_with_its_vertical_rate() {
         let model = ModelParams::default();
         let start =
             crate::sim::campaign::campaign_encounter(&model, Scenario::ClimbingThrough, 2026, 0)
@@ -578,8 +587,12 @@ mod tests {
             broadcast: Broadcast::Adsb,
         });
         let mut out = vec![];
-        for (t_s, y_m) in [(10.0, 2.0), (12.5, 4.5)] {
-            let s = state(y_m, Px4Mode::MISSION);
+        // Own vehicle climbs 3 m after the start: the intruder does not follow.
+        for (t_s, y_m, up_m) in [(10.0, 2.0, 10.0), (12.5, 4.5, 13.0)] {
+            let s = State {
+                up_m,
+                ..state(y_m, Px4Mode::MISSION)
+            };
             for kind in [Kind::Heartbeat, Kind::HomePosition, Kind::GlobalPosition] {
                 inj.handle(Duration::from_secs_f64(t_s), VEHICLE, &message(kind, &s));
             }

@@ -9,9 +9,10 @@
 
 use mavlink::dialects::common::{
     MavAutopilot, MavFrame, MavLandedState, MavMessage, MavModeFlag, MavStandardMode, MavState,
-    MavSysStatusSensor, MavType, MavVtolState, MissionState, ATTITUDE_DATA, CURRENT_MODE_DATA,
-    EXTENDED_SYS_STATE_DATA, GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA, HOME_POSITION_DATA,
-    LOCAL_POSITION_NED_DATA, MISSION_CURRENT_DATA, ODOMETRY_DATA, SYS_STATUS_DATA,
+    MavSysStatusSensor, MavType, MavVtolState, MissionState, PositionTargetTypemask, ATTITUDE_DATA,
+    CURRENT_MODE_DATA, EXTENDED_SYS_STATE_DATA, GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA,
+    HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA, MISSION_CURRENT_DATA, ODOMETRY_DATA,
+    POSITION_TARGET_GLOBAL_INT_DATA, SYS_STATUS_DATA,
 };
 
 use super::vehicle::{Link, Out};
@@ -25,9 +26,14 @@ pub struct State {
     pub mode: Px4Mode,
     pub armed: bool,
     pub body: PointMass,
+    /// Height above home and climb rate (up positive), m, m/s.
     pub up_m: f64,
+    pub up_mps: f64,
     pub home: LatLon,
     pub home_alt_m: f64,
+    /// Where the flight mode is taking the vehicle (paper frame from home, height above
+    /// home, m): the mission's waypoint in AUTO.MISSION, PX4's POSITION_TARGET_GLOBAL_INT.
+    pub target: (f64, f64, f64),
     pub mission_item: u16,
     /// An RC transmitter is connected.
     pub rc: bool,
@@ -46,6 +52,7 @@ pub enum Kind {
     MissionCurrent,
     SysStatus,
     CurrentMode,
+    PositionTarget,
 }
 
 /// PX4 SITL sent CURRENT_MODE every 2 s on both links (../shared/fixtures), not on a change.
@@ -89,6 +96,8 @@ impl Streams {
             (HomePosition, 0.5),
             (MissionCurrent, 1.0),
             (CurrentMode, 1.0 / CURRENT_MODE_DEFAULT_S),
+            // 1 Hz, as PX4 SITL sent it on the onboard link (../shared/fixtures pcap).
+            (PositionTarget, 1.0),
         ];
         let gcs = [
             (Heartbeat, 1.0),
@@ -218,7 +227,7 @@ pub fn message(kind: Kind, state: &State) -> MavMessage {
                 relative_alt: (state.up_m * 1000.0).round() as i32,
                 vx: (v_north * 100.0).round() as i16,
                 vy: (v_east * 100.0).round() as i16,
-                vz: 0,
+                vz: (-state.up_mps * 100.0).round() as i16,
                 hdg: hdg_cdeg % 36_000,
             })
         }
@@ -229,7 +238,7 @@ pub fn message(kind: Kind, state: &State) -> MavMessage {
             z: down_m as f32,
             vx: v_north as f32,
             vy: v_east as f32,
-            vz: 0.0,
+            vz: -state.up_mps as f32,
         }),
         Kind::Odometry => {
             let psi = yaw(state);
@@ -244,7 +253,7 @@ pub fn message(kind: Kind, state: &State) -> MavMessage {
                 // PX4 sends ODOMETRY's velocity in the body frame (child frame BODY_FRD).
                 vx: (v_north * c + v_east * s) as f32,
                 vy: (-v_north * s + v_east * c) as f32,
-                vz: 0.0,
+                vz: -state.up_mps as f32,
                 rollspeed: 0.0,
                 pitchspeed: 0.0,
                 yawspeed: 0.0,
@@ -277,6 +286,19 @@ pub fn message(kind: Kind, state: &State) -> MavMessage {
             approach_z: 0.0,
             time_usec: u64::from(time_boot_ms) * 1000,
         }),
+        Kind::PositionTarget => {
+            let (x_m, y_m, up_m) = state.target;
+            let (lat_int, lon_int) = reproject(state.home, x_m, y_m).to_e7();
+            MavMessage::POSITION_TARGET_GLOBAL_INT(POSITION_TARGET_GLOBAL_INT_DATA {
+                time_boot_ms,
+                lat_int,
+                lon_int,
+                alt: (state.home_alt_m + up_m) as f32,
+                coordinate_frame: MavFrame::MAV_FRAME_GLOBAL,
+                type_mask: PositionTargetTypemask::empty(),
+                ..Default::default()
+            })
+        }
         Kind::MissionCurrent => MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
             seq: state.mission_item,
             total: 1,

@@ -9,8 +9,10 @@
 //! at `MPC_LAND_SPEED` to the ground, then disarms, as PX4 SITL did), and
 //! ADSB_VEHICLE re-sent on the other link, and the parameters and SYS_STATUS px4-cas's
 //! start-up check reads. The airframe is the simulator's
-//! [`PointMass`] — the same code the simulator's multicopter flies — and the telemetry it
-//! sends is [`super::telemetry`]'s. Where this differs from PX4, docs/bench.md says so.
+//! [`PointMass`] and [`VerticalAxis`] — the same code the simulator's multicopter flies,
+//! PX4's vertical loop included: OFFBOARD follows the setpoint's altitude and climb rate,
+//! the mission flies at its altitude, a hold keeps the altitude it was entered at — and the
+//! telemetry it sends is [`super::telemetry`]'s. Where this differs from PX4, docs/bench.md says so.
 //!
 //! Fault hooks for the end-to-end and fault-injection tests ([`Faults`]): refuse OFFBOARD,
 //! a pilot taking over on the RC mode switch, the onboard link's position telemetry going
@@ -33,7 +35,7 @@ use crate::daemon::messages::{Reassembly, StatusTexts};
 use crate::daemon::mode_rate::CURRENT_MODE_ID;
 use crate::daemon::Sender;
 use crate::encounter::geometry::Pose;
-use crate::sim::vehicle::{PointMass, PointMassParams, Setpoint};
+use crate::sim::vehicle::{PointMass, PointMassParams, Setpoint, VerticalAxis, VerticalLoopParams};
 
 /// The vehicle's two MAVLink links, as PX4 SITL has them.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -125,6 +127,8 @@ pub struct VehicleParams {
     /// setpoints at 10 Hz).
     pub offboard_min_stream_s: f64,
     pub point_mass: PointMassParams,
+    /// PX4's vertical loop (MPC_Z_P, MPC_Z_VEL_P_ACC, MPC_Z_VEL_MAX_UP/DN, MPC_ACC_UP/DOWN_MAX).
+    pub vertical_loop: VerticalLoopParams,
     /// Physics rate, Hz.
     pub physics_hz: f64,
     /// `COM_OBL_RC_ACT`: what the offboard-loss failsafe switches to.
@@ -154,6 +158,7 @@ impl Default for VehicleParams {
             offboard_loss_s: 1.0,
             offboard_min_stream_s: 0.2,
             point_mass: PointMassParams::default(),
+            vertical_loop: VerticalLoopParams::default(),
             physics_hz: 100.0,
             offboard_loss_action: OffboardLossAction::Hold,
             rc: false,
@@ -248,7 +253,7 @@ pub struct StreamStats {
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct Report {
     pub modes: Vec<ModeChange>,
-    /// When the waypoint was reached, s since boot.
+    /// When the mission reached its waypoint (in AUTO.MISSION), s since boot.
     pub reached_s: Option<f64>,
     pub offboard_requests: u32,
     pub offboard_refused: u32,
@@ -272,6 +277,10 @@ pub struct Report {
 #[derive(Clone, Copy, Debug)]
 struct Stream {
     setpoint: Setpoint,
+    /// Its altitude above home (`None`: z ignored, the altitude held) and climb rate
+    /// feed-forward, m, m/s (up positive).
+    up_m: Option<f64>,
+    up_mps: f64,
     last_s: f64,
     since_s: f64,
 }
@@ -281,8 +290,10 @@ pub struct BenchVehicle {
     params: VehicleParams,
     mode: Px4Mode,
     armed: bool,
-    /// Height above home, m.
-    up_m: f64,
+    /// Height above home and climb rate (up positive), m, m/s.
+    vertical: VerticalAxis,
+    /// The altitude holds (LOITER, POSCTL, an OFFBOARD stream ignoring z) keep, above home, m.
+    hold_up_m: f64,
     body: PointMass,
     /// Where LOITER/POSCTL hold.
     hold: Pose,
@@ -315,13 +326,17 @@ impl BenchVehicle {
         let body = PointMass::cruising(0.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0);
         let up_m = params.flight_up_m;
         let mut v = BenchVehicle {
+            vertical: VerticalAxis {
+                z_m: up_m,
+                vz_mps: 0.0,
+            },
+            hold_up_m: up_m,
             streams: Streams::px4(),
             hold: Pose::new(0.0, 0.0, body.heading_rad),
             repositioned: false,
             params,
             mode: Px4Mode::LOITER,
             armed: true,
-            up_m,
             body,
             physics_s: 0.0,
             mission_started: false,
@@ -341,7 +356,7 @@ impl BenchVehicle {
 
     pub fn report(&self) -> Report {
         Report {
-            final_up_m: self.up_m,
+            final_up_m: self.vertical.z_m,
             final_x_m: self.body.x_m,
             final_y_m: self.body.y_m,
             ..self.report.clone()
@@ -367,6 +382,9 @@ impl BenchVehicle {
         }
         if matches!(mode, Px4Mode::LOITER | Px4Mode::POSCTL) {
             self.hold = Pose::new(self.body.x_m, self.body.y_m, self.body.heading_rad);
+        }
+        if mode != self.mode {
+            self.hold_up_m = self.vertical.z_m;
         }
         self.repositioned = false;
         if self
@@ -594,10 +612,16 @@ impl BenchVehicle {
         let uses_yaw = !s
             .type_mask
             .contains(PositionTargetTypemask::POSITION_TARGET_TYPEMASK_YAW_IGNORE);
+        let uses_z = !s
+            .type_mask
+            .contains(PositionTargetTypemask::POSITION_TARGET_TYPEMASK_Z_IGNORE);
+        let uses_vz = !s
+            .type_mask
+            .contains(PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VZ_IGNORE);
         let valid = s.coordinate_frame == MavFrame::MAV_FRAME_LOCAL_NED
             && for_us(s.target_system, s.target_component)
             && (uses_position || uses_velocity)
-            && [s.x, s.y, s.z, s.vx, s.vy, s.yaw]
+            && [s.x, s.y, s.z, s.vx, s.vy, s.vz, s.yaw]
                 .iter()
                 .all(|v| v.is_finite());
         if !valid {
@@ -644,6 +668,9 @@ impl BenchVehicle {
         }
         self.stream = Some(Stream {
             setpoint,
+            // LOCAL_NED's z is down from home, PX4's local origin here.
+            up_m: uses_z.then(|| -f64::from(s.z)),
+            up_mps: if uses_vz { -f64::from(s.vz) } else { 0.0 },
             last_s: now_s,
             since_s: fresh.map_or(now_s, |old| old.since_s),
         });
@@ -663,15 +690,33 @@ impl BenchVehicle {
             mode: self.mode,
             armed: self.armed,
             body: self.body,
-            up_m: self.up_m,
+            up_m: self.vertical.z_m,
+            up_mps: self.vertical.vz_mps,
             home: self.params.home,
             home_alt_m: self.params.home_alt_m,
+            target: self.target(),
             mission_item: u16::from(self.report.reached_s.is_some()),
             rc: self.params.rc,
         };
         let position_lost = self.telemetry_lost(now_s);
         self.streams.due(now_s, &telemetry, position_lost, out);
         self.silence(now_s, out, sent_before);
+    }
+
+    /// Where the mode is taking the vehicle (x, y from home, height above home): the
+    /// waypoint, home on RTL, the stream's setpoint in OFFBOARD, else where it holds.
+    fn target(&self) -> (f64, f64, f64) {
+        let (dx, dy) = self.destination();
+        match (self.mode, self.stream) {
+            (Px4Mode::MISSION, _) => (dx, dy, self.params.flight_up_m),
+            (Px4Mode::RTL, _) => (0.0, 0.0, self.params.flight_up_m),
+            (Px4Mode::OFFBOARD, Some(s)) => (
+                s.setpoint.x_m,
+                s.setpoint.y_m,
+                s.up_m.unwrap_or(self.hold_up_m),
+            ),
+            _ => (self.hold.x_m, self.hold.y_m, self.hold_up_m),
+        }
     }
 
     /// Seconds since OFFBOARD was first entered, if it was.
@@ -773,7 +818,12 @@ impl BenchVehicle {
         }
         let (dx, dy) = self.destination();
         let to_go_m = (self.body.x_m - dx).hypot(self.body.y_m - dy);
-        if self.report.reached_s.is_none() && to_go_m <= self.params.acceptance_radius_m {
+        // Only the mission reaches its waypoint (PX4's Navigator): hovering over it in
+        // OFFBOARD or a hold is not the mission complete.
+        if self.report.reached_s.is_none()
+            && self.mode == Px4Mode::MISSION
+            && to_go_m <= self.params.acceptance_radius_m
+        {
             self.report.reached_s = Some(t_s);
             for link in Link::ALL {
                 out.push((
@@ -813,12 +863,29 @@ impl BenchVehicle {
             || (matches!(self.mode, Px4Mode::POSCTL | Px4Mode::ALTCTL) && !rc)
     }
 
+    /// Otherwise PX4's vertical loop flies the mode's altitude: the stream's in OFFBOARD,
+    /// the mission's in AUTO.MISSION and RTL, the one a hold was entered at.
     fn vertical(&mut self, t_s: f64, dt_s: f64) {
-        if !self.armed || !self.descends() {
+        if !self.armed {
             return;
         }
-        self.up_m = (self.up_m - LAND_SPEED_MPS * dt_s).max(0.0);
-        if self.up_m == 0.0 {
+        if !self.descends() {
+            let (up_m, up_mps) = match (self.mode, self.stream) {
+                (Px4Mode::OFFBOARD, Some(s)) => (s.up_m.unwrap_or(self.hold_up_m), s.up_mps),
+                (Px4Mode::MISSION | Px4Mode::RTL, _) => (self.params.flight_up_m, 0.0),
+                _ => (self.hold_up_m, 0.0),
+            };
+            self.vertical
+                .step(&self.params.vertical_loop, up_m, up_mps, dt_s);
+            return;
+        }
+        let up_m = (self.vertical.z_m - LAND_SPEED_MPS * dt_s).max(0.0);
+        self.vertical = VerticalAxis {
+            z_m: up_m,
+            vz_mps: -LAND_SPEED_MPS,
+        };
+        if up_m == 0.0 {
+            self.vertical.vz_mps = 0.0;
             let landed_s = *self.report.landed_s.get_or_insert(t_s);
             if t_s - landed_s >= DISARM_AFTER_LANDING_S {
                 self.armed = false;
@@ -967,6 +1034,84 @@ mod tests {
             t = from_s + f64::from(k) * 0.01;
         }
         out
+    }
+
+    #[test]
+    fn its_vertical_response_is_the_simulators_multicopters() {
+        use crate::daemon::messages::{self, Setpoint as Target};
+        use crate::daemon::reference::StepReference;
+        // A 3-D policy's steps as the daemon streams them (climb 1.5 m, hold, descend 1 m
+        // twice, hold), against the simulator's multicopter flying the same moving reference
+        // at its 20 Hz (sim::flight): the same altitude, to within 10 cm all along (6.7 cm
+        // at worst: the bench holds each 10 Hz setpoint for 0.1 s, the simulator moves its
+        // reference every 50 ms).
+        let mut v = BenchVehicle::new(VehicleParams {
+            mission_start_s: None,
+            ..VehicleParams::default()
+        });
+        let ids = crate::daemon::config::Ids {
+            system_id: 1,
+            component_id: 1,
+        };
+        let steps_m = [1.5, 0.0, -1.0, -1.0, 0.0, 0.0];
+        let mut out = vec![];
+        let up_at = |step: usize| 10.0 + steps_m[..step].iter().sum::<f64>();
+        let reference = |step: usize, start_s: f64| {
+            StepReference::new(
+                (0.0, 0.0, -up_at(step)),
+                Target::hold((0.0, 0.0, -up_at(step + 1)), 0.0),
+                Pose::new(0.0, 0.0, 0.0),
+                start_s,
+                1.0,
+            )
+        };
+        let hold = StepReference::new(
+            (0.0, 0.0, -10.0),
+            Target::hold((0.0, 0.0, -10.0), 0.0),
+            Pose::new(0.0, 0.0, 0.0),
+            0.0,
+            1.0,
+        );
+        let (start_s, mut sim) = (
+            1.0,
+            VerticalAxis {
+                z_m: 10.0,
+                vz_mps: 0.0,
+            },
+        );
+        let loop_params = VerticalLoopParams::default();
+        let mut worst_m: f64 = 0.0;
+        for k in 0..((start_s + steps_m.len() as f64) * 100.0) as u32 {
+            let t = f64::from(k) * 0.01;
+            let (step, r) = if t < start_s {
+                (None, hold)
+            } else {
+                let step = ((t - start_s) as usize).min(steps_m.len() - 1);
+                (Some(step), reference(step, start_s + step as f64))
+            };
+            if k % 10 == 0 {
+                let sp = messages::setpoint(ids, (t * 1000.0) as u32, &r.at(t));
+                v.handle(at(t), Link::Onboard, DAEMON, &sp, &mut out);
+            }
+            if k == 50 {
+                assert_eq!(
+                    set_mode(&mut v, t, Px4Mode::OFFBOARD),
+                    MavResult::MAV_RESULT_ACCEPTED
+                );
+            }
+            v.poll(at(t), &mut out);
+            // The simulator's tick: 50 ms, the reference at the tick's start.
+            if let (Some(step), 0) = (step, k % 5) {
+                let z_sp = -r.at(t).down_m;
+                let vz_ff = steps_m[step];
+                sim.step(&loop_params, z_sp, vz_ff, 0.05);
+            }
+            if k % 5 == 4 && t > start_s {
+                worst_m = worst_m.max((v.vertical.z_m - sim.z_m).abs());
+            }
+        }
+        assert!(worst_m <= 0.1, "bench and simulator {worst_m:.3} m apart");
+        assert!((v.vertical.z_m - 9.5).abs() < 0.1, "{:?}", v.vertical);
     }
 
     #[test]

@@ -100,6 +100,9 @@ pub fn print_human(a: &Analysis, svg: &Path) {
     for e in &a.timeline {
         eprintln!("  {:7.2} s  {:<8} {}", e.t_s, e.what, e.value);
     }
+    if let Some(off_m) = a.hand_back_off_altitude_m {
+        eprintln!("handed back {off_m:.2} m off the mission's altitude (the worst hand-back)");
+    }
     if let Some(l) = &a.tick_late {
         eprintln!(
             "decision ticks late after their schedule: p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms \

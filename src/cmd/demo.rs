@@ -12,6 +12,8 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use px4_cas::bench::injector::Broadcast;
 use px4_cas::bench::rig::{quantile, Ports, Rig, RigSpec};
+use px4_cas::daemon::DaemonConfig;
+use px4_cas::encounter::params::ModelParams;
 use px4_cas::sim::scenario::Scenario;
 
 #[derive(clap::Args)]
@@ -49,6 +51,10 @@ pub struct Args {
     #[arg(long)]
     json: bool,
 }
+
+/// How far beyond the model's `altitude_tolerance_m` a hand-back may be from the mission's
+/// altitude: the vehicle moves on during the second PX4 takes to confirm the mode, m.
+const HAND_BACK_SLACK_M: f64 = 0.25;
 
 /// A fixed phase, so that the demo's figures repeat. Every phase now keeps the intruder
 /// beyond 3 m (docs/bench.md, "decision phase": the sweep before and after the daemon's fixes).
@@ -112,7 +118,10 @@ pub fn run(args: Args) -> Result<()> {
         args.out.display()
     );
     let svg = args.out.join("flight.svg");
-    let analysis = super::analyze::analyze_file(&finished.log, None, &svg)?;
+    // The metrics of the model the daemon flew (a 3-D one judges NMACs by its cylinder).
+    let model = DaemonConfig::load(&args.config)?.policy.model;
+    let model = (!model.as_os_str().is_empty()).then_some(model.as_path());
+    let analysis = super::analyze::analyze_file(&finished.log, model, &svg)?;
     super::analyze::print_human(&analysis, &svg);
     let v = &finished.vehicle;
     let seconds = |key: &str| -> Vec<f64> {
@@ -128,7 +137,23 @@ pub fn run(args: Args) -> Result<()> {
     let median_interval = quantile(&intervals, 0.5);
     let reached = done && v["reached_s"].is_number() && analysis.reached;
     let nmac = analysis.metrics.nmac;
-    let ok = reached && !nmac;
+    // Handed back to the mission (on its altitude, for a 3-D policy) before the destination.
+    let reached_s = v["reached_s"].as_f64().unwrap_or(f64::INFINITY);
+    let on_mission = v["modes"].as_array().is_some_and(|modes| {
+        modes
+            .iter()
+            .rfind(|m| m["t_s"].as_f64().is_some_and(|t| t <= reached_s))
+            .is_some_and(|m| m["mode"] == "AUTO.MISSION")
+    });
+    let tolerance_m = model
+        .map(ModelParams::load)
+        .transpose()?
+        .and_then(|p| p.vertical)
+        .map_or(f64::INFINITY, |v| v.altitude_tolerance_m);
+    let on_altitude = analysis
+        .hand_back_off_altitude_m
+        .is_none_or(|off_m| off_m <= tolerance_m + HAND_BACK_SLACK_M);
+    let ok = reached && !nmac && on_mission && on_altitude;
     eprintln!(
         "setpoints seen by the vehicle: {} at {:.1} Hz (interval p99 {:.3} s); ADS-B → first \
          setpoint of an engagement p50 {:.3} s, p99 {:.3} s; wall time {:.1} s",
@@ -153,6 +178,8 @@ pub fn run(args: Args) -> Result<()> {
             "seed": args.seed,
             "reached": reached,
             "nmac": nmac,
+            "on_mission": on_mission,
+            "hand_back_off_altitude_m": analysis.hand_back_off_altitude_m,
             "metrics": analysis.metrics,
             "timeline": analysis.timeline,
             "truncated": analysis.truncated,
@@ -186,10 +213,17 @@ pub fn run(args: Args) -> Result<()> {
         "the demo failed: {}",
         if !reached {
             "the vehicle did not reach its destination".to_string()
-        } else {
+        } else if nmac {
             format!(
                 "NMAC (closest approach {:.2} m)",
                 analysis.metrics.min_dis_m
+            )
+        } else if !on_mission {
+            "the vehicle was not back on its mission when it reached the destination".to_string()
+        } else {
+            format!(
+                "handed back {:.2} m off the mission's altitude",
+                analysis.hand_back_off_altitude_m.unwrap_or(0.0)
             )
         }
     );

@@ -25,7 +25,7 @@ use std::time::Duration;
 use mavlink::dialects::common::{MavCmd, MavMessage, MavResult, MavSeverity};
 
 use super::config::{DaemonConfig, Mode};
-use super::frames::{ned_from_paper, reproject, yaw_from_heading, Px4Mode};
+use super::frames::{ned_from_paper, project, reproject, yaw_from_heading, Px4Mode};
 use super::messages::{self, Setpoint, StatusTexts, Threat};
 use super::mode_rate::ModeRate;
 use super::px4_settings::{Hazard, Px4Settings};
@@ -198,10 +198,15 @@ pub struct Daemon {
     /// The mission's altitude (LOCAL_NED down) when the daemon took over: plane policies
     /// hold it, a 3-D policy's altitudes are relative to it and its release returns to it.
     mission_down_m: f64,
-    /// The mission's course then (paper-frame heading): a 3-D return flies along it.
+    /// The mission's course then (paper-frame heading), and its waypoint (paper frame, as
+    /// PX4 last reported it in AUTO.MISSION): a 3-D return flies to the waypoint, along the
+    /// course without one.
     mission_course_rad: f64,
-    /// The lowest altitude a 3-D policy may command, relative to the mission's (≤ 0), m.
+    mission_waypoint: Option<(f64, f64)>,
+    /// The lowest altitude a 3-D policy may command, relative to the mission's (≤ 0), and
+    /// above home (if known), m.
     floor_z_m: f64,
+    floor_up_m: Option<f64>,
     /// What the last STATUSTEXT said the vertical manoeuvre was ("climbing", ...).
     doing: Option<&'static str>,
     next_setpoint_s: f64,
@@ -281,7 +286,9 @@ impl Daemon {
             stream: None,
             mission_down_m: 0.0,
             mission_course_rad: 0.0,
+            mission_waypoint: None,
             floor_z_m: 0.0,
+            floor_up_m: None,
             doing: None,
             next_setpoint_s: 0.0,
             next_heartbeat_s: 0.0,
@@ -1151,10 +1158,18 @@ impl Daemon {
         };
         // Never below the floor, not even where the vehicle sagged under it.
         let from_m = (from_m.0, from_m.1, from_m.2.min(self.floor_down_m()));
-        let next = match command {
-            // A 3-D release still off the mission's altitude: straight on along its course.
-            Command::Release => Pose::new(origin.x_m, origin.y_m, self.mission_course_rad)
-                .advance(0.0, self.guidance.step_m),
+        let step_m = self.guidance.step_m;
+        let next = match (command, self.mission_waypoint) {
+            // A 3-D release still off the mission's altitude: as the model's direct release,
+            // to the mission's waypoint (holding over it once there); along the course
+            // without one.
+            (Command::Release, Some((x_m, y_m))) if origin.distance_to(x_m, y_m) > 1e-3 => {
+                origin.step_towards(x_m, y_m, step_m)
+            }
+            (Command::Release, Some(_)) => origin,
+            (Command::Release, None) => {
+                Pose::new(origin.x_m, origin.y_m, self.mission_course_rad).advance(0.0, step_m)
+            }
             _ => self.guidance.setpoint(&origin, command),
         };
         let z_from_m = self.mission_down_m - from_m.2;
@@ -1181,18 +1196,26 @@ impl Daemon {
         self.mission_down_m - self.floor_z_m
     }
 
-    /// While PX4 flies the mission: its altitude, course and the floor below it, for an
+    /// While PX4 flies the mission: its altitude, course, waypoint and the floor below it, for an
     /// engagement that may start now. Without a height above home the floor is the mission's
     /// altitude (no descent).
-    fn take_mission_altitude(&mut self, own: Option<&Pose>) {
+    fn take_mission_altitude(&mut self, now_s: f64, own: Option<&Pose>) {
         self.mission_down_m = self.vehicle.local.map_or(0.0, |l| l.value.down_m);
         if let Some(own) = own {
             self.mission_course_rad = own.heading_rad;
         }
-        self.floor_z_m = self
+        // PX4 sends the target at 1 Hz: one from this mode, at most two periods old.
+        let target = self
             .vehicle
-            .height_above_home_m()
-            .map_or(0.0, |h| self.config.floor.height_m(h) - h);
+            .target
+            .filter(|t| self.vehicle.mode == Some(Px4Mode::MISSION) && now_s - t.at_s <= 2.5);
+        self.mission_waypoint = match (target, self.vehicle.origin) {
+            (Some(t), Some((origin, _))) => Some(project(origin.at, t.value)),
+            _ => None,
+        };
+        let height_m = self.vehicle.height_above_home_m();
+        self.floor_up_m = height_m.map(|h| self.config.floor.height_m(h));
+        self.floor_z_m = height_m.zip(self.floor_up_m).map_or(0.0, |(h, f)| f - h);
     }
 
     /// Own altitude above the mission's (the one the daemon took over at), m.
@@ -1201,9 +1224,16 @@ impl Daemon {
     }
 
     /// A 3-D policy released while the vehicle is still off the mission's altitude (beyond
-    /// the model's `altitude_tolerance_m`): the daemon flies it back before handing back.
+    /// the model's `altitude_tolerance_m`), or the step it flies ends off it (the hand-back
+    /// streams that step until PX4 confirms): the daemon flies it back before handing back.
     fn returning(&self) -> bool {
-        let off = |tolerance_m: f64| self.mission_z_m().is_some_and(|z| z.abs() > tolerance_m);
+        let commanded_z_m = self.stream.map(|s| self.mission_down_m - s.to.down_m);
+        let off = |tolerance_m: f64| {
+            [self.mission_z_m(), commanded_z_m]
+                .into_iter()
+                .flatten()
+                .any(|z| z.abs() > tolerance_m)
+        };
         matches!(self.control, Control::Engaging | Control::Avoiding)
             && self
                 .guidance
@@ -1296,7 +1326,7 @@ impl Daemon {
             }
         };
         if matches!(self.control, Control::Idle) {
-            self.take_mission_altitude(own.as_ref());
+            self.take_mission_altitude(now_s, own.as_ref());
         }
         let seen = classification.is_some_and(|c| c.observation != NOT_DETECTED);
         let setpoint = match (command, own) {
@@ -1322,6 +1352,7 @@ impl Daemon {
             mission_item: self.vehicle.mission_item,
             own,
             own_local: self.vehicle.local.map(|l| l.value),
+            own_up_m: self.vehicle.up_m(),
             tracks: intruders
                 .iter()
                 .map(|i| TrackRecord {
@@ -1547,13 +1578,14 @@ impl Daemon {
             Command::Bank(_) => None,
         };
         if let (Some(d), true) = (doing, doing != self.doing) {
-            let text = if d == "at the floor" {
-                format!(
-                    "CAS: at the floor ({:.1} m below the mission), not descending",
-                    -self.floor_z_m
-                )
-            } else {
-                format!("CAS: {d}")
+            let text = match (d, self.floor_up_m) {
+                ("at the floor", Some(up_m)) => {
+                    format!("CAS: at the floor ({up_m:.1} m above home), not descending")
+                }
+                ("at the floor", None) => {
+                    "CAS: at the floor (the mission's altitude), not descending".to_string()
+                }
+                _ => format!("CAS: {d}"),
             };
             self.notify(out, MavSeverity::MAV_SEVERITY_INFO, text);
         }

@@ -56,13 +56,16 @@ pub struct TickRecord {
     pub own: Option<Pose>,
     /// Own position in PX4's LOCAL_NED.
     pub own_local: Option<Ned>,
+    /// Own height above the reference point, as the tracks' `up_m` are, m.
+    pub own_up_m: Option<f64>,
     pub tracks: Vec<TrackRecord>,
     pub threat: Option<ThreatRecord>,
     /// The policy sensor's observation, by name ("L", "R", "N", or e.g. "b045/r5-10/in").
     pub observation: Option<String>,
     /// The policy-graph node in charge (None: released).
     pub node: Option<NodeId>,
-    /// "left", "straight", "right" or "release".
+    /// "left", "straight", "right", a 3-D policy's "climb", "descend", "hold", or "release"
+    /// (with a setpoint: a 3-D policy's return to the mission's altitude).
     pub action: Option<&'static str>,
     /// The setpoint streamed (active) or that would be (advisory).
     pub setpoint: Option<Setpoint>,

@@ -265,6 +265,7 @@ mod tests {
             mission_item: None,
             own: None,
             own_local: None,
+            own_up_m: None,
             tracks: vec![],
             threat: None,
             observation: None,

@@ -84,6 +84,9 @@ pub struct Vehicle {
     pub origin: Option<(Geodetic, OriginSource)>,
     /// Home's altitude (HOME_POSITION), AMSL, m: what the floor is measured from.
     pub home_alt_m: Option<f64>,
+    /// Where PX4's flight mode is taking the vehicle (POSITION_TARGET_GLOBAL_INT, 1 Hz): in
+    /// AUTO.MISSION, the current waypoint.
+    pub target: Option<Stamped<LatLon>>,
     /// MISSION_CURRENT.seq.
     pub mission_item: Option<u16>,
     /// The latest `time_boot_ms` the autopilot stamped a message with.
@@ -206,6 +209,11 @@ impl Vehicle {
                 };
             }
             MavMessage::MISSION_CURRENT(m) => self.mission_item = Some(m.seq),
+            MavMessage::POSITION_TARGET_GLOBAL_INT(p) => {
+                if let Some(to) = LatLon::from_e7(p.lat_int, p.lon_int) {
+                    self.target = at(to, now_s);
+                }
+            }
             _ => return false,
         }
         self.derive_origin();

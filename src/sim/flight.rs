@@ -246,7 +246,7 @@ impl Simulator {
             &positions,
         );
         if self.model.is_3d() {
-            acc = acc.in_3d(self.model.nmac_half_height_m(), &altitudes);
+            acc = acc.in_3d(self.model.nmac_half_height_m(), 0.0, &altitudes);
         }
         let mut recorder = Recorder(trace.then(|| Trace {
             own: vec![(home.x_m, home.y_m)],

@@ -126,12 +126,18 @@ impl MetricsAccumulator {
     }
 
     /// A 3-D flight: NMACs are intrusions into the cylinder of half-height
-    /// `half_height_m`, with own aircraft at the mission's altitude and the intruders at
-    /// `intruder_z_m` (above it, m) at time zero.
-    pub fn in_3d(self, half_height_m: f64, intruder_z_m: &[f64]) -> MetricsAccumulator {
+    /// `half_height_m`, with own aircraft at `own_z_m` and the intruders at `intruder_z_m`
+    /// (above the mission's altitude, m) at time zero.
+    pub fn in_3d(
+        self,
+        half_height_m: f64,
+        own_z_m: f64,
+        intruder_z_m: &[f64],
+    ) -> MetricsAccumulator {
         debug_assert_eq!(intruder_z_m.len(), self.intruders.len());
         MetricsAccumulator {
             half_height_m,
+            own_z_m,
             intruder_z_m: intruder_z_m.to_vec(),
             ..self
         }
@@ -296,8 +302,11 @@ mod tests {
     fn in_3d_an_nmac_is_the_cylinder_and_climbing_over_is_not_one() {
         // Head-on straight through each other horizontally, the intruder 3 m above: no NMAC
         // (half-height 1.5 m), though minDis is 0.
-        let mut over = MetricsAccumulator::new((0.0, 0.0), (0.0, 30.0), 2.0, &[(0.0, 10.0)])
-            .in_3d(1.5, &[3.0]);
+        let mut over = MetricsAccumulator::new((0.0, 0.0), (0.0, 30.0), 2.0, &[(0.0, 10.0)]).in_3d(
+            1.5,
+            0.0,
+            &[3.0],
+        );
         for k in 1..=10 {
             let y = f64::from(k);
             over.sample_at_altitudes((0.0, y), 0.0, &[(0.0, 10.0 - y)], &[3.0]);
@@ -305,8 +314,11 @@ mod tests {
         let r = over.finish();
         assert!(r.min_dis_m < 1e-12 && !r.nmac, "{r:?}");
         // The same, own aircraft climbing 0.5 m a step into it: the cylinder is entered.
-        let mut into = MetricsAccumulator::new((0.0, 0.0), (0.0, 30.0), 2.0, &[(0.0, 10.0)])
-            .in_3d(1.5, &[3.0]);
+        let mut into = MetricsAccumulator::new((0.0, 0.0), (0.0, 30.0), 2.0, &[(0.0, 10.0)]).in_3d(
+            1.5,
+            0.0,
+            &[3.0],
+        );
         for k in 1..=10 {
             let y = f64::from(k);
             into.sample_at_altitudes((0.0, y), 0.5 * y, &[(0.0, 10.0 - y)], &[3.0]);

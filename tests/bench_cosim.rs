@@ -12,7 +12,7 @@ use std::time::Duration;
 use mavlink::dialects::common::MavMessage;
 use px4_cas::bench::analysis::analyze;
 use px4_cas::bench::injector::{Injector, InjectorParams};
-use px4_cas::bench::vehicle::{BenchVehicle, Link, VehicleParams};
+use px4_cas::bench::vehicle::{BenchVehicle, Faults, Link, VehicleParams};
 use px4_cas::daemon::frames::Px4Mode;
 use px4_cas::daemon::{Daemon, DaemonConfig, Dest, Outputs, Sender};
 use px4_cas::encounter::params::ModelParams;
@@ -50,6 +50,8 @@ struct Flight {
     log: String,
     /// Every setpoint's LOCAL_NED z (down), as the vehicle received them.
     setpoint_down_m: Vec<f64>,
+    /// The vehicle's height above home at the end, m.
+    final_up_m: f64,
 }
 
 /// One in-memory flight: the daemon's configuration (a file under config/), the
@@ -175,6 +177,7 @@ fn fly_spec(spec: &Spec) -> Flight {
         reached: report.reached_s.is_some(),
         log,
         setpoint_down_m,
+        final_up_m: report.final_up_m,
     }
 }
 
@@ -340,4 +343,85 @@ fn at_the_floor_an_intruder_descending_from_above_is_not_escaped_below_it() {
         );
         assert!(f.reached, "seed {seed}: {:?}", f.modes);
     }
+}
+
+#[test]
+fn faults_mid_manoeuvre_with_the_3d_policy_end_safely() {
+    // The opposite encounter, each fault 1 s after the vehicle first enters OFFBOARD (the
+    // 3-D policy then climbing or descending): what the daemon says, the mode the vehicle
+    // ends in, where it ends (reached, or its height above home), never a setpoint under
+    // the floor, and no NMAC (by the model's cylinder) — but where the pilot took over: the
+    // daemon then keeps its hands off, and the pilot hovering in the intruder's path (the
+    // bench's POSCTL holds still) is met 1 m under its altitude, an NMAC the daemon may not
+    // prevent.
+    let model = model_3d();
+    let cases: [(&str, Faults, &str, &str); 4] = [
+        (
+            "telemetry stops",
+            Faults {
+                telemetry_loss_after_s: Some(1.0),
+                ..Faults::default()
+            },
+            "watchdog: telemetry stale",
+            "AUTO.MISSION",
+        ),
+        (
+            "pilot takes over",
+            Faults {
+                pilot_takeover_after_s: Some(1.0),
+                ..Faults::default()
+            },
+            "pilot took over",
+            "POSCTL",
+        ),
+        (
+            "OFFBOARD refused",
+            Faults {
+                refuse_offboard: true,
+                ..Faults::default()
+            },
+            "OFFBOARD refused: holding in AUTO.LOITER",
+            "AUTO.MISSION",
+        ),
+        (
+            "telemetry gap of 2 s",
+            Faults {
+                telemetry_loss_after_s: Some(1.0),
+                telemetry_gap_s: Some(2.0),
+                ..Faults::default()
+            },
+            "watchdog: telemetry stale",
+            "AUTO.MISSION",
+        ),
+    ];
+    let mut failures = vec![];
+    for (name, faults, said, ends_in) in cases {
+        let vehicle = VehicleParams {
+            faults,
+            ..VehicleParams::default()
+        };
+        let f = fly_3d(Scenario::Opposite, 2026, vehicle);
+        let a = analyze(&f.log, &model).unwrap();
+        let lowest_up_m = f
+            .setpoint_down_m
+            .iter()
+            .map(|z| -z)
+            .fold(f64::INFINITY, f64::min);
+        let ended = f.modes.last().cloned().unwrap_or_default();
+        eprintln!(
+            "{name}: ended {ended}, reached {}, final {:.2} m above home, lowest setpoint {lowest_up_m:.2} m, minDis {:.2} m, NMAC {}",
+            f.reached, f.final_up_m, a.metrics.min_dis_m, a.metrics.nmac
+        );
+        let ok = f.notices.iter().any(|n| n.contains(said))
+            && ended == ends_in
+            && lowest_up_m >= 5.0 - 1e-3
+            && (!a.metrics.nmac || ends_in == "POSCTL")
+            && (ends_in != "AUTO.MISSION" || (f.reached && (f.final_up_m - 10.0).abs() < 0.1))
+            // A pilot's POSCTL holds its altitude: the vehicle does not come down.
+            && f.final_up_m > 4.0;
+        if !ok {
+            failures.push(format!("{name}: {:?} {:#?}", f.modes, f.notices));
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
 }

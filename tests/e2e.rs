@@ -212,15 +212,63 @@ fn informed(scenario: Scenario, seed: u64) -> Result<(), String> {
     )
 }
 
+/// The shipped 3-D configuration (`config/px4-cas-3d.toml`, `policies/3d.json`): no NMAC
+/// (by the model's cylinder), a vertical manoeuvre said, OFFBOARD entered and left, handed
+/// back on the mission's altitude (the model's tolerance, a quarter metre more for the
+/// second PX4 takes to confirm) and the mission completed.
+fn three_d(scenario: Scenario, seed: u64) -> Result<(), String> {
+    let dir = tempfile::tempdir().unwrap();
+    let f = fly(
+        &RigSpec {
+            config: root().join("config/px4-cas-3d.toml"),
+            ..spec(dir.path(), scenario, seed, &[])
+        },
+        |_| {},
+    )?;
+    reached(&f)?;
+    check(
+        f.analysis["metrics"]["nmac"] == false,
+        format!("NMAC: {}", f.analysis["metrics"]),
+    )?;
+    check(
+        f.daemon_log.contains("3d.json"),
+        "the daemon did not load the 3-D policy",
+    )?;
+    check(
+        ["CAS: climbing", "CAS: descending", "CAS: holding"]
+            .iter()
+            .any(|t| f.daemon_log.contains(t)),
+        "no vertical manoeuvre said",
+    )?;
+    offboard_entered_and_left(&f)?;
+    let off_m = f.analysis["hand_back_off_altitude_m"]
+        .as_f64()
+        .ok_or(format!("no hand-back altitude: {}", f.analysis))?;
+    check(
+        off_m <= 0.5 + 0.25,
+        format!("handed back {off_m:.2} m off the mission's altitude"),
+    )?;
+    eprintln!(
+        "{scenario:?} seed {seed}, 3-D policy: {} engagement(s), altitude change {} m, handed back {off_m:.2} m off",
+        engagements(&f),
+        f.analysis["metrics"]["altitude_change_m"]
+    );
+    check(
+        f.daemon_log.contains("back to mission"),
+        "the release was not reported",
+    )
+}
+
 #[test]
 fn bench_flights_end_to_end() {
     type Case = (&'static str, fn() -> Result<(), String>);
-    let cases: [Case; 3] = [
+    let cases: [Case; 4] = [
         ("opposite", || normal(Scenario::Opposite, 2026)),
         ("random (seed 2026)", || normal(Scenario::Random, 2026)),
         ("crossing, informed policy", || {
             informed(Scenario::Crossing, 2026)
         }),
+        ("crossing, 3-D policy", || three_d(Scenario::Crossing, 2026)),
     ];
     let start = Instant::now();
     let handles: Vec<_> = cases
@@ -235,6 +283,6 @@ fn bench_flights_end_to_end() {
             Err(_) => Some(format!("{name}: panicked")),
         })
         .collect();
-    eprintln!("3 flights in {:.1} s", start.elapsed().as_secs_f64());
+    eprintln!("4 flights in {:.1} s", start.elapsed().as_secs_f64());
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }

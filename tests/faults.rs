@@ -13,6 +13,13 @@
 //! cargo test --release --test faults -- --nocapture
 //! ```
 //!
+//! The daemon flies the shipped configuration (`config/px4-cas.toml`); to run the same
+//! faults with another, e.g. the 3-D policy's, set `PX4_CAS_FAULTS_CONFIG`:
+//!
+//! ```sh
+//! PX4_CAS_FAULTS_CONFIG=config/px4-cas-3d.toml cargo test --release --test faults -- --nocapture
+//! ```
+//!
 //! Times are on the vehicle's clock (its report's mode changes and setpoint streams); the
 //! daemon's log lines are put on it with the vehicle's boot time (`boot_unix_s`), to about
 //! a millisecond. Faults the vehicle injects fire a fixed time after it first enters
@@ -213,10 +220,18 @@ fn records_intact(f: &Flight, extra_ticks: u64) -> Result<String, String> {
     Ok(format!("{lines}/{ticks} lines, all parse"))
 }
 
-/// The opposite encounter, seed 2026, with the vehicle's fault flags `vehicle_args`.
+/// The opposite encounter, seed 2026, with the vehicle's fault flags `vehicle_args`, the
+/// daemon flying `PX4_CAS_FAULTS_CONFIG` (from the repository root) if set.
 fn opposite(dir: &Path, vehicle_args: &str) -> RigSpec {
     let args: Vec<&str> = vehicle_args.split_whitespace().collect();
-    spec(dir, Scenario::Opposite, 2026, &args)
+    let s = spec(dir, Scenario::Opposite, 2026, &args);
+    match std::env::var_os("PX4_CAS_FAULTS_CONFIG") {
+        Some(config) => RigSpec {
+            config: root().join(config),
+            ..s
+        },
+        None => s,
+    }
 }
 
 /// Flies the opposite encounter with `vehicle_args`, the vehicle giving up after `max_s`;

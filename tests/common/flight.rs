@@ -48,13 +48,22 @@ pub fn spec(dir: &Path, scenario: Scenario, seed: u64, vehicle_args: &[&str]) ->
     }
 }
 
-/// `px4-cas analyze --json LOG`.
-pub fn analyze(log: &Path) -> Result<Value, String> {
-    let o = Command::new(EXE)
+/// `px4-cas analyze --json LOG --model M`, M the model of the daemon's configuration
+/// `config` (a 3-D model judges NMACs by its cylinder).
+pub fn analyze(log: &Path, config: &Path) -> Result<Value, String> {
+    let model = px4_cas::daemon::DaemonConfig::load(config)
+        .map_err(|e| e.to_string())?
+        .policy
+        .model;
+    let mut command = Command::new(EXE);
+    command
+        .current_dir(root())
         .args(["analyze", "--json"])
-        .arg(log)
-        .output()
-        .map_err(|e| e.to_string())?;
+        .arg(log);
+    if !model.as_os_str().is_empty() {
+        command.arg("--model").arg(model);
+    }
+    let o = command.output().map_err(|e| e.to_string())?;
     serde_json::from_slice(&o.stdout)
         .map_err(|e| format!("analyze: {e}: {}", String::from_utf8_lossy(&o.stderr)))
 }
@@ -70,7 +79,7 @@ pub fn fly(spec: &RigSpec, mut during: impl FnMut(&mut Rig)) -> Result<Flight, S
     let finished = rig.finish();
     // Only a regular file: /dev/full reads as endless zeros.
     let analysis = if finished.log.is_file() {
-        analyze(&finished.log)?
+        analyze(&finished.log, &spec.config)?
     } else {
         Value::Null
     };

@@ -15,6 +15,7 @@
 #[path = "common/flight.rs"]
 mod flight;
 
+use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
@@ -132,22 +133,13 @@ fn near_the_simulator(f: &Flight, scenario: Scenario, seed: u64) -> Result<(), S
 
 fn normal(scenario: Scenario, seed: u64) -> Result<(), String> {
     let dir = tempfile::tempdir().unwrap();
-    let f = fly(&spec(dir.path(), scenario, seed, &[]), |_| {})?;
-    reached(&f)?;
-    check(
-        f.analysis["metrics"]["nmac"] == false,
-        format!("NMAC: {}", f.analysis["metrics"]),
-    )?;
-    offboard_entered_and_left(&f)?;
+    let config = root().join("config/px4-cas.toml");
+    let f = flown_with(config, "flight.json", dir.path(), scenario, seed)?;
     no_flip_back(&f)?;
     eprintln!(
         "{scenario:?} seed {seed}: {} engagement(s)",
         engagements(&f)
     );
-    check(
-        f.daemon_log.contains("back to mission"),
-        "the release was not reported",
-    )?;
     walked_as_the_simulator_walks(&f)?;
     near_the_simulator(&f, scenario, seed)?;
     let intervals: Vec<f64> = f.finished.vehicle["stream"]["intervals_s"]
@@ -182,10 +174,31 @@ fn informed(scenario: Scenario, seed: u64) -> Result<(), String> {
             ),
     )
     .unwrap();
+    let f = flown_with(config, "informed.json", dir.path(), scenario, seed)?;
+    // Not held to `no_flip_back`: this policy releases and re-engages within the hold-off,
+    // which the daemon allows when the threat is nearer than at the hand-back (docs/daemon.md,
+    // "No flapping"); docs/experiments.md reports its engagements.
+    eprintln!(
+        "{scenario:?} seed {seed}, informed policy: {} engagement(s)",
+        engagements(&f)
+    );
+    Ok(())
+}
+
+/// Flies `scenario` for `seed` with the daemon on `config` and checks what a flight of any
+/// policy must show: the mission completed, no NMAC (by the configuration's model), the
+/// daemon flying `policy`, OFFBOARD entered and left, the release reported.
+fn flown_with(
+    config: PathBuf,
+    policy: &str,
+    dir: &Path,
+    scenario: Scenario,
+    seed: u64,
+) -> Result<Flight, String> {
     let f = fly(
         &RigSpec {
             config,
-            ..spec(dir.path(), scenario, seed, &[])
+            ..spec(dir, scenario, seed, &[])
         },
         |_| {},
     )?;
@@ -195,21 +208,15 @@ fn informed(scenario: Scenario, seed: u64) -> Result<(), String> {
         format!("NMAC: {}", f.analysis["metrics"]),
     )?;
     check(
-        f.daemon_log.contains("informed.json"),
-        "the daemon did not load the informed policy",
+        f.daemon_log.contains(policy),
+        format!("the daemon did not load {policy}"),
     )?;
     offboard_entered_and_left(&f)?;
-    // Not held to `no_flip_back`: this policy releases and re-engages within the hold-off,
-    // which the daemon allows when the threat is nearer than at the hand-back (docs/daemon.md,
-    // "No flapping"); docs/experiments.md reports its engagements.
-    eprintln!(
-        "{scenario:?} seed {seed}, informed policy: {} engagement(s)",
-        engagements(&f)
-    );
     check(
         f.daemon_log.contains("back to mission"),
         "the release was not reported",
-    )
+    )?;
+    Ok(f)
 }
 
 /// The shipped 3-D configuration (`config/px4-cas-3d.toml`, `policies/3d.json`): no NMAC
@@ -218,29 +225,14 @@ fn informed(scenario: Scenario, seed: u64) -> Result<(), String> {
 /// second PX4 takes to confirm) and the mission completed.
 fn three_d(scenario: Scenario, seed: u64) -> Result<(), String> {
     let dir = tempfile::tempdir().unwrap();
-    let f = fly(
-        &RigSpec {
-            config: root().join("config/px4-cas-3d.toml"),
-            ..spec(dir.path(), scenario, seed, &[])
-        },
-        |_| {},
-    )?;
-    reached(&f)?;
-    check(
-        f.analysis["metrics"]["nmac"] == false,
-        format!("NMAC: {}", f.analysis["metrics"]),
-    )?;
-    check(
-        f.daemon_log.contains("3d.json"),
-        "the daemon did not load the 3-D policy",
-    )?;
+    let config = root().join("config/px4-cas-3d.toml");
+    let f = flown_with(config, "3d.json", dir.path(), scenario, seed)?;
     check(
         ["CAS: climbing", "CAS: descending", "CAS: holding"]
             .iter()
             .any(|t| f.daemon_log.contains(t)),
         "no vertical manoeuvre said",
     )?;
-    offboard_entered_and_left(&f)?;
     let off_m = f.analysis["hand_back_off_altitude_m"]
         .as_f64()
         .ok_or(format!("no hand-back altitude: {}", f.analysis))?;
@@ -253,10 +245,7 @@ fn three_d(scenario: Scenario, seed: u64) -> Result<(), String> {
         engagements(&f),
         f.analysis["metrics"]["altitude_change_m"]
     );
-    check(
-        f.daemon_log.contains("back to mission"),
-        "the release was not reported",
-    )
+    Ok(())
 }
 
 #[test]

@@ -71,19 +71,20 @@ impl StepReference {
 mod tests {
     use super::*;
 
-    fn end(down_m: f64) -> Setpoint {
-        Setpoint::hold((11.0, 5.0, down_m), 0.3)
+    /// A 1 s step from (10, 5) m at 10 m up, starting at 100 s, to (11, 5) m at `to_down_m`.
+    fn step_to(to_down_m: f64) -> StepReference {
+        StepReference::new(
+            (10.0, 5.0, -10.0),
+            Setpoint::hold((11.0, 5.0, to_down_m), 0.3),
+            Pose::new(5.0, 11.0, 1.3),
+            100.0,
+            1.0,
+        )
     }
 
     #[test]
     fn the_reference_moves_at_the_steps_speed_then_holds_the_end() {
-        let r = StepReference::new(
-            (10.0, 5.0, -10.0),
-            end(-10.0),
-            Pose::new(5.0, 11.0, 1.3),
-            100.0,
-            1.0,
-        );
+        let r = step_to(-10.0);
         let start = r.at(100.0);
         assert_eq!((start.north_m, start.east_m), (10.0, 5.0));
         assert_eq!(
@@ -100,13 +101,7 @@ mod tests {
 
     #[test]
     fn a_climb_moves_the_altitude_with_its_rate_as_feed_forward() {
-        let r = StepReference::new(
-            (10.0, 5.0, -10.0),
-            end(-11.5),
-            Pose::new(5.0, 11.0, 1.3),
-            100.0,
-            1.0,
-        );
+        let r = step_to(-11.5);
         let mid = r.at(100.5);
         assert_eq!((mid.down_m, mid.down_mps), (-10.75, -1.5), "up at 1.5 m/s");
         let late = r.at(101.2);

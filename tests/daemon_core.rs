@@ -108,6 +108,9 @@ struct Sim {
     current_mode: Option<(f64, f64)>,
     /// Where a DO_REPOSITION sent the vehicle (north, east): AUTO.LOITER flies there.
     reposition: Option<(f64, f64)>,
+    /// The mission's waypoint (north, east), sent as POSITION_TARGET_GLOBAL_INT with the
+    /// HEARTBEAT while in AUTO.MISSION, as PX4 does at 1 Hz.
+    waypoint: Option<(f64, f64)>,
     sent: Vec<Sent>,
     records: Vec<TickRecord>,
     notices: Vec<(f64, String)>,
@@ -158,6 +161,7 @@ impl Sim {
             rc: false,
             current_mode: None,
             reposition: None,
+            waypoint: None,
             sent: vec![],
             records: vec![],
             notices: vec![],
@@ -436,6 +440,17 @@ impl Sim {
                 q: [1.0, 0.0, 0.0, 0.0],
                 ..Default::default()
             }));
+            if let (Some((n, e)), Px4Mode::MISSION) = (self.waypoint, self.mode) {
+                let (lat_int, lon_int) = Sim::geodetic(n, e);
+                self.feed(MavMessage::POSITION_TARGET_GLOBAL_INT(
+                    POSITION_TARGET_GLOBAL_INT_DATA {
+                        lat_int,
+                        lon_int,
+                        alt: 499.0,
+                        ..Default::default()
+                    },
+                ));
+            }
         }
         if self.t_s >= self.next_adsb_s {
             self.next_adsb_s += 0.5;
@@ -1541,6 +1556,28 @@ fn a_3d_policy_changes_altitude_says_so_and_is_back_on_the_missions_before_handi
         at_hand_back.down_m + 10.0
     );
     assert_eq!(sim.mode, Px4Mode::MISSION);
+}
+
+#[test]
+fn a_3d_return_flies_towards_the_missions_waypoint() {
+    // The same head-on encounter, the mission's waypoint (as PX4 reports it) 30 m North and
+    // 10 m East: once the policy releases below the mission's altitude, the return's steps
+    // head for the waypoint, not along the course (North) the mission was flying.
+    let mut sim = Sim::flying(DaemonConfig::default(), policy_3d());
+    sim.waypoint = Some((30.0, 10.0));
+    sim.run_until_that(20.0, avoiding);
+    let returned_s = sim.run_until_that(30.0, |s| s.noticed("returning to the mission's altitude"));
+    sim.run_until(returned_s + 0.5);
+    let (_, sp) = sim.last_setpoint.unwrap();
+    let (north, east) = (30.0 - sim.north_m, 10.0 - sim.east_m);
+    let heading_error = (sp.east_mps.atan2(sp.north_mps) - east.atan2(north)).abs();
+    assert!(
+        sp.north_mps.hypot(sp.east_mps) > 0.5 && heading_error < 0.05,
+        "the return flies ({:.2}, {:.2}) m/s; the waypoint is at bearing {:.2} rad",
+        sp.north_mps,
+        sp.east_mps,
+        east.atan2(north)
+    );
 }
 
 #[test]

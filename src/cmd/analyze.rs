@@ -9,6 +9,7 @@ use anyhow::{bail, Context, Result};
 use px4_cas::bench::analysis::{analyze, Analysis};
 use px4_cas::bench::ulog;
 use px4_cas::bench::ulog_analysis::{analyze_ulog, UlogAnalysis};
+use px4_cas::encounter::params::ModelParams;
 use px4_cas::sim::metrics::Metrics;
 
 #[derive(clap::Args)]
@@ -203,19 +204,13 @@ pub fn print_ulog_human(a: &UlogAnalysis, svg: &Path) {
     );
 }
 
-/// Analyses the recorder log `log` and writes its SVG to `svg`.
-pub fn analyze_file(log: &Path, model: Option<&Path>, svg: &Path) -> Result<Analysis> {
-    let params = super::model_params(model)?;
+/// Analyses the recorder log `log` for the model `params` and writes its SVG to `svg`.
+pub fn analyze_file(log: &Path, params: &ModelParams, svg: &Path) -> Result<Analysis> {
     let bytes = std::fs::read(log).with_context(|| format!("reading {}", log.display()))?;
-    analyze_recorder(log, &String::from_utf8_lossy(&bytes), &params, svg)
+    analyze_recorder(log, &String::from_utf8_lossy(&bytes), params, svg)
 }
 
-fn analyze_recorder(
-    log: &Path,
-    text: &str,
-    params: &px4_cas::encounter::params::ModelParams,
-    svg: &Path,
-) -> Result<Analysis> {
+fn analyze_recorder(log: &Path, text: &str, params: &ModelParams, svg: &Path) -> Result<Analysis> {
     let analysis = analyze(text, params).map_err(|e| {
         anyhow::anyhow!(
             "{}: not a flight recorder log: {e}; {EXPECTED}",

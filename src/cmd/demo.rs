@@ -13,7 +13,6 @@ use anyhow::{Context, Result};
 use px4_cas::bench::injector::Broadcast;
 use px4_cas::bench::rig::{quantile, Ports, Rig, RigSpec};
 use px4_cas::daemon::DaemonConfig;
-use px4_cas::encounter::params::ModelParams;
 use px4_cas::sim::scenario::Scenario;
 
 #[derive(clap::Args)]
@@ -77,6 +76,10 @@ pub fn run(args: Args) -> Result<()> {
         ctrlc::set_handler(move || c.store(true, Ordering::SeqCst))
             .context("installing the ctrl-c handler")?;
     }
+    // The metrics of the model the daemon will fly (a 3-D one judges NMACs by its
+    // cylinder), read before flying so that a bad file stops the demo at once.
+    let model = DaemonConfig::load(&args.config)?.policy.model;
+    let params = super::model_params((!model.as_os_str().is_empty()).then_some(model.as_path()))?;
     let ports = Ports::choose(args.base_port)?;
     let spec = RigSpec {
         exe: std::env::current_exe().context("locating the px4-cas binary")?,
@@ -118,10 +121,7 @@ pub fn run(args: Args) -> Result<()> {
         args.out.display()
     );
     let svg = args.out.join("flight.svg");
-    // The metrics of the model the daemon flew (a 3-D one judges NMACs by its cylinder).
-    let model = DaemonConfig::load(&args.config)?.policy.model;
-    let model = (!model.as_os_str().is_empty()).then_some(model.as_path());
-    let analysis = super::analyze::analyze_file(&finished.log, model, &svg)?;
+    let analysis = super::analyze::analyze_file(&finished.log, &params, &svg)?;
     super::analyze::print_human(&analysis, &svg);
     let v = &finished.vehicle;
     let seconds = |key: &str| -> Vec<f64> {
@@ -145,10 +145,8 @@ pub fn run(args: Args) -> Result<()> {
             .rfind(|m| m["t_s"].as_f64().is_some_and(|t| t <= reached_s))
             .is_some_and(|m| m["mode"] == "AUTO.MISSION")
     });
-    let tolerance_m = model
-        .map(ModelParams::load)
-        .transpose()?
-        .and_then(|p| p.vertical)
+    let tolerance_m = params
+        .vertical
         .map_or(f64::INFINITY, |v| v.altitude_tolerance_m);
     let on_altitude = analysis
         .hand_back_off_altitude_m

@@ -12,8 +12,8 @@
 //! setpoint → (release) `Releasing`: DO_SET_MODE AUTO.MISSION, streaming the last setpoint
 //! until the HEARTBEAT confirms → `Idle`. A 3-D policy's climbs, descents and holds move the
 //! setpoint's altitude too, never below the `[floor]`; its release first flies back to the
-//! mission's altitude (along the mission's course, altitude kept while an intruder is seen),
-//! and hands back once there. A mode change we did not command → `Holdoff`
+//! mission's altitude (towards the mission's waypoint, altitude kept while an intruder is
+//! seen), and hands back once there. A mode change we did not command → `Holdoff`
 //! (hands off for `pilot_holdoff_s`); a stale input or a late loop → the watchdog stops the
 //! stream and commands the fallback mode. Every mode request is retried with backoff a
 //! bounded number of times, then given up loudly. An autopilot whose clock went back
@@ -1227,18 +1227,15 @@ impl Daemon {
     /// the model's `altitude_tolerance_m`), or the step it flies ends off it (the hand-back
     /// streams that step until PX4 confirms): the daemon flies it back before handing back.
     fn returning(&self) -> bool {
+        let Some(vertical) = self.guidance.vertical else {
+            return false;
+        };
         let commanded_z_m = self.stream.map(|s| self.mission_down_m - s.to.down_m);
-        let off = |tolerance_m: f64| {
-            [self.mission_z_m(), commanded_z_m]
+        matches!(self.control, Control::Engaging | Control::Avoiding)
+            && [self.mission_z_m(), commanded_z_m]
                 .into_iter()
                 .flatten()
-                .any(|z| z.abs() > tolerance_m)
-        };
-        matches!(self.control, Control::Engaging | Control::Avoiding)
-            && self
-                .guidance
-                .vertical
-                .is_some_and(|v| off(v.altitude_tolerance_m))
+                .any(|z| z.abs() > vertical.altitude_tolerance_m)
     }
 
     fn threat(&self, own: &Pose, c: &Classification, acting: bool) -> Option<Threat> {

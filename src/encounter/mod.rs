@@ -25,7 +25,7 @@ use crate::pomdp::{Pomdp, Rng, Step};
 use geometry::closest_approach_at;
 use geometry::{Observation, Pose, Turn};
 use intruder::intruder_turn;
-use params::{InitialBeliefKind, Invalid, ModelParams, ReleaseFlight};
+use params::{InitialBeliefKind, IntruderBehaviour, Invalid, ModelParams, ReleaseFlight};
 use sensor::{Intruder, Own, SensorModel, NOT_DETECTED};
 use vertical::{cylinder_intrusion, horizontal_after, Manoeuvre};
 
@@ -45,6 +45,8 @@ pub struct EncounterState {
     pub steps: u32,
     /// The direction a circling intruder keeps turning.
     pub circling: Turn,
+    /// How the intruder turns: `intruder.behaviour`, or one of `intruder.mixture`'s.
+    pub behaviour: IntruderBehaviour,
     /// The error of the intruder's reported position this decision, (East, North) m: drawn
     /// afresh every step when `sensor.position_sigma_m` > 0, zero otherwise.
     pub report_error_m: [f64; 2],
@@ -219,14 +221,7 @@ impl EncounterModel {
     /// intruder by its behaviour.
     pub fn advance(&self, s: &EncounterState, action: usize, draw: u64) -> EncounterState {
         let bank = self.params.dynamics.bank_angle_rad;
-        let theirs = intruder_turn(
-            self.params.intruder.behaviour,
-            &s.intruder,
-            &s.own,
-            s.circling,
-            bank,
-            draw,
-        );
+        let theirs = intruder_turn(s.behaviour, &s.intruder, &s.own, s.circling, bank, draw);
         let (own, own_z_m) = self.own_step(s, action);
         let dt_s = self.params.dynamics.flight_time_s;
         let intruder = s
@@ -311,6 +306,24 @@ impl EncounterModel {
         (z, uniform(v.intruder_vertical_rate_mps, rng))
     }
 
+    /// The behaviour of one encounter's intruder: one of `intruder.mixture`'s by its share,
+    /// else `intruder.behaviour`; draws nothing when there is no mixture, so a b0 without
+    /// one keeps its streams.
+    fn intruder_behaviour(&self, rng: &mut Rng) -> IntruderBehaviour {
+        let i = &self.params.intruder;
+        if i.mixture.is_empty() {
+            return i.behaviour;
+        }
+        let mut u: f64 = rng.gen();
+        for (behaviour, share) in &i.mixture {
+            if u < *share {
+                return *behaviour;
+            }
+            u -= share;
+        }
+        i.behaviour
+    }
+
     /// Whether an `approach` draw is a late detection instead (`late_fraction`); draws
     /// nothing when there are none, so a b0 without them keeps its streams.
     fn late_detection(&self, rng: &mut Rng) -> bool {
@@ -345,6 +358,7 @@ impl EncounterModel {
         let intruder_speed_mps = self.intruder_speed(rng);
         let report_error_m = self.report_error(rng);
         let (intruder_z_m, intruder_vz_mps) = self.intruder_altitude(rng);
+        let behaviour = self.intruder_behaviour(rng);
         EncounterState {
             intruder: Pose::new(
                 own.x_m + radius * bearing.cos(),
@@ -357,6 +371,7 @@ impl EncounterModel {
             nmac_on_the_way: false,
             steps: 0,
             circling,
+            behaviour,
             report_error_m,
             own_z_m: 0.0,
             intruder_z_m,
@@ -378,6 +393,7 @@ impl EncounterModel {
         } else {
             Turn::Right
         };
+        let behaviour = self.intruder_behaviour(rng);
         let mut s = EncounterState {
             own: Pose::new(0.0, 0.0, FRAC_PI_2),
             intruder: Pose::new(
@@ -390,6 +406,7 @@ impl EncounterModel {
             nmac_on_the_way: false,
             steps: 0,
             circling,
+            behaviour,
             report_error_m: self.report_error(rng),
             own_z_m: 0.0,
             intruder_z_m: 0.0,
@@ -432,6 +449,7 @@ impl EncounterModel {
             nmac_on_the_way: false,
             steps: 0,
             circling: Turn::Left,
+            behaviour: self.params.intruder.behaviour,
             report_error_m: [0.0, 0.0],
             own_z_m: 0.0,
             intruder_z_m: 0.0,
@@ -549,6 +567,12 @@ impl Pomdp for EncounterModel {
             .map(|_| 0)
     }
 
+    /// `protocol.release_while_closing = false`: not on a closing intruder's observation.
+    fn may_release(&self, observation: usize) -> bool {
+        self.params.protocol.release_while_closing != Some(false)
+            || self.sensor.reading(observation).is_none_or(|r| r.opening)
+    }
+
     fn is_failure(&self, s: &EncounterState) -> bool {
         self.is_nmac(s)
     }
@@ -563,7 +587,8 @@ mod tests {
         EncounterModel::new(ModelParams::default()).unwrap()
     }
 
-    /// Both aircraft at the paper's 1 m/s, at the start of an encounter.
+    /// Both aircraft at the paper's 1 m/s, at the start of an encounter; the intruder flies
+    /// straight.
     fn state(own: Pose, intruder: Pose) -> EncounterState {
         EncounterState {
             own,
@@ -573,6 +598,7 @@ mod tests {
             nmac_on_the_way: false,
             steps: 0,
             circling: Turn::Left,
+            behaviour: IntruderBehaviour::Straight,
             report_error_m: [0.0, 0.0],
             own_z_m: 0.0,
             intruder_z_m: 0.0,
@@ -706,6 +732,119 @@ mod tests {
         p.intruder.speed_range_mps = Some([0.5, 3.0]);
         p.reward.nmac_along_step = Some(true);
         EncounterModel::new(p).unwrap()
+    }
+
+    #[test]
+    fn a_mixture_gives_b0_intruders_of_each_behaviour_by_its_share_and_they_fly_it() {
+        let mut p = ModelParams::default();
+        p.intruder.mixture = [
+            (IntruderBehaviour::Circling, 0.2),
+            (IntruderBehaviour::Intercepting, 0.3),
+        ]
+        .into();
+        let m = EncounterModel::new(p).unwrap();
+        let drawn: Vec<EncounterState> = (0..2000)
+            .map(|i| m.sample_initial_state(&mut stream(1, Purpose::InitialBelief, &[i])))
+            .collect();
+        let share = |b: IntruderBehaviour| {
+            drawn.iter().filter(|s| s.behaviour == b).count() as f64 / drawn.len() as f64
+        };
+        assert!((share(IntruderBehaviour::Random) - 0.5).abs() < 0.04);
+        assert!((share(IntruderBehaviour::Circling) - 0.2).abs() < 0.03);
+        assert!((share(IntruderBehaviour::Intercepting) - 0.3).abs() < 0.03);
+        // A pursuer 5 m East of own aircraft, heading North, turns left towards it whatever
+        // the draw; a random intruder does not, for some draw.
+        let pursuer = EncounterState {
+            behaviour: IntruderBehaviour::Intercepting,
+            ..state(
+                Pose::new(0.0, 0.0, FRAC_PI_2),
+                Pose::new(5.0, 0.0, FRAC_PI_2),
+            )
+        };
+        let heading = |s: &EncounterState, draw| m.advance(s, DIRECT, draw).intruder.heading_rad;
+        assert!((0..3).all(|d| heading(&pursuer, d) > FRAC_PI_2));
+        let random = EncounterState {
+            behaviour: IntruderBehaviour::Random,
+            ..pursuer
+        };
+        assert!((0..3).any(|d| heading(&random, d) <= FRAC_PI_2));
+        // Without a mixture b0 draws nothing for it: the shipped models' b0 is unchanged.
+        let plain = model();
+        let mut a = stream(1, Purpose::InitialBelief, &[7]);
+        let mut b = a.clone();
+        assert_eq!(plain.intruder_behaviour(&mut a), IntruderBehaviour::Random);
+        assert_eq!(a.gen::<u64>(), b.gen::<u64>());
+    }
+
+    #[test]
+    fn without_release_while_closing_only_n_and_opening_intruders_may_release() {
+        let mut p: ModelParams =
+            toml::from_str(include_str!("../../config/model-informed.toml")).unwrap();
+        p.protocol.release_while_closing = Some(false);
+        let m = EncounterModel::new(p.clone()).unwrap();
+        let own = Pose::new(0.0, 10.0, FRAC_PI_2);
+        let closing = state(own, Pose::new(0.0, 16.0, -FRAC_PI_2));
+        let opening = state(own, Pose::new(0.0, 16.0, FRAC_PI_2));
+        assert!(!m.may_release(m.observation(&closing)));
+        assert!(m.may_release(m.observation(&opening)));
+        assert!(m.may_release(NOT_DETECTED));
+        p.protocol.release_while_closing = None;
+        let anywhere = EncounterModel::new(p).unwrap();
+        assert!(anywhere.may_release(anywhere.observation(&closing)));
+        // The paper's sensor does not say whether an intruder closes.
+        let mut lrn = ModelParams::default();
+        lrn.protocol.release_while_closing = Some(false);
+        let e = lrn.validate().unwrap_err();
+        assert_eq!((e.section, e.key), ("protocol", "release_while_closing"));
+    }
+
+    #[test]
+    fn a_graph_solved_without_release_while_closing_never_releases_on_a_closing_intruder() {
+        use crate::pomdp::graph::RELEASE;
+        use crate::pomdp::mcvi::{solve, Control, SolverParams};
+        let mut p: ModelParams =
+            toml::from_str(include_str!("../../config/model-informed.toml")).unwrap();
+        let m = EncounterModel::new(p.clone()).unwrap();
+        let closing: Vec<usize> = (0..m.num_observations())
+            .filter(|&o| m.sensor.reading(o).is_some_and(|r| !r.opening))
+            .collect();
+        let params = SolverParams {
+            initial_particles: 256,
+            particles: 64,
+            max_iterations: 8,
+            check_runs: 500,
+            ..SolverParams::default()
+        };
+        let releases = |m: &EncounterModel| {
+            let g = solve(m, &params, &mut |_: &_| Control::Continue).graph;
+            g.nodes()
+                .iter()
+                .flatten()
+                .flat_map(|n| closing.iter().map(|&o| n.next[o]))
+                .filter(|&next| next == RELEASE)
+                .count()
+        };
+        assert!(
+            releases(&m) > 0,
+            "unconstrained, it releases on closing intruders"
+        );
+        p.protocol.release_while_closing = Some(false);
+        assert_eq!(releases(&EncounterModel::new(p).unwrap()), 0);
+    }
+
+    #[test]
+    fn mixture_shares_out_of_range_are_named() {
+        for shares in [[0.5, 0.6], [-0.1, 0.2], [f64::NAN, 0.0]] {
+            let mut p = ModelParams::default();
+            p.intruder.mixture = [
+                (IntruderBehaviour::Circling, shares[0]),
+                (IntruderBehaviour::Intercepting, shares[1]),
+            ]
+            .into();
+            let e = p.validate().unwrap_err();
+            assert_eq!((e.section, e.key), ("intruder", "mixture"), "{shares:?}");
+            assert!(e.message.contains("add up to at most 1"), "{}", e.message);
+        }
     }
 
     #[test]

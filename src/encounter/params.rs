@@ -5,12 +5,14 @@
 //! explained in `docs/model.md`. A policy file stores these parameters and their
 //! fingerprint, so a policy can be checked against the model it is meant to fly.
 
+use std::collections::BTreeMap;
+
 use serde::{Deserialize, Serialize};
 
 use crate::config::{ConfigError, Source};
 
 /// How the intruder chooses its turn each step.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum IntruderBehaviour {
     /// Left, straight or right with probability 1/3 each (the paper's model).
@@ -21,6 +23,18 @@ pub enum IntruderBehaviour {
     Circling,
     /// Turns towards own aircraft (pure pursuit).
     Intercepting,
+}
+
+impl IntruderBehaviour {
+    /// The name in model files.
+    pub fn name(self) -> &'static str {
+        match self {
+            IntruderBehaviour::Random => "random",
+            IntruderBehaviour::Straight => "straight",
+            IntruderBehaviour::Circling => "circling",
+            IntruderBehaviour::Intercepting => "intercepting",
+        }
+    }
 }
 
 /// Eq. (6) with the experiments' step.
@@ -241,6 +255,12 @@ pub struct Intruder {
     /// `dynamics.speed_mps`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub speed_range_mps: Option<[f64; 2]>,
+    /// b0's intruders that fly another behaviour than `behaviour`: each behaviour's share
+    /// of the encounters (0–1, at most 1 together), e.g. `{ circling = 0.1, intercepting =
+    /// 0.1 }`; drawn once per encounter, before the approach. Empty: every intruder flies
+    /// `behaviour` (and b0 draws nothing for it).
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub mixture: BTreeMap<IntruderBehaviour, f64>,
 }
 
 /// The fastest intruder a model may describe, as a multiple of own speed.
@@ -448,6 +468,11 @@ pub struct Protocol {
     /// mode does). Unset: `"turn"`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub release_flight: Option<ReleaseFlight>,
+    /// Informed sensor only: `false` keeps the graph in charge while an intruder is detected
+    /// and closing, so that it hands control back only on N or an opening intruder. Unset:
+    /// `true`, the graph may release on any observation.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub release_while_closing: Option<bool>,
 }
 
 impl Protocol {
@@ -521,6 +546,7 @@ impl Default for Intruder {
         Intruder {
             behaviour: IntruderBehaviour::Random,
             speed_range_mps: None,
+            mixture: BTreeMap::new(),
         }
     }
 }
@@ -543,6 +569,7 @@ impl Default for Protocol {
             max_unseen_steps: 3,
             clear_range_m: None,
             release_flight: None,
+            release_while_closing: None,
         }
     }
 }
@@ -655,6 +682,21 @@ impl ModelParams {
                 },
             )?;
         }
+        let shares: f64 = self.intruder.mixture.values().sum();
+        for (behaviour, share) in &self.intruder.mixture {
+            require(
+                share.is_finite() && (0.0..=1.0).contains(share) && shares <= 1.0,
+                "intruder",
+                "mixture",
+                || {
+                    format!(
+                        "mixture: {} = {share} is out of range: expected shares from 0 to 1 \
+                         that add up to at most 1 (they add up to {shares})",
+                        behaviour.name()
+                    )
+                },
+            )?;
+        }
         let m = &self.mission;
         positive("mission", "length_m", m.length_m)?;
         positive("mission", "destination_radius_m", m.destination_radius_m)?;
@@ -718,6 +760,16 @@ impl ModelParams {
                 )
             },
         )?;
+        if self.protocol.release_while_closing.is_some() {
+            require(
+                !self.sensor.observations.is_lrn(),
+                "protocol",
+                "release_while_closing",
+                || {
+                    "release_while_closing applies only to sensor.observations = \"informed\" (the paper's L/R/N does not say whether an intruder closes)".into()
+                },
+            )?;
+        }
         if let Some(clear) = self.protocol.clear_range_m {
             require(
                 !self.sensor.observations.is_lrn(),

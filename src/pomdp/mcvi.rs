@@ -1000,6 +1000,16 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         };
 
         let before = self.graph.len();
+        // An edge to the node itself: the id it gets (nothing refers to it yet, so it is new).
+        let itself = before as NodeId;
+        let node = Node {
+            next: node
+                .next
+                .into_iter()
+                .map(|n| if n == ITSELF { itself } else { n })
+                .collect(),
+            ..node
+        };
         let node_id = self.graph.insert(node);
         let created = self.graph.len() > before;
         // Keep the new node only if it beats the belief's best node on common random numbers;
@@ -1063,17 +1073,26 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
                 .map(|o| steps[..n].iter().any(|s| s.observation == o && live(s)))
                 .collect();
             // An observation no particle produced still gets the candidate that is best
-            // over all of this action's particles.
-            let blind = argmax(sums.iter().map(|s| s.iter().sum::<f64>()));
-            let chosen: Vec<usize> = (0..no)
+            // over all of this action's particles; one the problem may not release on gets
+            // the best other than the release node (candidate 0), or, when there is none
+            // yet (the first backup), the new node itself (valued as the release).
+            let totals: Vec<f64> = sums.iter().map(|s| s.iter().sum::<f64>()).collect();
+            let chosen: Vec<Option<usize>> = (0..no)
                 .map(|o| {
                     if streak.then(o).releases(self.pomdp) {
-                        0
-                    } else if seen[o] {
-                        argmax(sums.iter().map(|s| s[o]))
-                    } else {
-                        blind
+                        return Some(0);
                     }
+                    let keep = !self.pomdp.may_release(o);
+                    if keep && candidates.len() == 1 {
+                        return None;
+                    }
+                    Some(argmax(sums.iter().zip(&totals).enumerate().map(
+                        |(c, (s, total))| match (keep && c == 0, seen[o]) {
+                            (true, _) => f64::NEG_INFINITY,
+                            (false, true) => s[o],
+                            (false, false) => *total,
+                        },
+                    )))
                 })
                 .collect();
             per_particle.push(
@@ -1082,7 +1101,7 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
                     .enumerate()
                     .map(|(i, s)| {
                         let future = if live(s) {
-                            rows[chosen[s.observation]][i]
+                            rows[chosen[s.observation].unwrap_or(0)][i]
                         } else {
                             0.0
                         };
@@ -1092,7 +1111,10 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             );
             nodes.push(Node {
                 action: a,
-                next: chosen.iter().map(|&c| candidates[c]).collect(),
+                next: chosen
+                    .iter()
+                    .map(|c| c.map_or(ITSELF, |c| candidates[c]))
+                    .collect(),
             });
         }
         let q: Vec<f64> = per_particle
@@ -1229,6 +1251,9 @@ fn solve_linear(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Vec<f64> {
 }
 
 /// Index of the largest value (the first one on ties, so results are deterministic).
+/// In a node [`Mcvi::choose`] makes: an edge back to that node, resolved on insertion.
+const ITSELF: NodeId = NodeId::MAX;
+
 fn argmax(values: impl Iterator<Item = f64>) -> usize {
     let mut best = (0, f64::NEG_INFINITY);
     for (i, v) in values.enumerate() {

@@ -81,6 +81,13 @@ pub trait Pomdp: Sync {
     fn max_run(&self, _observation: usize) -> Option<usize> {
         None
     }
+    /// Whether a policy graph may hand control to the default policy on `observation` (an
+    /// edge to the release node). `false` keeps a node in charge there (the encounter model
+    /// with `protocol.release_while_closing = false`: never while an intruder closes); the
+    /// true default releases anywhere. [`Pomdp::max_run`]'s release overrides it.
+    fn may_release(&self, _observation: usize) -> bool {
+        true
+    }
     /// Whether a policy graph with a single start node starts over there when it releases
     /// control, instead of handing it to the default policy: the graph is then a cyclic
     /// controller. For problems that never end and return to b0 (Tiger, after a door

@@ -66,15 +66,16 @@ impl Guidance {
     }
 
     /// The altitude one step ahead from `z_m` (above the mission's, m): a climb or descent
-    /// at its rate; on release, back towards the mission's altitude once no intruder is
-    /// `seen` (the altitude kept while one is); level otherwise, and always in the plane.
-    pub fn altitude(&self, z_m: f64, command: Command, seen: bool) -> f64 {
+    /// at its rate; on release, back towards the mission's altitude unless the nearest
+    /// detected intruder, `nearest_m` away horizontally, keeps it
+    /// ([`Vertical::keeps_altitude`]); level otherwise, and always in the plane.
+    pub fn altitude(&self, z_m: f64, command: Command, nearest_m: Option<f64>) -> f64 {
         let manoeuvre = match command {
             Command::Manoeuvre(m) => Some(m),
             _ => None,
         };
-        let returning = command == Command::Release && !seen;
         self.vertical.map_or(z_m, |v| {
+            let returning = command == Command::Release && !v.keeps_altitude(nearest_m);
             v.altitude_after(z_m, manoeuvre, returning, self.step_s)
         })
     }
@@ -199,35 +200,44 @@ mod tests {
             own.advance(0.0, 1.0),
             "straight on"
         );
-        assert_eq!(g.altitude(0.0, climb, true), 1.5);
-        assert_eq!(g.altitude(0.0, descend, true), -1.0);
+        assert_eq!(g.altitude(0.0, climb, Some(8.0)), 1.5);
+        assert_eq!(g.altitude(0.0, descend, Some(8.0)), -1.0);
         assert_eq!(
-            (g.setpoint(&own, hold), g.altitude(2.0, hold, true)),
+            (g.setpoint(&own, hold), g.altitude(2.0, hold, Some(8.0))),
             (own, 2.0)
         );
         assert_eq!(
-            g.altitude(2.0, Command::Bank(Turn::Left), false),
+            g.altitude(2.0, Command::Bank(Turn::Left), None),
             2.0,
             "turns are level"
         );
         assert_eq!(
-            g.altitude(2.0, Command::Release, false),
+            g.altitude(2.0, Command::Release, None),
             1.0,
             "back down at 1 m/s"
         );
         assert_eq!(
-            g.altitude(-1.0, Command::Release, false),
+            g.altitude(-1.0, Command::Release, None),
             0.0,
             "up and onto it"
         );
         assert_eq!(
-            g.altitude(2.0, Command::Release, true),
+            g.altitude(2.0, Command::Release, Some(8.0)),
             2.0,
             "kept while one is seen"
         );
+        // With hold_altitude_within_m, only while one is that close.
+        let mut within = params.clone();
+        within.vertical = Some(Vertical {
+            hold_altitude_within_m: Some(5.0),
+            ..Vertical::default()
+        });
+        let g = Guidance::new(&within);
+        assert_eq!(g.altitude(2.0, Command::Release, Some(4.9)), 2.0);
+        assert_eq!(g.altitude(2.0, Command::Release, Some(8.0)), 1.0);
         // In the plane the altitude never changes.
         assert_eq!(
-            Guidance::new(&ModelParams::default()).altitude(2.0, climb, true),
+            Guidance::new(&ModelParams::default()).altitude(2.0, climb, Some(8.0)),
             2.0
         );
     }

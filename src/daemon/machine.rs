@@ -1138,9 +1138,16 @@ impl Daemon {
     /// step being flown while avoiding (`Guidance::step_origin`), else from where we are (a
     /// hold always: it stops where the vehicle is, as the simulator's multicopter does).
     /// Its altitude: the mission's for a plane policy; a 3-D policy's from the previous
-    /// step's end (or where the vehicle is), moved as the guidance says (`seen`: an intruder
-    /// is detected, which keeps a return where it is) and never below the floor.
-    fn step(&self, now_s: f64, own: &Pose, command: Command, seen: bool) -> Option<StepReference> {
+    /// step's end (or where the vehicle is), moved as the guidance says (`nearest_m`: how far
+    /// the nearest detected intruder is, which may keep a return where it is) and never
+    /// below the floor.
+    fn step(
+        &self,
+        now_s: f64,
+        own: &Pose,
+        command: Command,
+        nearest_m: Option<f64>,
+    ) -> Option<StepReference> {
         let local = self.vehicle.local?.value;
         let previous = self.stream.filter(|_| {
             matches!(self.control, Control::Engaging | Control::Avoiding)
@@ -1175,7 +1182,7 @@ impl Daemon {
         let z_from_m = self.mission_down_m - from_m.2;
         let z_to_m = self
             .guidance
-            .altitude(z_from_m, command, seen)
+            .altitude(z_from_m, command, nearest_m)
             .max(self.floor_z_m);
         let (dn, de) = ned_from_paper(next.x_m - origin.x_m, next.y_m - origin.y_m);
         let to = Setpoint::hold(
@@ -1325,13 +1332,13 @@ impl Daemon {
         if matches!(self.control, Control::Idle) {
             self.take_mission_altitude(now_s, own.as_ref());
         }
-        let seen = classification.is_some_and(|c| c.observation != NOT_DETECTED);
+        let nearest_m = classification.as_ref().and_then(|c| c.distance_m);
         let setpoint = match (command, own) {
             (Command::Release, Some(p)) if passive.is_none() && self.returning() => {
-                self.step(now_s, &p, command, seen)
+                self.step(now_s, &p, command, nearest_m)
             }
             (Command::Release, _) | (_, None) => None,
-            (_, Some(p)) => self.step(now_s, &p, command, seen),
+            (_, Some(p)) => self.step(now_s, &p, command, nearest_m),
         }
         .map(|sp| (command, sp));
         self.act(now_s, classification.as_ref(), setpoint, out);

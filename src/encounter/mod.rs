@@ -139,6 +139,14 @@ impl EncounterModel {
         self.observation(s) != NOT_DETECTED
     }
 
+    /// The intruder's reported horizontal distance, when it is detected.
+    fn detected_range_m(&self, s: &EncounterState) -> Option<f64> {
+        self.detects(s).then(|| {
+            let t = self.reported_intruder(s);
+            s.own.distance_to(t.x_m, t.y_m)
+        })
+    }
+
     /// Horizontal distance between the aircraft.
     pub fn separation_m(&self, s: &EncounterState) -> f64 {
         s.own.distance_to(s.intruder.x_m, s.intruder.y_m)
@@ -211,7 +219,8 @@ impl EncounterModel {
             (_, vertical) => (
                 own.step_towards(self.destination.0, self.destination.1, self.step_m),
                 vertical.as_ref().map_or(own_z_m, |v| {
-                    v.altitude_after(own_z_m, None, !self.detects(s), dt_s)
+                    let returning = !v.keeps_altitude(self.detected_range_m(s));
+                    v.altitude_after(own_z_m, None, returning, dt_s)
                 }),
             ),
         }
@@ -996,6 +1005,35 @@ mod tests {
                 ..close
             };
             assert_eq!(along.advance(&s, 1, 0).nmac_on_the_way, nmac, "{z} m above");
+        }
+    }
+
+    #[test]
+    fn a_release_keeps_its_altitude_only_while_an_intruder_is_within_hold_altitude_within_m() {
+        let seen_8_m_away = EncounterState {
+            own_z_m: 2.0,
+            ..state(
+                Pose::new(0.0, 10.0, FRAC_PI_2),
+                Pose::new(8.0, 10.0, FRAC_PI_2),
+            )
+        };
+        let after = |within: Option<f64>| {
+            let mut p = three_d().params().clone();
+            p.sensor.detection_range_m = 10.0;
+            p.vertical.as_mut().unwrap().hold_altitude_within_m = within;
+            let m = EncounterModel::new(p).unwrap();
+            assert!(m.detects(&seen_8_m_away));
+            m.advance(&seen_8_m_away, DIRECT, 0).own_z_m
+        };
+        assert_eq!(after(None), 2.0, "kept while any intruder is detected");
+        assert_eq!(after(Some(9.0)), 2.0, "kept: within 9 m");
+        assert_eq!(after(Some(5.0)), 1.0, "back down at 1 m/s: beyond 5 m");
+        for bad in [0.0, 10.5, f64::NAN] {
+            let mut p = three_d().params().clone();
+            p.sensor.detection_range_m = 10.0;
+            p.vertical.as_mut().unwrap().hold_altitude_within_m = Some(bad);
+            let e = p.validate().unwrap_err();
+            assert_eq!((e.section, e.key), ("vertical", "hold_altitude_within_m"));
         }
     }
 

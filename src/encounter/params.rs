@@ -299,6 +299,11 @@ pub struct Vertical {
     pub intruder_altitude_m: [f64; 2],
     /// The intruder's vertical rate, up positive, uniform in [low, high] per encounter, m/s.
     pub intruder_vertical_rate_mps: [f64; 2],
+    /// The released aircraft keeps its avoidance altitude while an intruder is detected
+    /// within this horizontal distance of it (as reported), m, and flies back to the
+    /// mission's altitude otherwise. Unset: while any intruder is detected.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hold_altitude_within_m: Option<f64>,
 }
 
 impl Default for Vertical {
@@ -312,6 +317,7 @@ impl Default for Vertical {
             altitude_tolerance_m: 0.5,
             intruder_altitude_m: [-5.0, 5.0],
             intruder_vertical_rate_mps: [-1.0, 1.0],
+            hold_altitude_within_m: None,
         }
     }
 }
@@ -320,7 +326,27 @@ impl Default for Vertical {
 pub const MAX_VERTICAL_SPEED_MPS: f64 = 8.0;
 
 impl Vertical {
+    /// Whether the released aircraft keeps its altitude with the nearest detected intruder
+    /// `nearest_m` away horizontally (`None`: none detected).
+    pub fn keeps_altitude(&self, nearest_m: Option<f64>) -> bool {
+        nearest_m.is_some_and(|d| self.hold_altitude_within_m.is_none_or(|within| d < within))
+    }
+
     fn validate(&self, sensor: &Sensor, protocol: &Protocol) -> Result<(), Invalid> {
+        if let Some(within) = self.hold_altitude_within_m {
+            let range = sensor.detection_range_m;
+            require(
+                within.is_finite() && within > 0.0 && within <= range,
+                "vertical",
+                "hold_altitude_within_m",
+                || {
+                    format!(
+                        "hold_altitude_within_m = {within} is out of range: expected a distance \
+                         above 0 and at most sensor.detection_range_m = {range}"
+                    )
+                },
+            )?;
+        }
         for (key, v) in [
             ("climb_rate_mps", self.climb_rate_mps),
             ("descent_rate_mps", self.descent_rate_mps),

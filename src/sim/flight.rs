@@ -30,7 +30,7 @@ use crate::cas::{Avoidance, Command, RuleBased, Unequipped};
 use crate::encounter::geometry::{Pose, Turn};
 use crate::encounter::intruder::intruder_turn;
 use crate::encounter::policy::EncounterPolicy;
-use crate::encounter::sensor::{report_error, SensorModel, NOT_DETECTED};
+use crate::encounter::sensor::{report_error, SensorModel};
 use crate::encounter::vertical::Manoeuvre;
 use crate::encounter::EncounterModel;
 use crate::rng::{Purpose, Rng};
@@ -282,8 +282,8 @@ impl Simulator {
             }
             .at_altitude(vertical.z_m);
             let sensor = controller.sensor().unwrap_or(&paper);
-            let observation = classify(sensor, &own_motion, &tracks).observation;
-            let seen = observation != NOT_DETECTED;
+            let classification = classify(sensor, &own_motion, &tracks);
+            let (observation, nearest_m) = (classification.observation, classification.distance_m);
             let command = controller.decide(observation);
             acc.control(command.is_avoiding());
             if command.is_avoiding() && command != Command::Bank(Turn::Straight) {
@@ -295,7 +295,7 @@ impl Simulator {
             match self.vehicle {
                 VehicleModel::Ideal => {
                     let next = self.guidance.setpoint(&own, command);
-                    vertical.z_m = self.guidance.altitude(vertical.z_m, command, seen);
+                    vertical.z_m = self.guidance.altitude(vertical.z_m, command, nearest_m);
                     vehicle = PointMass {
                         x_m: next.x_m,
                         y_m: next.y_m,
@@ -330,7 +330,7 @@ impl Simulator {
                         ),
                     };
                     let target = self.reference(&origin, command);
-                    let z_target = self.guidance.altitude(z_origin, command, seen);
+                    let z_target = self.guidance.altitude(z_origin, command, nearest_m);
                     step_end = command.is_avoiding().then_some((target, z_target));
                     let (vx, vy, vz) = (
                         (target.x_m - origin.x_m) / period_s,

@@ -304,6 +304,11 @@ pub struct Vertical {
     /// mission's altitude otherwise. Unset: while any intruder is detected.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub hold_altitude_within_m: Option<f64>,
+    /// The model's floor: own aircraft never descends more than this below the mission's
+    /// altitude, m (a descent there is flown level), as the daemon's
+    /// `[floor] max_below_mission_m`. Unset: no floor.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub floor_below_m: Option<f64>,
 }
 
 impl Default for Vertical {
@@ -318,6 +323,7 @@ impl Default for Vertical {
             intruder_altitude_m: [-5.0, 5.0],
             intruder_vertical_rate_mps: [-1.0, 1.0],
             hold_altitude_within_m: None,
+            floor_below_m: None,
         }
     }
 }
@@ -333,6 +339,14 @@ impl Vertical {
     }
 
     fn validate(&self, sensor: &Sensor, protocol: &Protocol) -> Result<(), Invalid> {
+        if let Some(floor) = self.floor_below_m {
+            require(
+                floor.is_finite() && floor >= 0.0,
+                "vertical",
+                "floor_below_m",
+                || format!("floor_below_m = {floor} must be a finite number of metres ≥ 0"),
+            )?;
+        }
         if let Some(within) = self.hold_altitude_within_m {
             let range = sensor.detection_range_m;
             require(

@@ -63,7 +63,8 @@ impl Manoeuvre {
 impl Vertical {
     /// Own altitude after `dt_s` of one step: a manoeuvre climbs or descends at its rate (a
     /// hold keeps the altitude, and so do the turns, flown level: `None`); the released
-    /// aircraft (`returning`) flies back towards the mission's altitude instead.
+    /// aircraft (`returning`) flies back towards the mission's altitude instead; a descent
+    /// stops at `floor_below_m`.
     pub fn altitude_after(
         &self,
         z_m: f64,
@@ -72,11 +73,14 @@ impl Vertical {
         dt_s: f64,
     ) -> f64 {
         let (up, down) = (self.climb_rate_mps, self.descent_rate_mps);
-        match manoeuvre {
+        let z = match manoeuvre {
             Some(m) => z_m + m.vertical_rate_mps(up, down) * dt_s,
             None if returning => towards_altitude(z_m, 0.0, up, down, dt_s),
             None => z_m,
-        }
+        };
+        // Never lower than the floor, nor lower than already below it.
+        self.floor_below_m
+            .map_or(z, |floor| z.max((-floor).min(z_m)))
     }
 }
 
@@ -182,6 +186,28 @@ mod tests {
         assert_eq!(towards_altitude(-3.0, 0.0, 1.5, 1.0, 1.0), -1.5);
         assert_eq!(towards_altitude(0.4, 0.0, 1.5, 1.0, 1.0), 0.0);
         assert_eq!(towards_altitude(0.0, 0.0, 1.5, 1.0, 1.0), 0.0);
+    }
+
+    #[test]
+    fn a_descent_stops_at_the_models_floor() {
+        use crate::encounter::params::Vertical;
+        let v = Vertical {
+            floor_below_m: Some(10.0),
+            ..Vertical::default()
+        };
+        let descend = Some(Manoeuvre::Descend);
+        assert_eq!(v.altitude_after(-5.0, descend, false, 1.0), -6.0);
+        assert_eq!(v.altitude_after(-9.5, descend, false, 1.0), -10.0);
+        assert_eq!(v.altitude_after(-10.0, descend, false, 1.0), -10.0);
+        assert_eq!(
+            v.altitude_after(-10.0, Some(Manoeuvre::Climb), false, 1.0),
+            -8.5
+        );
+        assert_eq!(
+            Vertical::default().altitude_after(-10.0, descend, false, 1.0),
+            -11.0,
+            "no floor unless one is set"
+        );
     }
 
     #[test]

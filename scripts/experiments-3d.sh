@@ -7,6 +7,10 @@
 # 3-D policy's sensor (scripts/plots/vertical_rule.py: climb or descend away from a closing
 # intruder predicted just below or above; not shipped, a yardstick for the solver).
 # Usage: scripts/experiments-3d.sh [ENCOUNTERS_IDEAL] [ENCOUNTERS_MULTICOPTER]
+# CONTROLLERS="mcvi-3d vertical-rule" scripts/experiments-3d.sh re-flies only those controllers
+# and keeps the other rows of docs/results/campaigns-3d.jsonl (e.g. after a new 3-D policy:
+# the plane controllers never leave the mission's altitude, so the 3-D model's release and
+# floor settings do not change their flights).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ideal=${1:-1000000}
@@ -19,12 +23,13 @@ world=(--model config/model-3d.toml)
 python3 scripts/plots/vertical_rule.py policies/3d.json "$out/vertical-rule.json"
 
 runs="$out/campaigns-3d.jsonl"
-: > "$runs"
+fresh=$(mktemp)
+trap 'rm -f "$fresh"' EXIT
 for v in ideal multicopter; do
   n=$ideal; [ "$v" = multicopter ] && n=$multicopter
   for s in opposite random head-on crossing overtaking circling intercepting two-intruders \
     fast-crossing overtaken three-intruders altitude-offset climbing-through pursuing-3d; do
-    for c in unequipped rule-based mcvi-flight mcvi-informed mcvi-3d vertical-rule; do
+    for c in ${CONTROLLERS:-unequipped rule-based mcvi-flight mcvi-informed mcvi-3d vertical-rule}; do
       case $c in
         mcvi-3d) extra=(--controller mcvi --policy policies/3d.json) ;;
         vertical-rule) extra=(--controller mcvi --policy "$out/vertical-rule.json") ;;
@@ -33,9 +38,26 @@ for v in ideal multicopter; do
       esac
       "$bin" sim campaign --vehicle "$v" --scenario "$s" "${world[@]}" "${extra[@]}" \
         --encounters "$n" --json 2>/dev/null |
-        python3 -c 'import json,sys; r=json.load(sys.stdin); r["controller"]=sys.argv[1]; print(json.dumps(r))' "$c" >> "$runs"
+        python3 -c 'import json,sys; r=json.load(sys.stdin); r["controller"]=sys.argv[1]; print(json.dumps(r))' "$c" >> "$fresh"
     done
   done
 done
+if [ -n "${CONTROLLERS:-}" ]; then
+  # The fresh rows replace the old ones of the same vehicle, scenario and controller, in place.
+  python3 - "$runs" "$fresh" <<'PY'
+import json, sys
+key = lambda r: (r["vehicle"], r["scenario"], r["controller"])
+fresh = {key(r): r for r in map(json.loads, open(sys.argv[2]))}
+old = [json.loads(l) for l in open(sys.argv[1])]
+missing = set(fresh) - {key(r) for r in old}
+if missing:
+    sys.exit(f"{sys.argv[1]} has no rows for {sorted(missing)}: run without CONTROLLERS")
+with open(sys.argv[1], "w") as f:
+    for r in old:
+        f.write(json.dumps(fresh.get(key(r), r)) + "\n")
+PY
+else
+  cp "$fresh" "$runs"
+fi
 python3 scripts/plots/campaign_table.py "$runs" > "$out/campaigns-3d.md"
 echo "wrote $out/campaigns-3d.md"

@@ -1520,8 +1520,8 @@ fn vertical_setpoints(sim: &Sim) -> Vec<(f64, f64, f64)> {
 #[test]
 fn a_3d_policy_changes_altitude_says_so_and_is_back_on_the_missions_before_handing_back() {
     // The head-on intruder at our altitude (10 m above home): the shipped 3-D policy
-    // descends under it (to the floor, 5 m above home), climbs back once it is past, and
-    // the release flies the rest of the way up before AUTO.MISSION is asked for.
+    // descends under it (to the floor, 5 m above home) and, once it is past, the release
+    // flies back up to the mission's altitude before AUTO.MISSION is asked for.
     let mut sim = Sim::flying(DaemonConfig::default(), policy_3d());
     sim.run_until_that(20.0, avoiding);
     sim.run_until_that(40.0, |s| s.daemon.control() == Control::Idle);
@@ -1537,7 +1537,6 @@ fn a_3d_policy_changes_altitude_says_so_and_is_back_on_the_missions_before_handi
     for text in [
         "CAS: descending",
         "CAS: at the floor (5.0 m above home), not descending",
-        "CAS: climbing",
         "CAS: returning to the mission's altitude",
     ] {
         assert!(sim.noticed(text), "{text:?} not said: {:#?}", sim.notices);

@@ -982,8 +982,9 @@ impl Daemon {
             (self.next_setpoint_s + 1.0 / self.config.offboard.setpoint_rate_hz).max(now_s);
     }
 
-    /// Where we are, held, if the warm stream should run now: idle, eligible, active mode,
-    /// and a confirmed intruder within `offboard.warm_range_m`.
+    /// Where we are, held (not under a 3-D policy's floor), if the warm stream should run
+    /// now: idle, eligible, active mode, and a confirmed intruder within
+    /// `offboard.warm_range_m`.
     fn warm_setpoint(&self, now_s: f64) -> Option<Setpoint> {
         let range_m = self.config.offboard.warm_range_m;
         if range_m <= 0.0 || self.advisory() || self.control != Control::Idle {
@@ -996,10 +997,12 @@ impl Daemon {
         }
         let here = self.vehicle.local?.value;
         let yaw = self.vehicle.yaw?.value;
-        Some(Setpoint::hold(
-            (here.north_m, here.east_m, here.down_m),
-            yaw,
-        ))
+        // A 3-D policy's floor holds here too: the vehicle may have sagged under it.
+        let down_m = match self.guidance.vertical {
+            Some(_) => here.down_m.min(self.floor_down_m()),
+            None => here.down_m,
+        };
+        Some(Setpoint::hold((here.north_m, here.east_m, down_m), yaw))
     }
 
     /// The nearest intruder within `offboard.release_clear_m` that is closing in (its
@@ -1207,7 +1210,6 @@ impl Daemon {
     /// engagement that may start now. Without a height above home the floor is the mission's
     /// altitude (no descent).
     fn take_mission_altitude(&mut self, now_s: f64, own: Option<&Pose>) {
-        self.mission_down_m = self.vehicle.local.map_or(0.0, |l| l.value.down_m);
         if let Some(own) = own {
             self.mission_course_rad = own.heading_rad;
         }
@@ -1217,10 +1219,25 @@ impl Daemon {
             .target
             .filter(|t| self.vehicle.mode == Some(Px4Mode::MISSION) && now_s - t.at_s <= 2.5);
         self.mission_waypoint = match (target, self.vehicle.origin) {
-            (Some(t), Some((origin, _))) => Some(project(origin.at, t.value)),
+            (Some(t), Some((origin, _))) => Some(project(origin.at, t.value.at)),
             _ => None,
         };
-        let height_m = self.vehicle.height_above_home_m();
+        // The mission's altitude is its waypoint's where PX4 reports it (after a hand-back
+        // low down, the mission climbs back to it), measured from PX4's local origin and
+        // home, which do not move; else where the vehicle flies.
+        let waypoint_alt_m = target.and_then(|t| t.value.alt_m);
+        let origin_alt_m = self.vehicle.origin.map(|(o, _)| o.alt_m);
+        let (down_m, height_m) = match (waypoint_alt_m, origin_alt_m) {
+            (Some(alt_m), Some(origin_m)) => (
+                origin_m - alt_m,
+                Some(alt_m - self.vehicle.home_alt_m.unwrap_or(origin_m)),
+            ),
+            _ => (
+                self.vehicle.local.map_or(0.0, |l| l.value.down_m),
+                self.vehicle.height_above_home_m(),
+            ),
+        };
+        self.mission_down_m = down_m;
         self.floor_up_m = height_m.map(|h| self.config.floor.height_m(h));
         self.floor_z_m = height_m.zip(self.floor_up_m).map_or(0.0, |(h, f)| f - h);
     }

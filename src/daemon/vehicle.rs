@@ -16,7 +16,7 @@
 //! ([`Vehicle::rebooted_by`]): what was believed about the vehicle before (origin, mode,
 //! positions) belongs to a flight controller that no longer holds it.
 
-use mavlink::dialects::common::{MavLandedState, MavMessage, MavModeFlag};
+use mavlink::dialects::common::{MavFrame, MavLandedState, MavMessage, MavModeFlag};
 
 use super::frames::{heading_from_yaw, project, reproject, yaw_from_quaternion, LatLon, Px4Mode};
 use crate::encounter::geometry::Pose;
@@ -34,6 +34,29 @@ pub struct Ned {
     pub north_m: f64,
     pub east_m: f64,
     pub down_m: f64,
+}
+
+/// Where PX4 is taking the vehicle: the position, and its altitude above mean sea level when
+/// the message's frame gives one (absolute, or relative to a home already heard).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Target {
+    pub at: LatLon,
+    pub alt_m: Option<f64>,
+}
+
+/// A target's altitude above mean sea level from its frame: absolute, or relative to home
+/// (`home_alt_m`, when heard); `None` for any other frame. PX4 sends MAV_FRAME_GLOBAL_INT,
+/// which MAVLink has since deprecated for its synonym MAV_FRAME_GLOBAL.
+#[allow(deprecated)]
+fn target_alt_m(frame: MavFrame, alt_m: f64, home_alt_m: Option<f64>) -> Option<f64> {
+    match frame {
+        MavFrame::MAV_FRAME_GLOBAL | MavFrame::MAV_FRAME_GLOBAL_INT => Some(alt_m),
+        MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT => {
+            home_alt_m.map(|home| home + alt_m)
+        }
+        _ => None,
+    }
+    .filter(|a| a.is_finite())
 }
 
 /// A geodetic position with altitude above mean sea level.
@@ -86,7 +109,7 @@ pub struct Vehicle {
     pub home_alt_m: Option<f64>,
     /// Where PX4's flight mode is taking the vehicle (POSITION_TARGET_GLOBAL_INT, 1 Hz): in
     /// AUTO.MISSION, the current waypoint.
-    pub target: Option<Stamped<LatLon>>,
+    pub target: Option<Stamped<Target>>,
     /// MISSION_CURRENT.seq.
     pub mission_item: Option<u16>,
     /// The latest `time_boot_ms` the autopilot stamped a message with.
@@ -211,7 +234,8 @@ impl Vehicle {
             MavMessage::MISSION_CURRENT(m) => self.mission_item = Some(m.seq),
             MavMessage::POSITION_TARGET_GLOBAL_INT(p) => {
                 if let Some(to) = LatLon::from_e7(p.lat_int, p.lon_int) {
-                    self.target = at(to, now_s);
+                    let alt_m = target_alt_m(p.coordinate_frame, f64::from(p.alt), self.home_alt_m);
+                    self.target = at(Target { at: to, alt_m }, now_s);
                 }
             }
             _ => return false,
@@ -269,6 +293,36 @@ impl Vehicle {
 mod tests {
     use super::*;
     use mavlink::dialects::common::{ATTITUDE_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA};
+
+    #[test]
+    #[allow(deprecated)]
+    fn a_targets_altitude_is_read_from_absolute_and_home_relative_frames_only() {
+        let home = Some(480.0);
+        assert_eq!(
+            target_alt_m(MavFrame::MAV_FRAME_GLOBAL_INT, 490.0, home),
+            Some(490.0)
+        );
+        assert_eq!(
+            target_alt_m(MavFrame::MAV_FRAME_GLOBAL, 490.0, None),
+            Some(490.0)
+        );
+        assert_eq!(
+            target_alt_m(MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 10.0, home),
+            Some(490.0)
+        );
+        assert_eq!(
+            target_alt_m(MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT, 10.0, None),
+            None
+        );
+        assert_eq!(
+            target_alt_m(MavFrame::MAV_FRAME_GLOBAL_TERRAIN_ALT, 10.0, home),
+            None
+        );
+        assert_eq!(
+            target_alt_m(MavFrame::MAV_FRAME_GLOBAL, f64::NAN, home),
+            None
+        );
+    }
 
     #[test]
     fn nan_samples_are_dropped() {

@@ -77,7 +77,7 @@ impl Default for SolverParams {
             initial_particles: 4096,
             particles: 768,
             max_iterations: 140,
-            time_limit_s: 600.0,
+            time_limit_s: 1800.0,
             target_gap: 0.01,
             max_belief_depth: 10,
             rollout_tolerance: 1.0,

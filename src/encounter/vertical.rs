@@ -78,7 +78,7 @@ impl Vertical {
             None if returning => towards_altitude(z_m, 0.0, up, down, dt_s),
             None => z_m,
         };
-        // Never lower than the floor, nor lower than already below it.
+        // A descent stops at the floor; an aircraft already below it goes no lower.
         self.floor_below_m
             .map_or(z, |floor| z.max((-floor).min(z_m)))
     }

@@ -143,11 +143,27 @@ fn informed() -> SensorModel {
         sectors: 8,
         bin_edges_m: vec![4.0, 7.0],
         altitude_edges_m: vec![],
+        closing_within_s: f64::INFINITY,
+        closing_dmod_m: 0.0,
     }
 }
 
+/// [`informed`] whose "closing" needs TCAS's modified tau within [`TAU_S`] (DMOD [`DMOD_M`]).
+fn informed_tau() -> SensorModel {
+    SensorModel::Informed {
+        range_m: RANGE_M,
+        sectors: 8,
+        bin_edges_m: vec![4.0, 7.0],
+        altitude_edges_m: vec![],
+        closing_within_s: TAU_S,
+        closing_dmod_m: DMOD_M,
+    }
+}
+const TAU_S: f64 = 8.0;
+const DMOD_M: f64 = 5.0;
+
 /// Whether an intruder lies within `eps` of a boundary of the informed sensor (a sector's
-/// edge, a bin edge, the range, or a range rate of 0).
+/// edge, a bin edge, the range, a range rate of 0, or the edge of [`informed_tau`]'s tau).
 fn near_informed_boundary(own: &Own, i: &Intruder, eps: f64) -> bool {
     let (xr, yr) = own.pose.body_frame(i.x_m, i.y_m);
     let d = xr.hypot(yr);
@@ -156,7 +172,11 @@ fn near_informed_boundary(own: &Own, i: &Intruder, eps: f64) -> bool {
     let to_edge = (bearing % width).min(width - bearing % width);
     let (dx, dy) = (i.x_m - own.pose.x_m, i.y_m - own.pose.y_m);
     let rate = dx * (i.vx_mps - own.vx_mps) + dy * (i.vy_mps - own.vy_mps);
-    d * to_edge < eps || [4.0, 7.0, RANGE_M].iter().any(|e| (d - e).abs() < eps) || rate.abs() < eps
+    let tau_edge = d * d - DMOD_M * DMOD_M + TAU_S * rate;
+    d * to_edge < eps
+        || [4.0, 7.0, RANGE_M].iter().any(|e| (d - e).abs() < eps)
+        || rate.abs() < eps
+        || tau_edge.abs() < eps
 }
 
 #[test]
@@ -168,7 +188,7 @@ fn classification_is_invariant_under_moving_both_aircraft_together() {
         proptest::collection::vec(intruder, 1..4),
         (-PI..PI, coordinate.clone(), coordinate),
     );
-    let sensors = [SensorModel::lrn(RANGE_M), informed()];
+    let sensors = [SensorModel::lrn(RANGE_M), informed(), informed_tau()];
     runner(4000)
         .run(&strategy, |((x, y, h, speed), offsets, (phi, dx, dy))| {
             let own = Own::flying(Pose::new(x, y, h), speed);

@@ -208,6 +208,8 @@ mod tests {
             sectors: 8,
             bin_edges_m: vec![5.0, 10.0],
             altitude_edges_m: vec![],
+            closing_within_s: f64::INFINITY,
+            closing_dmod_m: 0.0,
         };
         let own = Own::flying(own(), 1.0);
         // Behind and a little right, at rest while we fly away from it: opening.

@@ -107,6 +107,16 @@ pub struct Sensor {
     /// e.g. `[-2, 2]` for below, level and above. Unset: altitude is not observed.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub altitude_bins_m: Option<Vec<f64>>,
+    /// Informed: an intruder reads "closing" only while its range tau (range over closing
+    /// speed, TCAS's τ) is at most this, s; one closing too slowly to arrive within it reads
+    /// "opening". Unset: closing whenever the range shrinks.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub closing_within_s: Option<f64>,
+    /// Informed, with `closing_within_s`: TCAS's DMOD, m. The tau becomes TCAS's modified
+    /// tau (r² − DMOD²) / (−r·ṙ), so that within this range every closing intruder reads
+    /// "closing", however slowly it closes. Unset: 0, the plain range tau.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub closing_dmod_m: Option<f64>,
 }
 
 impl Sensor {
@@ -123,6 +133,16 @@ impl Sensor {
     /// The inner edges of the relative-altitude bins (none: altitude is not observed).
     pub fn altitude_edges_m(&self) -> &[f64] {
         self.altitude_bins_m.as_deref().unwrap_or(&[])
+    }
+
+    /// The longest range tau that still reads "closing", s (infinite when unset).
+    pub fn closing_within_s(&self) -> f64 {
+        self.closing_within_s.unwrap_or(f64::INFINITY)
+    }
+
+    /// TCAS's DMOD of the closing test, m (0 when unset).
+    pub fn closing_dmod_m(&self) -> f64 {
+        self.closing_dmod_m.unwrap_or(0.0)
     }
 
     /// The reported position's error (0 for the paper's sensor).
@@ -150,6 +170,8 @@ impl Sensor {
                 ("range_bins_m", self.range_bins_m.is_some()),
                 ("position_sigma_m", self.position_sigma_m.is_some()),
                 ("altitude_bins_m", self.altitude_bins_m.is_some()),
+                ("closing_within_s", self.closing_within_s.is_some()),
+                ("closing_dmod_m", self.closing_dmod_m.is_some()),
             ];
             for (key, set) in informed_only {
                 require(!set, "sensor", key, || {
@@ -197,6 +219,36 @@ impl Sensor {
                 )
             },
         )?;
+        if let Some(tau) = self.closing_within_s {
+            require(
+                tau.is_finite() && tau > 0.0,
+                "sensor",
+                "closing_within_s",
+                || format!("closing_within_s = {tau} must be a finite number of seconds above 0"),
+            )?;
+        }
+        if let Some(dmod) = self.closing_dmod_m {
+            require(
+                self.closing_within_s.is_some(),
+                "sensor",
+                "closing_dmod_m",
+                || {
+                    "closing_dmod_m modifies closing_within_s's tau: set closing_within_s too"
+                        .into()
+                },
+            )?;
+            require(
+                dmod.is_finite() && dmod >= 0.0 && dmod <= range,
+                "sensor",
+                "closing_dmod_m",
+                || {
+                    format!(
+                        "closing_dmod_m = {dmod} is out of range: expected 0 to \
+                         detection_range_m = {range}"
+                    )
+                },
+            )?;
+        }
         let sigma = self.position_sigma_m();
         require(
             sigma.is_finite() && sigma >= 0.0,
@@ -557,6 +609,8 @@ impl Default for Sensor {
             range_bins_m: None,
             position_sigma_m: None,
             altitude_bins_m: None,
+            closing_within_s: None,
+            closing_dmod_m: None,
         }
     }
 }

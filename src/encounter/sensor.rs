@@ -131,6 +131,11 @@ pub enum SensorModel {
         /// Inner edges of the relative-altitude bins, ascending (empty: one bin, altitude
         /// not observed).
         altitude_edges_m: Vec<f64>,
+        /// The longest (modified) range tau that reads closing, s (infinite: any shrinking
+        /// range).
+        closing_within_s: f64,
+        /// TCAS's DMOD of that tau, m: within it every closing intruder reads closing.
+        closing_dmod_m: f64,
     },
 }
 
@@ -198,6 +203,8 @@ impl SensorModel {
                 sectors: params.sectors() as usize,
                 bin_edges_m: params.bin_edges_m().to_vec(),
                 altitude_edges_m: params.altitude_edges_m().to_vec(),
+                closing_within_s: params.closing_within_s(),
+                closing_dmod_m: params.closing_dmod_m(),
             },
         }
     }
@@ -252,6 +259,8 @@ impl SensorModel {
                 sectors,
                 bin_edges_m,
                 altitude_edges_m,
+                closing_within_s,
+                closing_dmod_m,
                 ..
             } => {
                 if !self.sees(pose, intruder.x_m, intruder.y_m) {
@@ -265,9 +274,15 @@ impl SensorModel {
                 let distance_m = pose.distance_to(intruder.x_m, intruder.y_m);
                 let bin = bin_edges_m.iter().filter(|e| distance_m >= **e).count();
                 let (dx, dy) = (intruder.x_m - pose.x_m, intruder.y_m - pose.y_m);
-                let range_rate =
+                // Range × range rate; closing within the modified tau:
+                // (r² − DMOD²) / (−r·ṙ) ≤ τ, i.e. r² − DMOD² ≤ −τ·r·ṙ.
+                let range_rate_m2ps =
                     dx * (intruder.vx_mps - own.vx_mps) + dy * (intruder.vy_mps - own.vy_mps);
-                let opening = usize::from(range_rate >= 0.0);
+                let closing = range_rate_m2ps < 0.0
+                    && (closing_within_s.is_infinite()
+                        || distance_m * distance_m - closing_dmod_m * closing_dmod_m
+                            <= -closing_within_s * range_rate_m2ps);
+                let opening = usize::from(!closing);
                 let above_m = altitude_above_at_closest_approach(own, intruder);
                 let altitude_bin = altitude_edges_m.iter().filter(|e| above_m >= **e).count();
                 1 + ((sector * (bin_edges_m.len() + 1) + bin) * 2 + opening)
@@ -363,6 +378,8 @@ mod tests {
             sectors: 8,
             bin_edges_m: vec![5.0, 10.0],
             altitude_edges_m: vec![],
+            closing_within_s: f64::INFINITY,
+            closing_dmod_m: 0.0,
         }
     }
 
@@ -430,6 +447,78 @@ mod tests {
     }
 
     #[test]
+    fn closing_within_tau_tells_an_approach_from_a_trailer_at_our_speed() {
+        let SensorModel::Informed {
+            range_m,
+            sectors,
+            bin_edges_m,
+            altitude_edges_m,
+            ..
+        } = informed()
+        else {
+            unreachable!()
+        };
+        let s = SensorModel::Informed {
+            range_m,
+            sectors,
+            bin_edges_m,
+            altitude_edges_m,
+            closing_within_s: 8.0,
+            closing_dmod_m: 0.0,
+        };
+        let own = north();
+        // Head-on from 14 m at 1 m/s each: closing at 2 m/s, there in 7 s.
+        let head_on = Intruder::flying(1, &Pose::new(1e-9, 14.0, -FRAC_PI_2), 1.0);
+        assert_eq!(named(&s, &own, head_on), "b0-45/r10-15/in");
+        // From 14 m at 1 m/s across our track: closing at 1 m/s, 14 s away.
+        let slow = Intruder::flying(2, &Pose::new(1e-9, 14.0, 0.0), 1.0);
+        assert_eq!(named(&s, &own, slow), "b0-45/r10-15/out");
+        assert_eq!(named(&informed(), &own, slow), "b0-45/r10-15/in");
+        // A pursuer 6 m behind and 1 m left at our speed, heading 0.1 rad towards our track:
+        // the range shrinks by about 1 cm/s, hours from arriving.
+        let trailer = Intruder::flying(3, &Pose::new(-1.0, -6.0, FRAC_PI_2 - 0.1), 1.0);
+        assert_eq!(named(&s, &own, trailer), "b180-225/r5-10/out");
+        assert_eq!(named(&informed(), &own, trailer), "b180-225/r5-10/in");
+        // Exactly at τ = 8 s (8 m closing at 1 m/s on own at rest) reads closing, a hair
+        // farther does not.
+        let still = Own::flying(Pose::new(0.0, 0.0, FRAC_PI_2), 0.0);
+        let at_tau = Intruder::flying(4, &Pose::new(1e-9, 8.0, -FRAC_PI_2), 1.0);
+        assert_eq!(named(&s, &still, at_tau), "b0-45/r5-10/in");
+        let beyond = Intruder::flying(4, &Pose::new(1e-9, 8.01, -FRAC_PI_2), 1.0);
+        assert_eq!(named(&s, &still, beyond), "b0-45/r5-10/out");
+        // Catching up at 0.5 m/s with a slower intruder 4.5 m ahead: 9 s away, so opening by
+        // the plain tau; with DMOD 5 m it is inside the modified range and closing.
+        let slower = Intruder::flying(5, &Pose::new(1e-9, 4.5, FRAC_PI_2), 0.5);
+        assert_eq!(named(&s, &own, slower), "b0-45/r0-5/out");
+        let SensorModel::Informed {
+            range_m,
+            sectors,
+            bin_edges_m,
+            altitude_edges_m,
+            closing_within_s,
+            ..
+        } = s
+        else {
+            unreachable!()
+        };
+        let dmod = SensorModel::Informed {
+            range_m,
+            sectors,
+            bin_edges_m,
+            altitude_edges_m,
+            closing_within_s,
+            closing_dmod_m: 5.0,
+        };
+        assert_eq!(named(&dmod, &own, slower), "b0-45/r0-5/in");
+        // At 9 m it reads opening again: 81 − 25 = 56 > 8 s · 0.5 m/s · 9 m = 36.
+        let farther = Intruder::flying(5, &Pose::new(1e-9, 9.0, FRAC_PI_2), 0.5);
+        assert_eq!(named(&dmod, &own, farther), "b0-45/r5-10/out");
+        // DMOD never makes an opening intruder closing.
+        let away = Intruder::flying(6, &Pose::new(1e-9, 3.0, FRAC_PI_2), 2.0);
+        assert_eq!(named(&dmod, &own, away), "b0-45/r0-5/out");
+    }
+
+    #[test]
     fn sectors_start_dead_ahead_and_count_clockwise() {
         let s = informed();
         let own = north();
@@ -464,6 +553,8 @@ mod tests {
             sectors: 8,
             bin_edges_m: vec![5.0, 10.0],
             altitude_edges_m: vec![-2.0, 2.0],
+            closing_within_s: f64::INFINITY,
+            closing_dmod_m: 0.0,
         };
         assert_eq!(s.count(), 1 + 8 * 3 * 2 * 3);
         let own = north().at_altitude(10.0);

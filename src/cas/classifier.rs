@@ -13,6 +13,7 @@
 //! (docs/experiments.md, "Several intruders").
 
 use crate::encounter::geometry::Observation;
+use crate::encounter::params::Nearest;
 pub use crate::encounter::sensor::{Intruder, Own};
 use crate::encounter::sensor::{SensorModel, NOT_DETECTED};
 
@@ -25,9 +26,21 @@ pub struct Classification {
     pub threat: Option<Intruder>,
     /// Its distance, metres.
     pub distance_m: Option<f64>,
+    /// Whether it reads closing ([`SensorModel::closing`]; false when nothing is detected).
+    pub closing: bool,
     /// The threat's side in own body frame, L or R (N when nothing is detected): what the
     /// daemon reports to the pilot, whatever the sensor model.
     pub side: Observation,
+}
+
+impl Classification {
+    /// The threat as the release's altitude rule sees it (`None` when nothing is detected).
+    pub fn nearest(&self) -> Option<Nearest> {
+        self.distance_m.map(|distance_m| Nearest {
+            distance_m,
+            closing: self.closing,
+        })
+    }
 }
 
 /// Classifies `intruders` as `sensor` sees them from `own`.
@@ -38,20 +51,25 @@ pub fn classify(sensor: &SensorModel, own: &Own, intruders: &[Intruder]) -> Clas
         .map(|i| (own.pose.distance_to(i.x_m, i.y_m), *i))
         .min_by(|(da, a), (db, b)| da.total_cmp(db).then(a.id.cmp(&b.id)));
     match threat {
-        Some((d, i)) => Classification {
-            observation: sensor.observe(own, &i),
-            threat: Some(i),
-            distance_m: Some(d),
-            side: if own.pose.body_frame(i.x_m, i.y_m).0 < 0.0 {
-                Observation::Left
-            } else {
-                Observation::Right
-            },
-        },
+        Some((d, i)) => {
+            let observation = sensor.observe(own, &i);
+            Classification {
+                observation,
+                threat: Some(i),
+                distance_m: Some(d),
+                closing: sensor.closing(observation),
+                side: if own.pose.body_frame(i.x_m, i.y_m).0 < 0.0 {
+                    Observation::Left
+                } else {
+                    Observation::Right
+                },
+            }
+        }
         None => Classification {
             observation: NOT_DETECTED,
             threat: None,
             distance_m: None,
+            closing: false,
             side: Observation::None,
         },
     }

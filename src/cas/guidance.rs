@@ -13,7 +13,7 @@
 
 use super::Command;
 use crate::encounter::geometry::{Pose, Turn};
-use crate::encounter::params::{ModelParams, ReleaseFlight, Vertical};
+use crate::encounter::params::{ModelParams, Nearest, ReleaseFlight, Vertical};
 use crate::encounter::vertical::horizontal_after;
 
 /// The model's step geometry and the destination.
@@ -67,15 +67,15 @@ impl Guidance {
 
     /// The altitude one step ahead from `z_m` (above the mission's, m): a climb or descent
     /// at its rate; on release, back towards the mission's altitude unless the nearest
-    /// detected intruder, `nearest_m` away horizontally, keeps it
-    /// ([`Vertical::keeps_altitude`]); level otherwise, and always in the plane.
-    pub fn altitude(&self, z_m: f64, command: Command, nearest_m: Option<f64>) -> f64 {
+    /// detected intruder, `nearest`, keeps it ([`Vertical::keeps_altitude`]); level otherwise,
+    /// and always in the plane.
+    pub fn altitude(&self, z_m: f64, command: Command, nearest: Option<Nearest>) -> f64 {
         let manoeuvre = match command {
             Command::Manoeuvre(m) => Some(m),
             _ => None,
         };
         self.vertical.map_or(z_m, |v| {
-            let returning = command == Command::Release && !v.keeps_altitude(nearest_m);
+            let returning = command == Command::Release && !v.keeps_altitude(nearest);
             v.altitude_after(z_m, manoeuvre, returning, self.step_s)
         })
     }
@@ -110,6 +110,14 @@ mod tests {
     use super::*;
     use crate::encounter::vertical::Manoeuvre;
     use std::f64::consts::{FRAC_PI_2, FRAC_PI_6};
+
+    /// The nearest intruder `distance_m` away, closing.
+    fn closing_at(distance_m: f64) -> Option<Nearest> {
+        Some(Nearest {
+            distance_m,
+            closing: true,
+        })
+    }
 
     #[test]
     fn banking_turns_then_flies_one_step() {
@@ -200,10 +208,13 @@ mod tests {
             own.advance(0.0, 1.0),
             "straight on"
         );
-        assert_eq!(g.altitude(0.0, climb, Some(8.0)), 1.5);
-        assert_eq!(g.altitude(0.0, descend, Some(8.0)), -1.0);
+        assert_eq!(g.altitude(0.0, climb, closing_at(8.0)), 1.5);
+        assert_eq!(g.altitude(0.0, descend, closing_at(8.0)), -1.0);
         assert_eq!(
-            (g.setpoint(&own, hold), g.altitude(2.0, hold, Some(8.0))),
+            (
+                g.setpoint(&own, hold),
+                g.altitude(2.0, hold, closing_at(8.0))
+            ),
             (own, 2.0)
         );
         assert_eq!(
@@ -222,7 +233,7 @@ mod tests {
             "up and onto it"
         );
         assert_eq!(
-            g.altitude(2.0, Command::Release, Some(8.0)),
+            g.altitude(2.0, Command::Release, closing_at(8.0)),
             2.0,
             "kept while one is seen"
         );
@@ -233,11 +244,27 @@ mod tests {
             ..Vertical::default()
         });
         let g = Guidance::new(&within);
-        assert_eq!(g.altitude(2.0, Command::Release, Some(4.9)), 2.0);
-        assert_eq!(g.altitude(2.0, Command::Release, Some(8.0)), 1.0);
+        assert_eq!(g.altitude(2.0, Command::Release, closing_at(4.9)), 2.0);
+        assert_eq!(g.altitude(2.0, Command::Release, closing_at(8.0)), 1.0);
+        let opening_at = |distance_m| {
+            Some(Nearest {
+                distance_m,
+                closing: false,
+            })
+        };
+        assert_eq!(g.altitude(2.0, Command::Release, opening_at(4.9)), 2.0);
+        // With hold_altitude_while_closing, an opening one no longer keeps it.
+        within
+            .vertical
+            .as_mut()
+            .unwrap()
+            .hold_altitude_while_closing = Some(true);
+        let g = Guidance::new(&within);
+        assert_eq!(g.altitude(2.0, Command::Release, closing_at(4.9)), 2.0);
+        assert_eq!(g.altitude(2.0, Command::Release, opening_at(4.9)), 1.0);
         // In the plane the altitude never changes.
         assert_eq!(
-            Guidance::new(&ModelParams::default()).altitude(2.0, climb, Some(8.0)),
+            Guidance::new(&ModelParams::default()).altitude(2.0, climb, closing_at(8.0)),
             2.0
         );
     }

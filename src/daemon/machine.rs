@@ -38,6 +38,7 @@ use crate::cas::executor::McviExecutor;
 use crate::cas::guidance::Guidance;
 use crate::cas::{Avoidance, Command};
 use crate::encounter::geometry::{Observation, Pose, Turn};
+use crate::encounter::params::Nearest;
 use crate::encounter::policy::EncounterPolicy;
 use crate::encounter::sensor::NOT_DETECTED;
 use crate::encounter::vertical::Manoeuvre;
@@ -1141,15 +1142,15 @@ impl Daemon {
     /// step being flown while avoiding (`Guidance::step_origin`), else from where we are (a
     /// hold always: it stops where the vehicle is, as the simulator's multicopter does).
     /// Its altitude: the mission's for a plane policy; a 3-D policy's from the previous
-    /// step's end (or where the vehicle is), moved as the guidance says (`nearest_m`: how far
-    /// the nearest detected intruder is, which may keep a return where it is) and never
-    /// below the floor.
+    /// step's end (or where the vehicle is), moved as the guidance says (`nearest`: the
+    /// nearest detected intruder, which may keep a return where it is) and never below the
+    /// floor.
     fn step(
         &self,
         now_s: f64,
         own: &Pose,
         command: Command,
-        nearest_m: Option<f64>,
+        nearest: Option<Nearest>,
     ) -> Option<StepReference> {
         let local = self.vehicle.local?.value;
         let previous = self.stream.filter(|_| {
@@ -1185,7 +1186,7 @@ impl Daemon {
         let z_from_m = self.mission_down_m - from_m.2;
         let z_to_m = self
             .guidance
-            .altitude(z_from_m, command, nearest_m)
+            .altitude(z_from_m, command, nearest)
             .max(self.floor_z_m);
         let (dn, de) = ned_from_paper(next.x_m - origin.x_m, next.y_m - origin.y_m);
         let to = Setpoint::hold(
@@ -1349,13 +1350,13 @@ impl Daemon {
         if matches!(self.control, Control::Idle) {
             self.take_mission_altitude(now_s, own.as_ref());
         }
-        let nearest_m = classification.as_ref().and_then(|c| c.distance_m);
+        let nearest = classification.as_ref().and_then(Classification::nearest);
         let setpoint = match (command, own) {
             (Command::Release, Some(p)) if passive.is_none() && self.returning() => {
-                self.step(now_s, &p, command, nearest_m)
+                self.step(now_s, &p, command, nearest)
             }
             (Command::Release, _) | (_, None) => None,
-            (_, Some(p)) => self.step(now_s, &p, command, nearest_m),
+            (_, Some(p)) => self.step(now_s, &p, command, nearest),
         }
         .map(|sp| (command, sp));
         self.act(now_s, classification.as_ref(), setpoint, out);

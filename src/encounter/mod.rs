@@ -25,7 +25,7 @@ use crate::pomdp::{Pomdp, Rng, Step};
 use geometry::closest_approach_at;
 use geometry::{Observation, Pose, Turn};
 use intruder::intruder_turn;
-use params::{InitialBeliefKind, IntruderBehaviour, Invalid, ModelParams, ReleaseFlight};
+use params::{InitialBeliefKind, IntruderBehaviour, Invalid, ModelParams, Nearest, ReleaseFlight};
 use sensor::{Intruder, Own, SensorModel, NOT_DETECTED};
 use vertical::{cylinder_intrusion, horizontal_after, Manoeuvre};
 
@@ -139,11 +139,16 @@ impl EncounterModel {
         self.observation(s) != NOT_DETECTED
     }
 
-    /// The intruder's reported horizontal distance, when it is detected.
-    fn detected_range_m(&self, s: &EncounterState) -> Option<f64> {
-        self.detects(s).then(|| {
+    /// The intruder's reported horizontal distance and whether it reads closing, when it is
+    /// detected.
+    fn detected_nearest(&self, s: &EncounterState) -> Option<Nearest> {
+        let observation = self.observation(s);
+        (observation != NOT_DETECTED).then(|| {
             let t = self.reported_intruder(s);
-            s.own.distance_to(t.x_m, t.y_m)
+            Nearest {
+                distance_m: s.own.distance_to(t.x_m, t.y_m),
+                closing: self.sensor.closing(observation),
+            }
         })
     }
 
@@ -219,7 +224,7 @@ impl EncounterModel {
             (_, vertical) => (
                 own.step_towards(self.destination.0, self.destination.1, self.step_m),
                 vertical.as_ref().map_or(own_z_m, |v| {
-                    let returning = !v.keeps_altitude(self.detected_range_m(s));
+                    let returning = !v.keeps_altitude(self.detected_nearest(s));
                     v.altitude_after(own_z_m, None, returning, dt_s)
                 }),
             ),
@@ -1009,7 +1014,8 @@ mod tests {
     }
 
     #[test]
-    fn a_release_keeps_its_altitude_only_while_an_intruder_is_within_hold_altitude_within_m() {
+    fn a_release_keeps_its_altitude_only_while_an_intruder_is_within_hold_altitude_within_m_and_closing_if_asked(
+    ) {
         let seen_8_m_away = EncounterState {
             own_z_m: 2.0,
             ..state(
@@ -1028,6 +1034,31 @@ mod tests {
         assert_eq!(after(None), 2.0, "kept while any intruder is detected");
         assert_eq!(after(Some(9.0)), 2.0, "kept: within 9 m");
         assert_eq!(after(Some(5.0)), 1.0, "back down at 1 m/s: beyond 5 m");
+        // Flying beside us, the range does not shrink: opening. Only closing intruders keep it
+        // with hold_altitude_while_closing.
+        let while_closing = |intruder: Pose| {
+            let mut p = three_d().params().clone();
+            p.sensor.detection_range_m = 10.0;
+            p.sensor.observations = params::ObservationKind::Informed;
+            p.sensor.range_bins_m = Some(vec![]);
+            p.vertical.as_mut().unwrap().hold_altitude_while_closing = Some(true);
+            let m = EncounterModel::new(p).unwrap();
+            let s = EncounterState {
+                own_z_m: 2.0,
+                ..state(Pose::new(0.0, 10.0, FRAC_PI_2), intruder)
+            };
+            m.advance(&s, DIRECT, 0).own_z_m
+        };
+        assert_eq!(
+            while_closing(Pose::new(8.0, 10.0, FRAC_PI_2)),
+            1.0,
+            "opening"
+        );
+        assert_eq!(
+            while_closing(Pose::new(0.0, 18.0, -FRAC_PI_2)),
+            2.0,
+            "closing head-on"
+        );
         for bad in [0.0, 10.5, f64::NAN] {
             let mut p = three_d().params().clone();
             p.sensor.detection_range_m = 10.0;
@@ -1035,6 +1066,14 @@ mod tests {
             let e = p.validate().unwrap_err();
             assert_eq!((e.section, e.key), ("vertical", "hold_altitude_within_m"));
         }
+        // The paper's sensor cannot tell closing from opening.
+        let mut p = three_d().params().clone();
+        p.vertical.as_mut().unwrap().hold_altitude_while_closing = Some(true);
+        let e = p.validate().unwrap_err();
+        assert_eq!(
+            (e.section, e.key),
+            ("vertical", "hold_altitude_while_closing")
+        );
     }
 
     #[test]

@@ -356,6 +356,11 @@ pub struct Vertical {
     /// mission's altitude otherwise. Unset: while any intruder is detected.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub hold_altitude_within_m: Option<f64>,
+    /// With `true`, the released aircraft keeps its avoidance altitude only for an intruder
+    /// (within `hold_altitude_within_m`) that reads closing: one trailing or passing away no
+    /// longer keeps it off the mission's altitude. Unset: closing or not.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hold_altitude_while_closing: Option<bool>,
     /// The model's floor: own aircraft never descends more than this below the mission's
     /// altitude, m (a descent there is flown level), as the daemon's
     /// `[floor] max_below_mission_m`. Unset: no floor.
@@ -375,19 +380,34 @@ impl Default for Vertical {
             intruder_altitude_m: [-5.0, 5.0],
             intruder_vertical_rate_mps: [-1.0, 1.0],
             hold_altitude_within_m: None,
+            hold_altitude_while_closing: None,
             floor_below_m: None,
         }
     }
+}
+
+/// The nearest detected intruder, as the release's altitude rule ([`Vertical::keeps_altitude`])
+/// sees it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Nearest {
+    /// Horizontal distance, as reported, m.
+    pub distance_m: f64,
+    /// Whether its observation reads closing (the paper's sensor: always).
+    pub closing: bool,
 }
 
 /// The fastest vertical speed a model may describe, m/s (PX4's `MPC_Z_VEL_MAX_UP` allows 8).
 pub const MAX_VERTICAL_SPEED_MPS: f64 = 8.0;
 
 impl Vertical {
-    /// Whether the released aircraft keeps its altitude with the nearest detected intruder
-    /// `nearest_m` away horizontally (`None`: none detected).
-    pub fn keeps_altitude(&self, nearest_m: Option<f64>) -> bool {
-        nearest_m.is_some_and(|d| self.hold_altitude_within_m.is_none_or(|within| d < within))
+    /// Whether the released aircraft keeps its altitude with `nearest` the nearest detected
+    /// intruder (`None`: none detected).
+    pub fn keeps_altitude(&self, nearest: Option<Nearest>) -> bool {
+        nearest.is_some_and(|n| {
+            self.hold_altitude_within_m
+                .is_none_or(|within| n.distance_m < within)
+                && (n.closing || self.hold_altitude_while_closing != Some(true))
+        })
     }
 
     fn validate(&self, sensor: &Sensor, protocol: &Protocol) -> Result<(), Invalid> {
@@ -399,6 +419,16 @@ impl Vertical {
                 || format!("floor_below_m = {floor} must be a finite number of metres ≥ 0"),
             )?;
         }
+        require(
+            self.hold_altitude_while_closing.is_none() || !sensor.observations.is_lrn(),
+            "vertical",
+            "hold_altitude_while_closing",
+            || {
+                "hold_altitude_while_closing needs observations = \"informed\" (the paper's \
+                 sensor cannot tell closing from opening)"
+                    .into()
+            },
+        )?;
         if let Some(within) = self.hold_altitude_within_m {
             let range = sensor.detection_range_m;
             require(

@@ -329,6 +329,12 @@ impl SensorModel {
         })
     }
 
+    /// Whether a detection reads closing: the informed sensor's "in"; every detection of the
+    /// paper's sensor, which cannot tell.
+    pub fn closing(&self, observation: usize) -> bool {
+        self.reading(observation).is_none_or(|r| !r.opening)
+    }
+
     /// The observation's name in policy files and logs: "N", "L", "R"; or (informed)
     /// "b45-90/r5-10/in": the sector's bearings clockwise from ahead in degrees, the range
     /// bin in metres, and "in" (closing) or "out" (opening); with altitude bins, then

@@ -283,7 +283,7 @@ impl Simulator {
             .at_altitude(vertical.z_m);
             let sensor = controller.sensor().unwrap_or(&paper);
             let classification = classify(sensor, &own_motion, &tracks);
-            let (observation, nearest_m) = (classification.observation, classification.distance_m);
+            let (observation, nearest) = (classification.observation, classification.nearest());
             let command = controller.decide(observation);
             acc.control(command.is_avoiding());
             if command.is_avoiding() && command != Command::Bank(Turn::Straight) {
@@ -295,7 +295,7 @@ impl Simulator {
             match self.vehicle {
                 VehicleModel::Ideal => {
                     let next = self.guidance.setpoint(&own, command);
-                    vertical.z_m = self.guidance.altitude(vertical.z_m, command, nearest_m);
+                    vertical.z_m = self.guidance.altitude(vertical.z_m, command, nearest);
                     vehicle = PointMass {
                         x_m: next.x_m,
                         y_m: next.y_m,
@@ -330,7 +330,7 @@ impl Simulator {
                         ),
                     };
                     let target = self.reference(&origin, command);
-                    let z_target = self.guidance.altitude(z_origin, command, nearest_m);
+                    let z_target = self.guidance.altitude(z_origin, command, nearest);
                     step_end = command.is_avoiding().then_some((target, z_target));
                     let (vx, vy, vz) = (
                         (target.x_m - origin.x_m) / period_s,

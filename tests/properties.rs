@@ -138,29 +138,26 @@ fn px4_custom_modes_encode_and_decode() {
 
 /// The informed sensor of the tests: eight sectors, bins [0, 4), [4, 7), [7, 10].
 fn informed() -> SensorModel {
-    SensorModel::Informed {
-        range_m: RANGE_M,
-        sectors: 8,
-        bin_edges_m: vec![4.0, 7.0],
-        altitude_edges_m: vec![],
-        closing_within_s: f64::INFINITY,
-        closing_dmod_m: 0.0,
-    }
+    informed_closing_within(f64::INFINITY, 0.0)
 }
 
 /// [`informed`] whose "closing" needs TCAS's modified tau within [`TAU_S`] (DMOD [`DMOD_M`]).
 fn informed_tau() -> SensorModel {
+    informed_closing_within(TAU_S, DMOD_M)
+}
+const TAU_S: f64 = 8.0;
+const DMOD_M: f64 = 5.0;
+
+fn informed_closing_within(closing_within_s: f64, closing_dmod_m: f64) -> SensorModel {
     SensorModel::Informed {
         range_m: RANGE_M,
         sectors: 8,
         bin_edges_m: vec![4.0, 7.0],
         altitude_edges_m: vec![],
-        closing_within_s: TAU_S,
-        closing_dmod_m: DMOD_M,
+        closing_within_s,
+        closing_dmod_m,
     }
 }
-const TAU_S: f64 = 8.0;
-const DMOD_M: f64 = 5.0;
 
 /// Whether an intruder lies within `eps` of a boundary of the informed sensor (a sector's
 /// edge, a bin edge, the range, a range rate of 0, or the edge of [`informed_tau`]'s tau).

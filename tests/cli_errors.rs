@@ -363,6 +363,20 @@ fn bad_3d_settings_are_refused_naming_the_key() {
             "sensor.altitude_bins_m",
             "needs a 3-D model",
         ),
+        (
+            &informed,
+            "range_bins_m = []",
+            "range_bins_m = []\nvertical_rate_bins_mps = [0.0]",
+            "sensor.vertical_rate_bins_mps",
+            "needs a 3-D model",
+        ),
+        (
+            &three_d,
+            "altitude_bins_m = [-2.5, 0.0, 2.5]",
+            "altitude_bins_m = [-2.5, 0.0, 2.5]\nvertical_rate_bins_mps = [0.5, -0.5]",
+            "sensor.vertical_rate_bins_mps",
+            "ascending, finite edges (the intruder's vertical rate",
+        ),
     ];
     solve_refuses(&cases);
     // The simulator's vertical loop is checked too.

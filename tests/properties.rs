@@ -154,6 +154,7 @@ fn informed_closing_within(closing_within_s: f64, closing_dmod_m: f64) -> Sensor
         sectors: 8,
         bin_edges_m: vec![4.0, 7.0],
         altitude_edges_m: vec![],
+        rate_edges_mps: vec![],
         closing_within_s,
         closing_dmod_m,
     }

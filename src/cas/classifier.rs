@@ -226,6 +226,7 @@ mod tests {
             sectors: 8,
             bin_edges_m: vec![5.0, 10.0],
             altitude_edges_m: vec![],
+            rate_edges_mps: vec![],
             closing_within_s: f64::INFINITY,
             closing_dmod_m: 0.0,
         };

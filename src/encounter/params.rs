@@ -107,6 +107,11 @@ pub struct Sensor {
     /// e.g. `[-2, 2]` for below, level and above. Unset: altitude is not observed.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub altitude_bins_m: Option<Vec<f64>>,
+    /// Informed, 3-D models only: the inner edges of the vertical-rate bins (the intruder's
+    /// reported vertical rate, up positive, m/s, ascending), e.g. `[-0.25, 0.25]` for
+    /// descending, level and climbing. Unset: the rate is not observed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vertical_rate_bins_mps: Option<Vec<f64>>,
     /// Informed: an intruder reads "closing" only while its range tau (range over closing
     /// speed, TCAS's τ) is at most this, s; one closing too slowly to arrive within it reads
     /// "opening". Unset: closing whenever the range shrinks.
@@ -133,6 +138,11 @@ impl Sensor {
     /// The inner edges of the relative-altitude bins (none: altitude is not observed).
     pub fn altitude_edges_m(&self) -> &[f64] {
         self.altitude_bins_m.as_deref().unwrap_or(&[])
+    }
+
+    /// The inner edges of the vertical-rate bins (none: the rate is not observed).
+    pub fn rate_edges_mps(&self) -> &[f64] {
+        self.vertical_rate_bins_mps.as_deref().unwrap_or(&[])
     }
 
     /// The longest range tau that still reads "closing", s (infinite when unset).
@@ -170,6 +180,10 @@ impl Sensor {
                 ("range_bins_m", self.range_bins_m.is_some()),
                 ("position_sigma_m", self.position_sigma_m.is_some()),
                 ("altitude_bins_m", self.altitude_bins_m.is_some()),
+                (
+                    "vertical_rate_bins_mps",
+                    self.vertical_rate_bins_mps.is_some(),
+                ),
                 ("closing_within_s", self.closing_within_s.is_some()),
                 ("closing_dmod_m", self.closing_dmod_m.is_some()),
             ];
@@ -204,20 +218,15 @@ impl Sensor {
                 )
             },
         )?;
-        let altitude = self.altitude_edges_m();
-        require(
-            altitude.len() < MAX_ALTITUDE_BINS as usize
-                && altitude.iter().all(|e| e.is_finite())
-                && altitude.windows(2).all(|w| w[0] < w[1]),
-            "sensor",
+        ascending_edges(
             "altitude_bins_m",
-            || {
-                format!(
-                    "altitude_bins_m = {altitude:?} is out of range: expected at most {} \
-                     ascending, finite edges (the intruder's altitude above own, m)",
-                    MAX_ALTITUDE_BINS - 1
-                )
-            },
+            self.altitude_edges_m(),
+            "the intruder's altitude above own, m",
+        )?;
+        ascending_edges(
+            "vertical_rate_bins_mps",
+            self.rate_edges_mps(),
+            "the intruder's vertical rate, up positive, m/s",
         )?;
         if let Some(tau) = self.closing_within_s {
             require(
@@ -257,6 +266,24 @@ impl Sensor {
             || format!("position_sigma_m = {sigma} must be a finite number ≥ 0"),
         )
     }
+}
+
+/// Checks `[sensor] key`'s bin edges: at most [`MAX_ALTITUDE_BINS`] − 1, finite, ascending.
+fn ascending_edges(key: &'static str, edges: &[f64], what: &str) -> Result<(), Invalid> {
+    require(
+        edges.len() < MAX_ALTITUDE_BINS as usize
+            && edges.iter().all(|e| e.is_finite())
+            && edges.windows(2).all(|w| w[0] < w[1]),
+        "sensor",
+        key,
+        || {
+            format!(
+                "{key} = {edges:?} is out of range: expected at most {} ascending, finite \
+                 edges ({what})",
+                MAX_ALTITUDE_BINS - 1
+            )
+        },
+    )
 }
 
 /// The most bearing sectors an informed sensor may have.
@@ -639,6 +666,7 @@ impl Default for Sensor {
             range_bins_m: None,
             position_sigma_m: None,
             altitude_bins_m: None,
+            vertical_rate_bins_mps: None,
             closing_within_s: None,
             closing_dmod_m: None,
         }
@@ -915,12 +943,19 @@ impl ModelParams {
         }
         match &self.vertical {
             Some(v) => v.validate(&self.sensor, &self.protocol)?,
-            None => require(
-                self.sensor.altitude_bins_m.is_none(),
-                "sensor",
-                "altitude_bins_m",
-                || "altitude_bins_m needs a 3-D model (a [vertical] section)".into(),
-            )?,
+            None => {
+                for (key, set) in [
+                    ("altitude_bins_m", self.sensor.altitude_bins_m.is_some()),
+                    (
+                        "vertical_rate_bins_mps",
+                        self.sensor.vertical_rate_bins_mps.is_some(),
+                    ),
+                ] {
+                    require(!set, "sensor", key, || {
+                        format!("{key} needs a 3-D model (a [vertical] section)")
+                    })?;
+                }
+            }
         }
         let unseen = self.protocol.max_unseen_steps;
         require(

@@ -131,6 +131,9 @@ pub enum SensorModel {
         /// Inner edges of the relative-altitude bins, ascending (empty: one bin, altitude
         /// not observed).
         altitude_edges_m: Vec<f64>,
+        /// Inner edges of the intruder's vertical-rate bins, m/s, ascending (empty: one bin,
+        /// the rate not observed).
+        rate_edges_mps: Vec<f64>,
         /// The longest (modified) range tau that reads closing, s (infinite: any shrinking
         /// range).
         closing_within_s: f64,
@@ -190,6 +193,19 @@ pub struct Reading {
     pub altitude_bin: usize,
     pub altitude_low_m: f64,
     pub altitude_high_m: f64,
+    /// The vertical-rate bin (0 when the rate is not observed) and its bounds, the
+    /// intruder's vertical rate, m/s: [low, high), unbounded at the ends.
+    pub rate_bin: usize,
+    pub rate_low_mps: f64,
+    pub rate_high_mps: f64,
+}
+
+/// Bin `k`'s bounds among inner `edges`: [low, high), unbounded at the ends.
+fn bounds(edges: &[f64], k: usize) -> (f64, f64) {
+    (
+        k.checked_sub(1).map_or(f64::NEG_INFINITY, |j| edges[j]),
+        edges.get(k).copied().unwrap_or(f64::INFINITY),
+    )
 }
 
 impl SensorModel {
@@ -203,6 +219,7 @@ impl SensorModel {
                 sectors: params.sectors() as usize,
                 bin_edges_m: params.bin_edges_m().to_vec(),
                 altitude_edges_m: params.altitude_edges_m().to_vec(),
+                rate_edges_mps: params.rate_edges_mps().to_vec(),
                 closing_within_s: params.closing_within_s(),
                 closing_dmod_m: params.closing_dmod_m(),
             },
@@ -232,8 +249,15 @@ impl SensorModel {
                 sectors,
                 bin_edges_m,
                 altitude_edges_m,
+                rate_edges_mps,
                 ..
-            } => 1 + sectors * (bin_edges_m.len() + 1) * 2 * (altitude_edges_m.len() + 1),
+            } => {
+                1 + sectors
+                    * (bin_edges_m.len() + 1)
+                    * 2
+                    * (altitude_edges_m.len() + 1)
+                    * (rate_edges_mps.len() + 1)
+            }
         }
     }
 
@@ -259,6 +283,7 @@ impl SensorModel {
                 sectors,
                 bin_edges_m,
                 altitude_edges_m,
+                rate_edges_mps,
                 closing_within_s,
                 closing_dmod_m,
                 ..
@@ -285,9 +310,15 @@ impl SensorModel {
                 let opening = usize::from(!closing);
                 let above_m = altitude_above_at_closest_approach(own, intruder);
                 let altitude_bin = altitude_edges_m.iter().filter(|e| above_m >= **e).count();
-                1 + ((sector * (bin_edges_m.len() + 1) + bin) * 2 + opening)
+                let rate_bin = rate_edges_mps
+                    .iter()
+                    .filter(|e| intruder.vz_mps >= **e)
+                    .count();
+                1 + (((sector * (bin_edges_m.len() + 1) + bin) * 2 + opening)
                     * (altitude_edges_m.len() + 1)
-                    + altitude_bin
+                    + altitude_bin)
+                    * (rate_edges_mps.len() + 1)
+                    + rate_bin
             }
         }
     }
@@ -299,6 +330,7 @@ impl SensorModel {
             range_m,
             bin_edges_m,
             altitude_edges_m,
+            rate_edges_mps,
             ..
         } = self
         else {
@@ -309,8 +341,13 @@ impl SensorModel {
         }
         let bins = bin_edges_m.len() + 1;
         let altitudes = altitude_edges_m.len() + 1;
-        let altitude_bin = (observation - 1) % altitudes;
-        let i = (observation - 1) / altitudes;
+        let rates = rate_edges_mps.len() + 1;
+        let rate_bin = (observation - 1) % rates;
+        let cell = (observation - 1) / rates;
+        let altitude_bin = cell % altitudes;
+        let i = cell / altitudes;
+        let (rate_low_mps, rate_high_mps) = bounds(rate_edges_mps, rate_bin);
+        let (altitude_low_m, altitude_high_m) = bounds(altitude_edges_m, altitude_bin);
         let bin = i / 2 % bins;
         Some(Reading {
             sector: i / 2 / bins,
@@ -319,13 +356,11 @@ impl SensorModel {
             high_m: bin_edges_m.get(bin).copied().unwrap_or(*range_m),
             opening: i % 2 == 1,
             altitude_bin,
-            altitude_low_m: altitude_bin
-                .checked_sub(1)
-                .map_or(f64::NEG_INFINITY, |k| altitude_edges_m[k]),
-            altitude_high_m: altitude_edges_m
-                .get(altitude_bin)
-                .copied()
-                .unwrap_or(f64::INFINITY),
+            altitude_low_m,
+            altitude_high_m,
+            rate_bin,
+            rate_low_mps,
+            rate_high_mps,
         })
     }
 
@@ -338,7 +373,8 @@ impl SensorModel {
     /// The observation's name in policy files and logs: "N", "L", "R"; or (informed)
     /// "b45-90/r5-10/in": the sector's bearings clockwise from ahead in degrees, the range
     /// bin in metres, and "in" (closing) or "out" (opening); with altitude bins, then
-    /// "/a-2-2" (the intruder 2 m below to 2 m above own; "a-inf-…" and "…-inf" at the ends).
+    /// "/a-2-2" (the intruder 2 m below to 2 m above own; "a-inf-…" and "…-inf" at the ends);
+    /// with vertical-rate bins, then "/v-0.25-0.25" (level; "v-inf-…", "…-inf" likewise).
     pub fn name(&self, observation: usize) -> String {
         match self {
             SensorModel::Lrn { .. } => super::geometry::Observation::from_index(observation)
@@ -347,6 +383,7 @@ impl SensorModel {
             SensorModel::Informed {
                 sectors,
                 altitude_edges_m,
+                rate_edges_mps,
                 ..
             } => match self.reading(observation) {
                 None if observation == NOT_DETECTED => "N".to_string(),
@@ -358,8 +395,13 @@ impl SensorModel {
                     } else {
                         format!("/a{}-{}", r.altitude_low_m, r.altitude_high_m)
                     };
+                    let rate = if rate_edges_mps.is_empty() {
+                        String::new()
+                    } else {
+                        format!("/v{}-{}", r.rate_low_mps, r.rate_high_mps)
+                    };
                     format!(
-                        "b{}-{}/r{}-{}/{}{altitude}",
+                        "b{}-{}/r{}-{}/{}{altitude}{rate}",
                         degrees(r.sector),
                         degrees(r.sector + 1),
                         r.low_m,
@@ -384,6 +426,7 @@ mod tests {
             sectors: 8,
             bin_edges_m: vec![5.0, 10.0],
             altitude_edges_m: vec![],
+            rate_edges_mps: vec![],
             closing_within_s: f64::INFINITY,
             closing_dmod_m: 0.0,
         }
@@ -469,6 +512,7 @@ mod tests {
             sectors,
             bin_edges_m,
             altitude_edges_m,
+            rate_edges_mps: vec![],
             closing_within_s: 8.0,
             closing_dmod_m: 0.0,
         };
@@ -512,6 +556,7 @@ mod tests {
             sectors,
             bin_edges_m,
             altitude_edges_m,
+            rate_edges_mps: vec![],
             closing_within_s,
             closing_dmod_m: 5.0,
         };
@@ -552,6 +597,53 @@ mod tests {
     }
 
     #[test]
+    fn vertical_rate_bins_tell_climbing_level_and_descending_inside_each_altitude_cell() {
+        let s = SensorModel::Informed {
+            range_m: 15.0,
+            sectors: 1,
+            bin_edges_m: vec![],
+            altitude_edges_m: vec![0.0],
+            rate_edges_mps: vec![-0.25, 0.25],
+            closing_within_s: f64::INFINITY,
+            closing_dmod_m: 0.0,
+        };
+        assert_eq!(s.count(), 1 + 2 * 2 * 3);
+        let own = north().at_altitude(10.0);
+        // Head-on from 8 m, 4 s to the closest approach, 1 m above own, at three rates.
+        let ahead = Intruder::flying(1, &Pose::new(1e-9, 8.0, -FRAC_PI_2), 1.0);
+        let named_at = |vz: f64| named(&s, &own, ahead.at_altitude(11.0, vz));
+        assert_eq!(named_at(0.0), "b0-360/r0-15/in/a0-inf/v-0.25-0.25");
+        // Climbing at 0.25 m/s (an edge belongs to the bin above): 2 m above at the CPA.
+        assert_eq!(named_at(0.25), "b0-360/r0-15/in/a0-inf/v0.25-inf");
+        // Descending at 1 m/s: 3 m below at the CPA.
+        assert_eq!(named_at(-1.0), "b0-360/r0-15/in/a-inf-0/v-inf--0.25");
+        // Every reading decodes to the cell the sensor without rates gives.
+        let without = SensorModel::Informed {
+            range_m: 15.0,
+            sectors: 1,
+            bin_edges_m: vec![],
+            altitude_edges_m: vec![0.0],
+            rate_edges_mps: vec![],
+            closing_within_s: f64::INFINITY,
+            closing_dmod_m: 0.0,
+        };
+        for o in 1..s.count() {
+            let (r, w) = (
+                s.reading(o).unwrap(),
+                without.reading(1 + (o - 1) / 3).unwrap(),
+            );
+            assert_eq!(
+                (r.opening, r.altitude_bin),
+                (w.opening, w.altitude_bin),
+                "{o}"
+            );
+            assert_eq!(r.rate_bin, (o - 1) % 3);
+        }
+        let names: std::collections::HashSet<String> = (0..s.count()).map(|o| s.name(o)).collect();
+        assert_eq!(names.len(), s.count(), "names are unique");
+    }
+
+    #[test]
     fn altitude_bins_tell_above_level_and_below_without_moving_the_plane_indices() {
         let plane = informed();
         let s = SensorModel::Informed {
@@ -559,6 +651,7 @@ mod tests {
             sectors: 8,
             bin_edges_m: vec![5.0, 10.0],
             altitude_edges_m: vec![-2.0, 2.0],
+            rate_edges_mps: vec![],
             closing_within_s: f64::INFINITY,
             closing_dmod_m: 0.0,
         };

@@ -14,7 +14,8 @@ template = json.load(open(sys.argv[1]))
 actions = template["actions"]
 climb, descend = actions.index("climb"), actions.index("descend")
 BOUND = r"(-?inf|-?[0-9.]+)"
-NAME = re.compile(r".*/(in|out)/a" + BOUND + "-" + BOUND + "$")
+# The vertical-rate bin, when the sensor has one, does not enter the rule.
+NAME = re.compile(r".*/(in|out)/a" + BOUND + "-" + BOUND + "(?:/v" + BOUND + "-" + BOUND + ")?$")
 
 
 def node(observation):

@@ -303,10 +303,10 @@ impl SensorModel {
                 // (r² − DMOD²) / (−r·ṙ) ≤ τ, i.e. r² − DMOD² ≤ −τ·r·ṙ.
                 let range_rate_m2ps =
                     dx * (intruder.vx_mps - own.vx_mps) + dy * (intruder.vy_mps - own.vy_mps);
+                // An infinite τ makes the right side +∞: any shrinking range.
                 let closing = range_rate_m2ps < 0.0
-                    && (closing_within_s.is_infinite()
-                        || distance_m * distance_m - closing_dmod_m * closing_dmod_m
-                            <= -closing_within_s * range_rate_m2ps);
+                    && distance_m * distance_m - closing_dmod_m * closing_dmod_m
+                        <= -closing_within_s * range_rate_m2ps;
                 let opening = usize::from(!closing);
                 let above_m = altitude_above_at_closest_approach(own, intruder);
                 let altitude_bin = altitude_edges_m.iter().filter(|e| above_m >= **e).count();
@@ -365,9 +365,9 @@ impl SensorModel {
     }
 
     /// Whether a detection reads closing: the informed sensor's "in"; every detection of the
-    /// paper's sensor, which cannot tell.
+    /// paper's sensor, which cannot tell. N is not closing.
     pub fn closing(&self, observation: usize) -> bool {
-        self.reading(observation).is_none_or(|r| !r.opening)
+        observation != NOT_DETECTED && self.reading(observation).is_none_or(|r| !r.opening)
     }
 
     /// The observation's name in policy files and logs: "N", "L", "R"; or (informed)

@@ -262,6 +262,15 @@ mod tests {
         let g = Guidance::new(&within);
         assert_eq!(g.altitude(2.0, Command::Release, closing_at(4.9)), 2.0);
         assert_eq!(g.altitude(2.0, Command::Release, opening_at(4.9)), 1.0);
+        // With hold_altitude_closing_within_m, a closing one keeps it from farther away.
+        within
+            .vertical
+            .as_mut()
+            .unwrap()
+            .hold_altitude_closing_within_m = Some(10.0);
+        let g = Guidance::new(&within);
+        assert_eq!(g.altitude(2.0, Command::Release, closing_at(8.0)), 2.0);
+        assert_eq!(g.altitude(2.0, Command::Release, opening_at(8.0)), 1.0);
         // In the plane the altitude never changes.
         assert_eq!(
             Guidance::new(&ModelParams::default()).altitude(2.0, climb, closing_at(8.0)),

@@ -1077,6 +1077,59 @@ mod tests {
     }
 
     #[test]
+    fn a_release_also_keeps_its_altitude_while_an_intruder_approaches_within_hold_altitude_closing_within_m(
+    ) {
+        let informed = |closing_within: Option<f64>| {
+            let mut p = three_d().params().clone();
+            p.sensor.detection_range_m = 10.0;
+            p.sensor.observations = params::ObservationKind::Informed;
+            p.sensor.range_bins_m = Some(vec![]);
+            let v = p.vertical.as_mut().unwrap();
+            v.hold_altitude_within_m = Some(5.0);
+            v.hold_altitude_closing_within_m = closing_within;
+            p
+        };
+        let after = |closing_within: Option<f64>, intruder: Pose| {
+            let m = EncounterModel::new(informed(closing_within)).unwrap();
+            let s = EncounterState {
+                own_z_m: 2.0,
+                ..state(Pose::new(0.0, 10.0, FRAC_PI_2), intruder)
+            };
+            assert!(m.detects(&s));
+            m.advance(&s, DIRECT, 0).own_z_m
+        };
+        let head_on_8_m = Pose::new(0.0, 18.0, -FRAC_PI_2);
+        let beside_8_m = Pose::new(8.0, 10.0, FRAC_PI_2);
+        assert_eq!(after(None, head_on_8_m), 1.0, "beyond 5 m: back down");
+        assert_eq!(after(Some(9.0), head_on_8_m), 2.0, "approaching within 9 m");
+        assert_eq!(
+            after(Some(7.0), head_on_8_m),
+            1.0,
+            "approaching, beyond 7 m"
+        );
+        assert_eq!(after(Some(9.0), beside_8_m), 1.0, "within 9 m but opening");
+        for bad in [0.0, 10.5, f64::NAN] {
+            let e = informed(Some(bad)).validate().unwrap_err();
+            assert_eq!(
+                (e.section, e.key),
+                ("vertical", "hold_altitude_closing_within_m"),
+                "{bad}"
+            );
+        }
+        let mut lrn = three_d().params().clone();
+        lrn.vertical
+            .as_mut()
+            .unwrap()
+            .hold_altitude_closing_within_m = Some(5.0);
+        let e = lrn.validate().unwrap_err();
+        assert_eq!(
+            (e.section, e.key),
+            ("vertical", "hold_altitude_closing_within_m")
+        );
+        assert!(e.to_string().contains("informed"), "{e}");
+    }
+
+    #[test]
     fn a_hold_stays_put_and_arrival_needs_the_missions_altitude() {
         let m = three_d();
         let far = Pose::new(50.0, 0.0, 0.0);

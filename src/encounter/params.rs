@@ -388,6 +388,12 @@ pub struct Vertical {
     /// longer keeps it off the mission's altitude. Unset: closing or not.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub hold_altitude_while_closing: Option<bool>,
+    /// The released aircraft also keeps its avoidance altitude while an intruder that reads
+    /// closing is detected within this horizontal distance, m, however far beyond
+    /// `hold_altitude_within_m`: it does not fly back to the mission's altitude into an
+    /// intruder still approaching. Unset: only `hold_altitude_within_m` keeps it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hold_altitude_closing_within_m: Option<f64>,
     /// The model's floor: own aircraft never descends more than this below the mission's
     /// altitude, m (a descent there is flown level), as the daemon's
     /// `[floor] max_below_mission_m`. Unset: no floor.
@@ -408,6 +414,7 @@ impl Default for Vertical {
             intruder_vertical_rate_mps: [-1.0, 1.0],
             hold_altitude_within_m: None,
             hold_altitude_while_closing: None,
+            hold_altitude_closing_within_m: None,
             floor_below_m: None,
         }
     }
@@ -431,9 +438,15 @@ impl Vertical {
     /// intruder (`None`: none detected).
     pub fn keeps_altitude(&self, nearest: Option<Nearest>) -> bool {
         nearest.is_some_and(|n| {
-            self.hold_altitude_within_m
+            let near = self
+                .hold_altitude_within_m
                 .is_none_or(|within| n.distance_m < within)
-                && (n.closing || self.hold_altitude_while_closing != Some(true))
+                && (n.closing || self.hold_altitude_while_closing != Some(true));
+            let approaching = n.closing
+                && self
+                    .hold_altitude_closing_within_m
+                    .is_some_and(|within| n.distance_m < within);
+            near || approaching
         })
     }
 
@@ -456,17 +469,34 @@ impl Vertical {
                     .into()
             },
         )?;
-        if let Some(within) = self.hold_altitude_within_m {
+        require(
+            self.hold_altitude_closing_within_m.is_none() || !sensor.observations.is_lrn(),
+            "vertical",
+            "hold_altitude_closing_within_m",
+            || {
+                "hold_altitude_closing_within_m needs observations = \"informed\" (the paper's \
+                 sensor cannot tell closing from opening)"
+                    .into()
+            },
+        )?;
+        for (key, value) in [
+            ("hold_altitude_within_m", self.hold_altitude_within_m),
+            (
+                "hold_altitude_closing_within_m",
+                self.hold_altitude_closing_within_m,
+            ),
+        ] {
+            let Some(within) = value else { continue };
             let range = sensor.detection_range_m;
             require(
                 within.is_finite() && within > 0.0 && within <= range,
                 "vertical",
-                "hold_altitude_within_m",
+                key,
                 || {
                     format!(
-                        "hold_altitude_within_m = {within} is out of range: expected a distance \
-                         above 0 and at most sensor.detection_range_m = {range}"
-                    )
+                    "{key} = {within} is out of range: expected a distance above 0 and at most \
+                     sensor.detection_range_m = {range}"
+                )
                 },
             )?;
         }

@@ -66,6 +66,10 @@ pub struct Trace {
     pub own: Vec<Point>,
     /// One track per intruder.
     pub intruders: Vec<Vec<Point>>,
+    /// Own altitude above the mission's at each sample, m (0 in the plane).
+    pub own_z_m: Vec<f64>,
+    /// Each intruder's altitude above the mission's at each sample, m.
+    pub intruders_z_m: Vec<Vec<f64>>,
 }
 
 /// The result of one flight.
@@ -165,11 +169,15 @@ impl Flying {
 struct Recorder(Option<Trace>);
 
 impl Recorder {
-    fn push(&mut self, own: Point, intruders: &[Point]) {
+    fn push(&mut self, own: Point, own_z_m: f64, intruders: &[Point], intruders_z_m: &[f64]) {
         if let Some(t) = &mut self.0 {
             t.own.push(own);
+            t.own_z_m.push(own_z_m);
             for (track, p) in t.intruders.iter_mut().zip(intruders) {
                 track.push(*p);
+            }
+            for (track, z) in t.intruders_z_m.iter_mut().zip(intruders_z_m) {
+                track.push(*z);
             }
         }
     }
@@ -251,6 +259,8 @@ impl Simulator {
         let mut recorder = Recorder(trace.then(|| Trace {
             own: vec![(home.x_m, home.y_m)],
             intruders: positions.iter().map(|p| vec![*p]).collect(),
+            own_z_m: vec![0.0],
+            intruders_z_m: altitudes.iter().map(|z| vec![*z]).collect(),
         }));
         let mut vehicle = PointMass::cruising(0.0, 0.0, FRAC_PI_2, speed_mps);
         let mut vertical = VerticalAxis::default();
@@ -312,7 +322,7 @@ impl Simulator {
                         &positions,
                         &altitudes,
                     );
-                    recorder.push((next.x_m, next.y_m), &positions);
+                    recorder.push((next.x_m, next.y_m), vertical.z_m, &positions, &altitudes);
                     if self.model.at_destination(&next, vertical.z_m) {
                         acc.arrive(t0 + period_s);
                         break 'flight;
@@ -358,7 +368,7 @@ impl Simulator {
                         altitudes.extend(intruders.iter().map(|i| i.altitude_at(f)));
                         let here = (vehicle.x_m, vehicle.y_m);
                         acc.sample_at_altitudes(here, vertical.z_m, &positions, &altitudes);
-                        recorder.push(here, &positions);
+                        recorder.push(here, vertical.z_m, &positions, &altitudes);
                         let pose = Pose::new(vehicle.x_m, vehicle.y_m, vehicle.heading_rad);
                         if self.model.at_destination(&pose, vertical.z_m) {
                             acc.arrive(t0 + f * period_s);

@@ -410,6 +410,30 @@ fn a_plane_policy_and_a_3d_model_are_refused_for_each_other_naming_both() {
 }
 
 #[test]
+fn a_warm_start_with_other_actions_or_a_missing_file_is_refused_on_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("p.json");
+    let out = out.display().to_string();
+    let solve = |rest: &str| {
+        let mut args = words(rest);
+        args.extend(["--out", &out]);
+        px4_cas(&args)
+    };
+    // The 3-D policy climbs and descends; the plane model cannot.
+    let o = solve("solve --warm-start policies/3d.json --model config/model-informed.toml");
+    assert_fails_on_one_line(
+        &o,
+        &[
+            "policies/3d.json: cannot start from it: actions are",
+            "climb",
+        ],
+    );
+    let o = solve("solve --warm-start policies/none.json");
+    assert_fails_on_one_line(&o, &["policies/none.json"]);
+    assert!(!Path::new(&out).exists(), "nothing written on bad input");
+}
+
+#[test]
 fn unknown_solver_key_names_file_line_and_key() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("p.json");

@@ -13,7 +13,8 @@ use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use px4_cas::encounter::policy::model_record;
 use px4_cas::encounter::EncounterModel;
-use px4_cas::pomdp::mcvi::{solve, Control, Progress};
+use px4_cas::pomdp::graph::PolicyGraph;
+use px4_cas::pomdp::mcvi::{solve, solve_from, Control, Progress};
 use px4_cas::pomdp::policy_file::PolicyFile;
 use serde_json::json;
 
@@ -34,6 +35,10 @@ pub struct Args {
     /// Overrides the solver's time limit, in seconds.
     #[arg(long = "time-limit")]
     time_limit_s: Option<f64>,
+    /// Start from this policy file's graph (solved before, for this model or one with the
+    /// same actions and observations): the solve returns it or a graph better on this model.
+    #[arg(long = "warm-start")]
+    warm_start: Option<PathBuf>,
     /// Where to write the policy.
     #[arg(long)]
     out: PathBuf,
@@ -83,6 +88,11 @@ pub fn run(args: Args) -> Result<()> {
     }
     super::set_threads(args.threads)?;
     let model = EncounterModel::new(params.clone()).map_err(|e| anyhow::anyhow!("model: {e}"))?;
+    let warm = args
+        .warm_start
+        .as_deref()
+        .map(|path| warm_start(path, &model))
+        .transpose()?;
 
     let interrupted = Arc::new(AtomicBool::new(false));
     {
@@ -131,7 +141,11 @@ pub fn run(args: Args) -> Result<()> {
             Control::Continue
         }
     };
-    let solution = solve(&model, &solver, &mut observer);
+    let solution = match &warm {
+        Some((graph, _)) => solve_from(&model, &solver, graph, &mut observer)
+            .map_err(|e| anyhow::anyhow!("--warm-start: {e}"))?,
+        None => solve(&model, &solver, &mut observer),
+    };
     let seconds = started.elapsed().as_secs_f64();
     if let Some(bar) = bar {
         bar.finish_and_clear();
@@ -142,7 +156,10 @@ pub fn run(args: Args) -> Result<()> {
         ..Sample::of(seconds, p)
     });
 
-    let file = PolicyFile::new(&model, model_record(&params), solver.clone(), &solution);
+    let file = PolicyFile {
+        warm_start: warm.map(|(_, digest)| digest),
+        ..PolicyFile::new(&model, model_record(&params), solver.clone(), &solution)
+    };
     file.write(&args.out)
         .with_context(|| format!("writing the policy to {}", args.out.display()))?;
     if args.json {
@@ -158,6 +175,7 @@ pub fn run(args: Args) -> Result<()> {
             "backups": p.backups,
             "seconds": seconds,
             "seed": solver.seed,
+            "warm_start": file.warm_start,
             "stop": solution.stop,
             "out": args.out,
             "history": history,
@@ -178,4 +196,18 @@ pub fn run(args: Args) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// The graph of the policy file at `path` and its digest, if it has `model`'s actions and
+/// observations (it may have been solved for another model).
+fn warm_start(path: &std::path::Path, model: &EncounterModel) -> Result<(PolicyGraph, String)> {
+    let file = PolicyFile::read(path)?;
+    let fail = |what: String| anyhow::anyhow!("{}: cannot start from it: {what}", path.display());
+    file.check_names(model).map_err(fail)?;
+    let graph = file.graph().map_err(fail)?;
+    let digest = file
+        .digest
+        .clone()
+        .unwrap_or_else(|| px4_cas::pomdp::policy_file::sha256(&file.to_bytes()));
+    Ok((graph, digest))
 }

@@ -272,7 +272,33 @@ pub struct Mcvi<'a, P: Pomdp> {
 
 /// Solves `pomdp` with `params`, reporting to `observer` after every trial.
 pub fn solve<P: Pomdp>(pomdp: &P, params: &SolverParams, observer: &mut dyn Observer) -> Solution {
-    let mut solver = Mcvi::new(pomdp, params);
+    run_trials(Mcvi::new(pomdp, params), params, observer)
+}
+
+/// [`solve`] starting from `warm`, a graph for the same actions and observations (a policy
+/// solved before, perhaps for a neighbouring model): its nodes are in the graph from the
+/// start, each entry belief starts at the node `warm` enters there, and the check keeps
+/// `warm` until a graph beats it by more than chance — the solve returns `warm` or a graph
+/// better than it on this problem. Refused (with the reason) when `warm` does not fit.
+pub fn solve_from<P: Pomdp>(
+    pomdp: &P,
+    params: &SolverParams,
+    warm: &PolicyGraph,
+    observer: &mut dyn Observer,
+) -> Result<Solution, String> {
+    Ok(run_trials(
+        Mcvi::warm(pomdp, params, warm)?,
+        params,
+        observer,
+    ))
+}
+
+/// Runs trials until the gap, the trial count or the observer stops them.
+fn run_trials<P: Pomdp>(
+    mut solver: Mcvi<'_, P>,
+    params: &SolverParams,
+    observer: &mut dyn Observer,
+) -> Solution {
     let stop = loop {
         let progress = solver.progress();
         if progress.reached(params.target_gap) {
@@ -299,6 +325,50 @@ pub fn solve<P: Pomdp>(pomdp: &P, params: &SolverParams, observer: &mut dyn Obse
 impl<'a, P: Pomdp> Mcvi<'a, P> {
     /// Samples b0, splits it into entry beliefs and gives them first bounds.
     pub fn new(pomdp: &'a P, params: &'a SolverParams) -> Self {
+        Self::starting(pomdp, params, None)
+    }
+
+    /// [`Mcvi::new`] with `warm`'s nodes in the graph and its entry nodes as the entry
+    /// beliefs' first best nodes (see [`solve_from`]).
+    pub fn warm(
+        pomdp: &'a P,
+        params: &'a SolverParams,
+        warm: &PolicyGraph,
+    ) -> Result<Self, String> {
+        if warm.num_observations() != pomdp.num_observations() {
+            return Err(format!(
+                "the warm start has {} observations, the problem {}",
+                warm.num_observations(),
+                pomdp.num_observations()
+            ));
+        }
+        warm.validate(pomdp.num_actions())
+            .map_err(|e| format!("the warm start is not a valid graph: {e}"))?;
+        let ordered = oldest_first(warm);
+        if ordered.is_none() && pomdp.num_states().is_some() {
+            return Err(
+                "the warm start has a cycle: a finite-state problem's α-values need \
+                        every successor older than its node"
+                    .into(),
+            );
+        }
+        let solver = Self::starting(pomdp, params, Some(ordered.as_ref().unwrap_or(warm)));
+        match (warm.start(), solver.graph.start()) {
+            (Start::Node(_), Start::Node(_))
+            | (Start::ByObservation(_), Start::ByObservation(_)) => Ok(solver),
+            (Start::Node(_), _) => Err(
+                "the warm start has one start node; this problem's walks start by their first \
+                 observation"
+                    .into(),
+            ),
+            (Start::ByObservation(_), _) => Err(
+                "the warm start starts by the first observation; this problem has one start node"
+                    .into(),
+            ),
+        }
+    }
+
+    fn starting(pomdp: &'a P, params: &'a SolverParams, warm: Option<&PolicyGraph>) -> Self {
         let no = pomdp.num_observations();
         let particles: Vec<P::State> = (0..params.initial_particles as u64)
             .into_par_iter()
@@ -324,7 +394,10 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             pomdp,
             params,
             horizon,
-            graph: PolicyGraph::new(no, start),
+            graph: match warm {
+                Some(w) => PolicyGraph::from_parts(no, w.nodes().to_vec(), start),
+                None => PolicyGraph::new(no, start),
+            },
             tree: BeliefTree::new(),
             entries: Vec::new(),
             backups: 0,
@@ -357,7 +430,11 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         for (observation, group) in groups {
             let weight = group.len() as f64 / total;
             let streak = observation.map_or(Streak::NONE, |o| Streak::NONE.then(o));
-            let belief = solver.add_belief(group, 0, streak, &[RELEASE]);
+            let mut seeds = vec![RELEASE];
+            if let Some(w) = warm {
+                seeds.extend(w.enter(observation).node());
+            }
+            let belief = solver.add_belief(group, 0, streak, &seeds);
             solver.entries.push(Entry {
                 observation,
                 weight,
@@ -365,6 +442,9 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             });
         }
         solver.add_corners();
+        if warm.is_some() {
+            solver.update_start();
+        }
         solver.check();
         solver
     }
@@ -1203,6 +1283,61 @@ enum Verdict {
     Keep,
     /// Better on average but within chance: look again on this many episodes.
     Extend(usize),
+}
+
+/// `graph` renumbered so that every node's successors are older than it (children first),
+/// as the solver's graphs are; `None` if it has a cycle (a hand-written graph may).
+fn oldest_first(graph: &PolicyGraph) -> Option<PolicyGraph> {
+    #[derive(Clone, Copy, PartialEq)]
+    enum Mark {
+        New,
+        Open,
+        Done(NodeId),
+    }
+    fn visit(graph: &PolicyGraph, id: NodeId, marks: &mut [Mark], order: &mut Vec<NodeId>) -> bool {
+        match marks[id as usize] {
+            Mark::Done(_) => return true,
+            Mark::Open => return false,
+            Mark::New => {}
+        }
+        marks[id as usize] = Mark::Open;
+        let next = graph.node(id).map_or(&[][..], |n| &n.next[..]);
+        if !next.iter().all(|&n| visit(graph, n, marks, order)) {
+            return false;
+        }
+        marks[id as usize] = Mark::Done(order.len() as NodeId);
+        order.push(id);
+        true
+    }
+    let mut marks = vec![Mark::New; graph.len()];
+    let mut order = Vec::with_capacity(graph.len());
+    for id in 0..graph.len() as NodeId {
+        if !visit(graph, id, &mut marks, &mut order) {
+            return None;
+        }
+    }
+    let map = |id: NodeId| match marks[id as usize] {
+        Mark::Done(new) => new,
+        _ => unreachable!("every node was numbered"),
+    };
+    let nodes = order
+        .iter()
+        .map(|&id| {
+            graph.node(id).map(|n| Node {
+                action: n.action,
+                next: n.next.iter().map(|&s| map(s)).collect(),
+            })
+        })
+        .collect();
+    let start = match graph.start() {
+        Start::Node(id) => Start::Node(map(*id)),
+        Start::ByObservation(e) => Start::ByObservation(e.iter().map(|o| o.map(map)).collect()),
+    };
+    Some(PolicyGraph::from_parts(
+        graph.num_observations(),
+        nodes,
+        start,
+    ))
 }
 
 /// The verdict on `candidate` against `best` (same episodes), looking at no more than

@@ -90,6 +90,10 @@ pub struct PolicyFile {
     pub observations: Vec<String>,
     pub start: StartRecord,
     pub nodes: Vec<NodeRecord>,
+    /// The digest of the policy file the solve started from (`px4-cas solve --warm-start`);
+    /// absent for a solve from scratch.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub warm_start: Option<String>,
     /// `sha256:` + hex of the file's bytes without this member (see [`PolicyFile::to_bytes`]);
     /// files written before it existed have none and are checked for shape only.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -169,6 +173,7 @@ impl PolicyFile {
                 Start::ByObservation(e) => StartRecord::ByObservation(e.clone()),
             },
             nodes,
+            warm_start: None,
             digest: None,
         }
     }

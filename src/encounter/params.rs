@@ -459,26 +459,28 @@ impl Vertical {
                 || format!("floor_below_m = {floor} must be a finite number of metres ≥ 0"),
             )?;
         }
-        require(
-            self.hold_altitude_while_closing.is_none() || !sensor.observations.is_lrn(),
-            "vertical",
-            "hold_altitude_while_closing",
-            || {
-                "hold_altitude_while_closing needs observations = \"informed\" (the paper's \
-                 sensor cannot tell closing from opening)"
-                    .into()
-            },
-        )?;
-        require(
-            self.hold_altitude_closing_within_m.is_none() || !sensor.observations.is_lrn(),
-            "vertical",
-            "hold_altitude_closing_within_m",
-            || {
-                "hold_altitude_closing_within_m needs observations = \"informed\" (the paper's \
-                 sensor cannot tell closing from opening)"
-                    .into()
-            },
-        )?;
+        for (key, set) in [
+            (
+                "hold_altitude_while_closing",
+                self.hold_altitude_while_closing.is_some(),
+            ),
+            (
+                "hold_altitude_closing_within_m",
+                self.hold_altitude_closing_within_m.is_some(),
+            ),
+        ] {
+            require(
+                !set || !sensor.observations.is_lrn(),
+                "vertical",
+                key,
+                || {
+                    format!(
+                        "{key} needs observations = \"informed\" (the paper's sensor cannot tell \
+                     closing from opening)"
+                    )
+                },
+            )?;
+        }
         for (key, value) in [
             ("hold_altitude_within_m", self.hold_altitude_within_m),
             (

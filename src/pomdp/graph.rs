@@ -258,7 +258,14 @@ impl PolicyGraph {
                 queue.extend(n.next.iter().copied());
             }
         }
-        let map = |id: NodeId| new_id[id as usize].expect("reachable node was numbered");
+        self.renumbered(&order, |id| {
+            new_id[id as usize].expect("reachable node was numbered")
+        })
+    }
+
+    /// The graph of the nodes in `order` (old ids; the new id of `order[i]` is i, which
+    /// `map` gives for each old id), edges and start renumbered alike.
+    pub fn renumbered(&self, order: &[NodeId], map: impl Fn(NodeId) -> NodeId) -> PolicyGraph {
         let nodes = order
             .iter()
             .map(|&id| {
@@ -270,7 +277,9 @@ impl PolicyGraph {
             .collect();
         let start = match &self.start {
             Start::Node(id) => Start::Node(map(*id)),
-            Start::ByObservation(e) => Start::ByObservation(e.iter().map(|o| o.map(map)).collect()),
+            Start::ByObservation(e) => {
+                Start::ByObservation(e.iter().map(|o| o.map(&map)).collect())
+            }
         };
         PolicyGraph {
             num_observations: self.num_observations,

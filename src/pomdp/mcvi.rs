@@ -1316,28 +1316,10 @@ fn oldest_first(graph: &PolicyGraph) -> Option<PolicyGraph> {
             return None;
         }
     }
-    let map = |id: NodeId| match marks[id as usize] {
+    Some(graph.renumbered(&order, |id| match marks[id as usize] {
         Mark::Done(new) => new,
         _ => unreachable!("every node was numbered"),
-    };
-    let nodes = order
-        .iter()
-        .map(|&id| {
-            graph.node(id).map(|n| Node {
-                action: n.action,
-                next: n.next.iter().map(|&s| map(s)).collect(),
-            })
-        })
-        .collect();
-    let start = match graph.start() {
-        Start::Node(id) => Start::Node(map(*id)),
-        Start::ByObservation(e) => Start::ByObservation(e.iter().map(|o| o.map(map)).collect()),
-    };
-    Some(PolicyGraph::from_parts(
-        graph.num_observations(),
-        nodes,
-        start,
-    ))
+    }))
 }
 
 /// The verdict on `candidate` against `best` (same episodes), looking at no more than

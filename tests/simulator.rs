@@ -528,3 +528,66 @@ fn a_3d_pursuer_follows_own_altitude_at_its_own_vertical_speed() {
     level.decide(&own, 0.0, std::f64::consts::FRAC_PI_6, 1.0);
     assert_eq!(level.next_altitude(), (5.0, 0.0));
 }
+
+#[test]
+fn a_trace_is_the_campaigns_encounter_decision_by_decision() {
+    use px4_cas::sim::trace::{first_nmac, trace};
+    for vehicle in [VehicleModel::Ideal, VehicleModel::Multicopter] {
+        let sim = simulator(vehicle);
+        let (scenario, seed) = (Scenario::Random, 2026);
+        let nmac = first_nmac(&sim, scenario, seed, 0, 2_000, ControllerKind::Mcvi)
+            .expect("the default policy collides somewhere in 2,000 random encounters");
+        for i in 0..nmac {
+            let f = sim.encounter(scenario, seed, i, ControllerKind::Mcvi, false);
+            assert!(
+                !f.unwrap().metrics.nmac,
+                "{vehicle:?}: encounter {i} before {nmac}"
+            );
+        }
+        for i in [0, nmac] {
+            let t = trace(&sim, scenario, seed, i, ControllerKind::Mcvi).unwrap();
+            let flown = sim.encounter(scenario, seed, i, ControllerKind::Mcvi, false);
+            assert_eq!(
+                t.metrics,
+                flown.unwrap().metrics,
+                "{vehicle:?}: encounter {i}"
+            );
+            // One decision a second from home until the flight ends, each named by the
+            // policy's sensor; a command other than release comes from a graph node.
+            assert_eq!(t.decisions[0].own_m, [0.0, 0.0, 0.0]);
+            for (k, d) in t.decisions.iter().enumerate() {
+                assert_eq!(d.t_s, k as f64);
+                assert!(["N", "L", "R"].contains(&d.observation.as_str()));
+                assert_eq!(d.command == "release", d.node.is_none(), "{d:?}");
+                assert_eq!(d.intruders_m.len(), 1);
+            }
+            assert_eq!(t.metrics.nmac, i == nmac);
+        }
+    }
+}
+
+#[test]
+fn sim_trace_finds_and_prints_an_nmac_or_says_where_it_looked() {
+    let o = px4_cas(&words(
+        "sim trace --scenario random --controller mcvi --first-nmac --search 2000 --json",
+    ));
+    let t = json(&o);
+    assert_eq!(t["metrics"]["nmac"], true);
+    assert!(!t["decisions"].as_array().unwrap().is_empty());
+    let table = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        table.contains("| t (s) | observation | command | node |"),
+        "{table}"
+    );
+    // Encounter 0 of the opposite flight is the hand-worked head-on collision only when
+    // unequipped; the rule-based controller avoids it.
+    let o = px4_cas(&words(
+        "sim trace --scenario opposite --controller rule-based --first-nmac --search 3",
+    ));
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("no NMAC in encounters 0–2 of opposite") && err.contains("--search"),
+        "{err}"
+    );
+}

@@ -51,6 +51,10 @@ impl Avoidance for McviExecutor {
         Some(self.sensor_model())
     }
 
+    fn node(&self) -> Option<NodeId> {
+        McviExecutor::node(self)
+    }
+
     fn decide(&mut self, observation: usize) -> Command {
         let p = &self.policy;
         self.cursor = p.graph.advance(&p.model, self.cursor, observation);

@@ -65,4 +65,8 @@ pub trait Avoidance {
     /// The command for this period, given this period's observation (an index of
     /// [`Avoidance::sensor`]'s model).
     fn decide(&mut self, observation: usize) -> Command;
+    /// The policy-graph node the last decision stands at (`None`: released, or no graph).
+    fn node(&self) -> Option<crate::pomdp::graph::NodeId> {
+        None
+    }
 }

@@ -1,4 +1,4 @@
-//! `px4-cas sim {paper|campaign|merge|sweep}`: the encounter simulator's reports.
+//! `px4-cas sim {paper|campaign|merge|sweep|trace}`: the encounter simulator's reports.
 //!
 //! Results go to stdout as JSON with `--json` and to files under `--out`; tables for
 //! people, and progress, go to stderr. A campaign is flown in memory, as one shard of a
@@ -17,7 +17,7 @@ use px4_cas::sim::campaign::{self, CampaignId, CampaignReport, CampaignSpec, Tal
 use px4_cas::sim::flight::{ControllerKind, Simulator, VehicleModel};
 use px4_cas::sim::scenario::Scenario;
 use px4_cas::sim::shard::{self, Part, Shard};
-use px4_cas::sim::{paper, sweep};
+use px4_cas::sim::{paper, sweep, trace};
 
 /// What every simulation needs: the model, the simulator's parameters, the vehicle model
 /// and (for MCVI) the policy.
@@ -129,6 +129,33 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// One encounter of a campaign, decision by decision (observation, command, policy node,
+    /// every aircraft's position), flown on the campaign's own streams: why encounter N of a
+    /// campaign ended as it did.
+    Trace {
+        #[command(flatten)]
+        setup: Setup,
+        /// The campaign's scenario (see `sim campaign --help`).
+        #[arg(long)]
+        scenario: Scenario,
+        /// unequipped, rule-based or mcvi.
+        #[arg(long)]
+        controller: ControllerKind,
+        /// The encounter, numbered from 0 as `sim campaign` flies them.
+        #[arg(long, default_value_t = 0)]
+        encounter: u64,
+        /// Trace the first encounter from --encounter on that ends in an NMAC.
+        #[arg(long = "first-nmac")]
+        first_nmac: bool,
+        /// With --first-nmac: how many encounters to search.
+        #[arg(long, default_value_t = 100_000)]
+        search: u64,
+        #[arg(long, default_value_t = 2026)]
+        seed: u64,
+        /// Print the trace as JSON on stdout.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 pub fn run(command: Command) -> Result<()> {
@@ -170,7 +197,71 @@ pub fn run(command: Command) -> Result<()> {
             out,
             json,
         } => run_sweep(&setup, encounters, step_deg, seed, &out, json),
+        Command::Trace {
+            setup,
+            scenario,
+            controller,
+            encounter,
+            first_nmac,
+            search,
+            seed,
+            json,
+        } => {
+            let sim = setup.simulator(controller == ControllerKind::Mcvi)?;
+            let index = if first_nmac {
+                trace::first_nmac(&sim, scenario, seed, encounter, search, controller)
+                    .with_context(|| {
+                        format!(
+                            "no NMAC in encounters {encounter}–{} of {} with {controller:?}: \
+                             raise --search or start elsewhere with --encounter",
+                            encounter.saturating_add(search).saturating_sub(1),
+                            scenario.name()
+                        )
+                    })?
+            } else {
+                encounter
+            };
+            let t = trace::trace(&sim, scenario, seed, index, controller)
+                .context("the MCVI controller needs a policy")?;
+            eprint!("{}", trace_table(&t));
+            if json {
+                super::print_json(&serde_json::to_value(&t)?)?;
+            }
+            Ok(())
+        }
     }
+}
+
+/// The trace as a table for people.
+fn trace_table(t: &trace::EncounterTrace) -> String {
+    let mut out = format!(
+        "{} encounter {} (seed {}): NMAC {}, minDis {:.2} m, engagements {}, time {}\n\
+         | t (s) | observation | command | node | own x, y, z (m) | intruders x, y, z (m) |\n\
+         |---:|---|---|---:|---|---|\n",
+        t.scenario,
+        t.encounter,
+        t.seed,
+        if t.metrics.nmac { "yes" } else { "no" },
+        t.metrics.min_dis_m,
+        t.metrics.engagements,
+        t.metrics
+            .time_s
+            .map_or("— (not arrived)".into(), |s| format!("{s:.1} s")),
+    );
+    let xyz = |p: &[f64; 3]| format!("{:.2}, {:.2}, {:.2}", p[0], p[1], p[2]);
+    for d in &t.decisions {
+        let intruders: Vec<String> = d.intruders_m.iter().map(xyz).collect();
+        out.push_str(&format!(
+            "| {:.0} | {} | {} | {} | {} | {} |\n",
+            d.t_s,
+            d.observation,
+            d.command,
+            d.node.map_or("—".into(), |n| n.to_string()),
+            xyz(&d.own_m),
+            intruders.join("; ")
+        ));
+    }
+    out
 }
 
 impl Setup {

@@ -18,6 +18,7 @@ use super::scenario::{Encounter, Scenario};
 use super::shard::Shard;
 use super::sketch::{Column, ColumnRecord, Distribution};
 use super::stats::{Proportion, RiskRatio};
+use crate::cas::Avoidance;
 use crate::encounter::params::ModelParams;
 use crate::pomdp::policy_file::sha256;
 use crate::rng::{stream, Purpose, Rng};
@@ -36,14 +37,26 @@ impl Simulator {
         controller: ControllerKind,
         trace: bool,
     ) -> Option<Flight> {
-        let encounter = campaign_encounter(self.model.params(), scenario, seed, index);
         let mut c = self.controller(controller)?;
-        Some(self.fly(
+        Some(self.encounter_with(scenario, seed, index, c.as_mut(), trace))
+    }
+
+    /// [`Simulator::encounter`] flown by `controller` as it stands.
+    pub fn encounter_with(
+        &self,
+        scenario: Scenario,
+        seed: u64,
+        index: u64,
+        controller: &mut dyn Avoidance,
+        trace: bool,
+    ) -> Flight {
+        let encounter = campaign_encounter(self.model.params(), scenario, seed, index);
+        self.fly(
             &encounter,
             |j, purpose| intruder_stream(scenario, seed, index, j, purpose),
-            c.as_mut(),
+            controller,
             trace,
-        ))
+        )
     }
 }
 

@@ -5,7 +5,8 @@
 //! vehicle model, [`metrics`] measures it as the paper does, [`campaign`] flies many paired
 //! encounters in parallel, summarised in bounded memory by [`sketch`] and [`stats`], and
 //! [`shard`] splits a campaign across processes and merges it back; [`paper`] and
-//! [`sweep`] are the reports, drawn by [`svg`].
+//! [`sweep`] are the reports, drawn by [`svg`]; [`trace`] shows one encounter decision by
+//! decision.
 
 pub mod campaign;
 pub mod flight;
@@ -18,6 +19,7 @@ pub mod sketch;
 pub mod stats;
 pub mod svg;
 pub mod sweep;
+pub mod trace;
 pub mod vehicle;
 
 /// Parses one of `all` by its name, or says which names there are.

@@ -434,6 +434,25 @@ fn a_warm_start_with_other_actions_or_a_missing_file_is_refused_on_one_line() {
 }
 
 #[test]
+fn a_reader_that_goes_away_ends_the_json_quietly_not_with_a_panic() {
+    use std::process::{Command, Stdio};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_px4-cas"))
+        .args(words(
+            "sim trace --scenario random --controller mcvi --first-nmac --search 2000 --json",
+        ))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take()); // as `| head -0` would
+    let o = child.wait_with_output().unwrap();
+    let err = stderr(&o);
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(o.status.success(), "{err}");
+}
+
+#[test]
 fn unknown_solver_key_names_file_line_and_key() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("p.json");

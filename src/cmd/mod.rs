@@ -131,11 +131,13 @@ pub fn peak_rss_mib() -> Option<f64> {
 
 /// Prints a JSON value on stdout.
 pub fn print_json(value: &serde_json::Value) -> Result<()> {
-    println!(
-        "{}",
-        serde_json::to_string_pretty(value).context("serialising the summary")?
-    );
-    Ok(())
+    use std::io::Write;
+    let text = serde_json::to_string_pretty(value).context("serialising the summary")?;
+    match writeln!(std::io::stdout().lock(), "{text}") {
+        // The reader went away (`px4-cas … --json | head`): nothing is left to tell it.
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        other => other.context("writing the summary to stdout"),
+    }
 }
 
 /// Sizes rayon's global pool; `None` keeps one thread per core.

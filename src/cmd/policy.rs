@@ -175,6 +175,7 @@ fn info(file: PathBuf, json: bool) -> Result<()> {
         "version": f.version,
         "model": { "name": f.model.name, "fingerprint": f.model.fingerprint },
         "solver": f.solver,
+        "warm_start": f.warm_start,
         "bounds": f.bounds,
         "nodes": policy.graph.len(),
         "nodes_by_action": f.actions.iter().cloned().zip(actions.iter().map(|&c| json!(c))).collect::<serde_json::Map<_, _>>(),
@@ -193,8 +194,16 @@ fn info(file: PathBuf, json: bool) -> Result<()> {
         f.model.fingerprint
     );
     eprintln!(
-        "  solver: seed {}, {} particles, {} trials ({:?})",
-        f.solver.seed, f.solver.particles, f.bounds.iterations, f.bounds.stop
+        "  solver: seed {}, {} particles, {} trials ({:?}), {}",
+        f.solver.seed,
+        f.solver.particles,
+        f.bounds.iterations,
+        f.bounds.stop,
+        f.warm_start
+            .as_ref()
+            .map_or("from scratch".to_string(), |d| format!(
+                "warm-started from the policy {d}"
+            ))
     );
     match f.bounds.lower_ci95 {
         Some(ci) => eprintln!(

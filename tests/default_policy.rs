@@ -4,7 +4,8 @@
 //! (`config/model-informed.toml`), `policies/3d.json` for the 3-D model
 //! (`config/model-3d.toml`), all with `config/solver.toml` (each with its own seed), and each
 //! reproduced bit for bit by re-solving with its recorded seed (the flight, informed and
-//! 3-D policies' re-solves are `--ignored`).
+//! 3-D policies' re-solves are `--ignored`); `policies/3d.json` was solved starting from
+//! `policies/3d-start.json` (`solve --warm-start`), and its re-solve starts there too.
 
 use std::path::Path;
 use std::process::Command;
@@ -50,8 +51,36 @@ fn shipped_policies_were_solved_with_the_shipped_solver_settings() {
     }
 }
 
-/// Re-solves `model` with the shipped solver settings and the policy's recorded seed, and
-/// compares with `policy`'s bytes.
+/// The policy each shipped policy was solved from (`solve --warm-start`), if any.
+const WARM_STARTS: [(&str, &str); 1] = [("policies/3d.json", "policies/3d-start.json")];
+
+fn warm_start_of(policy: &str) -> Option<&'static str> {
+    WARM_STARTS
+        .iter()
+        .find(|(p, _)| *p == policy)
+        .map(|(_, start)| *start)
+}
+
+#[test]
+fn a_warm_started_policy_records_the_digest_of_the_file_it_started_from() {
+    for (policy, _) in SHIPPED {
+        let recorded = EncounterPolicy::load(&root().join(policy))
+            .unwrap()
+            .file
+            .warm_start;
+        let start = warm_start_of(policy).map(|start| {
+            EncounterPolicy::load(&root().join(start))
+                .unwrap_or_else(|e| panic!("{start}: {e}"))
+                .file
+                .digest
+                .expect("the start has a digest")
+        });
+        assert_eq!(recorded, start, "{policy}");
+    }
+}
+
+/// Re-solves `model` with the shipped solver settings, the policy's recorded seed and its
+/// warm start, and compares with `policy`'s bytes.
 fn resolving_reproduces(policy: &str, model: &str) {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("again.json");
@@ -73,6 +102,12 @@ fn resolving_reproduces(policy: &str, model: &str) {
             "--out",
             out.to_str().unwrap(),
         ])
+        .args(
+            warm_start_of(policy)
+                .map(|start| ["--warm-start", start])
+                .into_iter()
+                .flatten(),
+        )
         .current_dir(root())
         .status()
         .unwrap();
@@ -128,6 +163,11 @@ fn policy_info_reports_the_walk_each_shipped_policy_was_solved_for() {
         assert_eq!(info["version"], 2, "{policy}");
         assert_eq!(info["max_unseen_steps"], unseen, "{policy}");
         assert_eq!(info["nodes"], p.graph.len(), "{policy}");
+        assert_eq!(
+            info["warm_start"],
+            serde_json::json!(p.file.warm_start),
+            "{policy}"
+        );
     }
 }
 

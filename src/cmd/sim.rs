@@ -46,6 +46,21 @@ pub struct Setup {
     across_models: bool,
 }
 
+/// Which encounters, flown by what: a campaign's identity without its size.
+#[derive(ClapArgs)]
+pub struct Flown {
+    /// opposite, random, head-on, crossing, overtaking, circling, intercepting,
+    /// two-intruders, fast-crossing, overtaken, three-intruders; 3-D: altitude-offset,
+    /// climbing-through, pursuing-3d.
+    #[arg(long)]
+    scenario: Scenario,
+    /// unequipped, rule-based or mcvi.
+    #[arg(long)]
+    controller: ControllerKind,
+    #[arg(long, default_value_t = 2026)]
+    seed: u64,
+}
+
 #[derive(Subcommand)]
 pub enum Command {
     /// The paper's two experiments (§4.2, §4.3) beside Tables 2 and 3, with plots.
@@ -69,19 +84,11 @@ pub enum Command {
     Campaign {
         #[command(flatten)]
         setup: Setup,
-        /// opposite, random, head-on, crossing, overtaking, circling, intercepting,
-        /// two-intruders, fast-crossing, overtaken, three-intruders; 3-D: altitude-offset,
-        /// climbing-through, pursuing-3d.
-        #[arg(long)]
-        scenario: Scenario,
-        /// unequipped, rule-based or mcvi.
-        #[arg(long)]
-        controller: ControllerKind,
+        #[command(flatten)]
+        flown: Flown,
         /// Number of encounters.
         #[arg(long)]
         encounters: u64,
-        #[arg(long, default_value_t = 2026)]
-        seed: u64,
         /// Fly one shard only: I/N flies encounters I, I+N, I+2N, …; auto/N takes I from
         /// SLURM_ARRAY_TASK_ID (Slurm array job) or JOB_COMPLETION_INDEX (Kubernetes indexed
         /// Job). Its part file goes to --out; `sim merge` combines the N parts.
@@ -135,12 +142,8 @@ pub enum Command {
     Trace {
         #[command(flatten)]
         setup: Setup,
-        /// The campaign's scenario (see `sim campaign --help`).
-        #[arg(long)]
-        scenario: Scenario,
-        /// unequipped, rule-based or mcvi.
-        #[arg(long)]
-        controller: ControllerKind,
+        #[command(flatten)]
+        flown: Flown,
         /// The encounter, numbered from 0 as `sim campaign` flies them.
         #[arg(long, default_value_t = 0)]
         encounter: u64,
@@ -150,8 +153,6 @@ pub enum Command {
         /// With --first-nmac: how many encounters to search.
         #[arg(long, default_value_t = 100_000)]
         search: u64,
-        #[arg(long, default_value_t = 2026)]
-        seed: u64,
         /// Print the trace as JSON on stdout.
         #[arg(long)]
         json: bool,
@@ -169,10 +170,13 @@ pub fn run(command: Command) -> Result<()> {
         } => run_paper(&setup, seed, runs, &out, json),
         Command::Campaign {
             setup,
-            scenario,
-            controller,
+            flown:
+                Flown {
+                    scenario,
+                    controller,
+                    seed,
+                },
             encounters,
-            seed,
             shard,
             out,
             parts,
@@ -199,12 +203,15 @@ pub fn run(command: Command) -> Result<()> {
         } => run_sweep(&setup, encounters, step_deg, seed, &out, json),
         Command::Trace {
             setup,
-            scenario,
-            controller,
+            flown:
+                Flown {
+                    scenario,
+                    controller,
+                    seed,
+                },
             encounter,
             first_nmac,
             search,
-            seed,
             json,
         } => {
             let sim = setup.simulator(controller == ControllerKind::Mcvi)?;

@@ -170,12 +170,7 @@ pub fn run(command: Command) -> Result<()> {
         } => run_paper(&setup, seed, runs, &out, json),
         Command::Campaign {
             setup,
-            flown:
-                Flown {
-                    scenario,
-                    controller,
-                    seed,
-                },
+            flown,
             encounters,
             shard,
             out,
@@ -184,10 +179,10 @@ pub fn run(command: Command) -> Result<()> {
         } => run_campaign(
             &setup,
             &CampaignSpec {
-                scenario,
-                controller,
+                scenario: flown.scenario,
+                controller: flown.controller,
                 encounters,
-                seed,
+                seed: flown.seed,
             },
             &Split { shard, out, parts },
             json,
@@ -203,17 +198,17 @@ pub fn run(command: Command) -> Result<()> {
         } => run_sweep(&setup, encounters, step_deg, seed, &out, json),
         Command::Trace {
             setup,
-            flown:
-                Flown {
-                    scenario,
-                    controller,
-                    seed,
-                },
+            flown,
             encounter,
             first_nmac,
             search,
             json,
         } => {
+            let Flown {
+                scenario,
+                controller,
+                seed,
+            } = flown;
             let sim = setup.simulator(controller == ControllerKind::Mcvi)?;
             let index = if first_nmac {
                 trace::first_nmac(&sim, scenario, seed, encounter, search, controller)

@@ -68,10 +68,6 @@ done
 echo "== cargo test (release: the solver tests run real solves): run (all but ${solver_tests[*]})"
 cargo test --release --locked --lib --bins --examples --benches "${other_tests[@]}"
 
-echo "== cargo test: ${solver_tests[*]}, run beside the tests above"
-await "$solver_run" target/background/solver-tests.log "the solver tests (${solver_tests[*]})"
-cat target/background/solver-tests.log
-
 echo "== a campaign as a Slurm array job on a single-node Slurm cluster started here (installs slurm-wlm and munge)"
 scripts/slurm/campaign-test.sh
 
@@ -100,6 +96,13 @@ if ! .venv/bin/python -c "import importlib.metadata as m, sys; sys.exit(m.versio
 fi
 cargo build --release --locked --quiet
 .venv/bin/python tests/peer/px4_peer.py target/release/px4-cas .
+
+# The solver tests ran beside everything above (most of it real-time flights and the
+# peer's sessions, which leave the cores idle). The package build waits for them: cargo deb
+# may rebuild target/release/px4-cas, which the re-solve test runs.
+echo "== cargo test: ${solver_tests[*]}, run beside the steps above"
+await "$solver_run" target/background/solver-tests.log "the solver tests (${solver_tests[*]})"
+cat target/background/solver-tests.log
 
 echo "== the Debian package: cargo deb, its contents, control fields, config and unit in a scratch root, maintainer scripts with stubs (scripts/deb-test.sh; installs cargo-deb into target/tools once)"
 await "$deb_tools" target/background/deb-tools.log "installing cargo-deb"

@@ -205,9 +205,5 @@ fn warm_start(path: &std::path::Path, model: &EncounterModel) -> Result<(PolicyG
     let fail = |what: String| anyhow::anyhow!("{}: cannot start from it: {what}", path.display());
     file.check_names(model).map_err(fail)?;
     let graph = file.graph().map_err(fail)?;
-    let digest = file
-        .digest
-        .clone()
-        .unwrap_or_else(|| px4_cas::pomdp::policy_file::sha256(&file.to_bytes()));
-    Ok((graph, digest))
+    Ok((graph, file.canonical_digest()))
 }

@@ -469,16 +469,17 @@ impl Vertical {
                 self.hold_altitude_closing_within_m.is_some(),
             ),
         ] {
+            let message = || {
+                format!(
+                    "{key} needs observations = \"informed\" (the paper's sensor cannot tell \
+                     closing from opening)"
+                )
+            };
             require(
                 !set || !sensor.observations.is_lrn(),
                 "vertical",
                 key,
-                || {
-                    format!(
-                        "{key} needs observations = \"informed\" (the paper's sensor cannot tell \
-                     closing from opening)"
-                    )
-                },
+                message,
             )?;
         }
         for (key, value) in [
@@ -490,16 +491,17 @@ impl Vertical {
         ] {
             let Some(within) = value else { continue };
             let range = sensor.detection_range_m;
+            let message = || {
+                format!(
+                    "{key} = {within} is out of range: expected a distance above 0 and at most \
+                     sensor.detection_range_m = {range}"
+                )
+            };
             require(
                 within.is_finite() && within > 0.0 && within <= range,
                 "vertical",
                 key,
-                || {
-                    format!(
-                    "{key} = {within} is out of range: expected a distance above 0 and at most \
-                     sensor.detection_range_m = {range}"
-                )
-                },
+                message,
             )?;
         }
         for (key, v) in [

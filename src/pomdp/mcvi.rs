@@ -325,7 +325,7 @@ fn run_trials<P: Pomdp>(
 impl<'a, P: Pomdp> Mcvi<'a, P> {
     /// Samples b0, splits it into entry beliefs and gives them first bounds.
     pub fn new(pomdp: &'a P, params: &'a SolverParams) -> Self {
-        Self::starting(pomdp, params, None)
+        Self::starting(pomdp, params, None).expect("without a warm start nothing is refused")
     }
 
     /// [`Mcvi::new`] with `warm`'s nodes in the graph and its entry nodes as the entry
@@ -352,23 +352,17 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
                     .into(),
             );
         }
-        let solver = Self::starting(pomdp, params, Some(ordered.as_ref().unwrap_or(warm)));
-        match (warm.start(), solver.graph.start()) {
-            (Start::Node(_), Start::Node(_))
-            | (Start::ByObservation(_), Start::ByObservation(_)) => Ok(solver),
-            (Start::Node(_), _) => Err(
-                "the warm start has one start node; this problem's walks start by their first \
-                 observation"
-                    .into(),
-            ),
-            (Start::ByObservation(_), _) => Err(
-                "the warm start starts by the first observation; this problem has one start node"
-                    .into(),
-            ),
-        }
+        Self::starting(pomdp, params, Some(ordered.as_ref().unwrap_or(warm)))
     }
 
-    fn starting(pomdp: &'a P, params: &'a SolverParams, warm: Option<&PolicyGraph>) -> Self {
+    /// The solver's first state, from `warm` if given; refuses a warm start of the other
+    /// kind than b0's (one start node against one per initial observation) before any
+    /// rollout.
+    fn starting(
+        pomdp: &'a P,
+        params: &'a SolverParams,
+        warm: Option<&PolicyGraph>,
+    ) -> Result<Self, String> {
         let no = pomdp.num_observations();
         let particles: Vec<P::State> = (0..params.initial_particles as u64)
             .into_par_iter()
@@ -384,6 +378,23 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         } else {
             Start::Node(RELEASE)
         };
+        match (warm.map(PolicyGraph::start), &start) {
+            (Some(Start::Node(_)), Start::ByObservation(_)) => {
+                return Err(
+                    "the warm start has one start node; this problem's walks start by \
+                            their first observation"
+                        .into(),
+                )
+            }
+            (Some(Start::ByObservation(_)), Start::Node(_)) => {
+                return Err(
+                    "the warm start starts by the first observation; this problem has \
+                            one start node"
+                        .into(),
+                )
+            }
+            _ => {}
+        }
         let horizon = effective_horizon(
             pomdp.discount(),
             pomdp.max_abs_reward(),
@@ -446,7 +457,7 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             solver.update_start();
         }
         solver.check();
-        solver
+        Ok(solver)
     }
 
     /// A finite-state problem's corner beliefs: all particles in one state, one per state

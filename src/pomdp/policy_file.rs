@@ -181,15 +181,29 @@ impl PolicyFile {
     /// Serialises to the file's bytes: pretty JSON, newline-terminated, the last member
     /// `"digest"` = [`sha256`] of the bytes the file would have without it.
     pub fn to_bytes(&self) -> Vec<u8> {
+        let (mut body, digest) = self.bare_and_digest();
+        body.truncate(body.len() - 2); // the closing "\n}"
+        body.push_str(&digest_member(&digest));
+        body.into_bytes()
+    }
+
+    /// The digest [`PolicyFile::to_bytes`] writes: the file's own when it has one, or the one
+    /// it would have.
+    pub fn canonical_digest(&self) -> String {
+        self.digest
+            .clone()
+            .unwrap_or_else(|| self.bare_and_digest().1)
+    }
+
+    /// The pretty JSON without the digest member, and its digest.
+    fn bare_and_digest(&self) -> (String, String) {
         let bare = PolicyFile {
             digest: None,
             ..self.clone()
         };
-        let mut body = serde_json::to_string_pretty(&bare).expect("policy serialises");
+        let body = serde_json::to_string_pretty(&bare).expect("policy serialises");
         let digest = sha256(format!("{body}\n").as_bytes());
-        body.truncate(body.len() - 2); // the closing "\n}"
-        body.push_str(&digest_member(&digest));
-        body.into_bytes()
+        (body, digest)
     }
 
     /// Writes atomically (temporary file, then rename), so a reader never sees half a file.

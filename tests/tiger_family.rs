@@ -2,8 +2,7 @@
 //! (`examples/tiger/exact.rs`) is checked against the literature, a closed form and
 //! simulated hand-written policies; then MCVI with its *default* parameters must, on every
 //! variant of `examples/tiger/model.rs`, report an upper bound above the exact optimum and a
-//! lower bound that an independent simulation confirms, and reach 98% of the optimum (one
-//! variant is held to the lower fraction it reaches today, `SHORT_OF_98_PERCENT`). The
+//! lower bound that an independent simulation confirms, and reach 98% of the optimum. The
 //! modules are the example's own files, so the test checks exactly what the example runs.
 
 #[path = "../examples/tiger/compare.rs"]
@@ -373,9 +372,11 @@ fn family_with_defaults() -> Vec<Report> {
     reports
 }
 
-/// The variants MCVI with the defaults does not yet bring to 98% of the optimum, with the
-/// fraction it does reach (measured: docs/solver.md), so that a regression still fails.
-const SHORT_OF_98_PERCENT: [(&str, f64); 1] = [("noisy-deadly", 0.89)];
+/// The reported lower bound is an unbiased estimate with a 95% interval, so on one of ten
+/// variants it lies above the optimum by more than that interval one time in four by chance
+/// alone; the interval widened to 2.81 standard errors (99.5% per variant) keeps the
+/// family-wide chance of a false alarm at 5%.
+const FAMILY_WIDE: f64 = 2.81 / 1.96;
 
 #[test]
 fn mcvi_with_defaults_bounds_every_tiger_optimum_reports_its_own_value_and_nears_it() {
@@ -398,14 +399,16 @@ fn mcvi_with_defaults_bounds_every_tiger_optimum_reports_its_own_value_and_nears
             r.value,
             r.ci95
         );
-        assert!(r.lower_bound <= r.exact + r.lower_ci95, "{name}");
-        let floor = SHORT_OF_98_PERCENT
-            .iter()
-            .find(|(n, _)| *n == name)
-            .map_or(0.98, |&(_, f)| f);
         assert!(
-            r.ratio >= floor,
-            "{name}: {:.4} of the optimum, expected at least {floor}",
+            r.lower_bound <= r.exact + FAMILY_WIDE * r.lower_ci95,
+            "{name}: reported {} ± {} above the optimum {}",
+            r.lower_bound,
+            r.lower_ci95,
+            r.exact
+        );
+        assert!(
+            r.ratio >= 0.98,
+            "{name}: {:.4} of the optimum, expected at least 0.98",
             r.ratio
         );
         if name == "classic" {
@@ -417,18 +420,4 @@ fn mcvi_with_defaults_bounds_every_tiger_optimum_reports_its_own_value_and_nears
             );
         }
     }
-}
-
-// The goal: every variant at 98% (SHORT_OF_98_PERCENT lists where it is not yet met); run it
-// with `cargo test --release --test tiger_family -- --ignored --nocapture`.
-#[test]
-#[ignore = "noisy-deadly is still short of 98% (SHORT_OF_98_PERCENT)"]
-fn mcvi_with_defaults_reaches_98_percent_of_every_tiger_optimum() {
-    let reports = family_with_defaults();
-    let short: Vec<&str> = reports
-        .iter()
-        .filter(|r| r.value < 0.98 * r.exact)
-        .map(|r| r.name.as_deref().unwrap_or("?"))
-        .collect();
-    assert!(short.is_empty(), "below 98% of the optimum: {short:?}");
 }

@@ -1,7 +1,7 @@
 //! `solve_from`: a solve that starts from a graph solved before returns that graph or one
-//! better on the problem, and refuses a graph that does not fit the problem. Checked on the
-//! classic Tiger problem (the example's own model file) with the default parameters,
-//! stopped by the trial count, so the test is deterministic.
+//! better on the problem, starts from a graph with cycles, and refuses a graph that does not
+//! fit the problem. Checked on Tiger (the example's own model file) with the default
+//! parameters, stopped by the trial count, so the test is deterministic.
 
 #[path = "../examples/tiger/exact.rs"]
 #[allow(dead_code)]
@@ -11,10 +11,10 @@ mod exact;
 mod model;
 
 use px4_cas::pomdp::evaluate::{outcomes, paired_difference, Summary};
-use px4_cas::pomdp::graph::{Node, PolicyGraph, Start, RELEASE};
+use px4_cas::pomdp::graph::{Node, NodeId, PolicyGraph, Start, RELEASE};
 use px4_cas::pomdp::mcvi::{solve, solve_from, Control, Progress, Solution, SolverParams};
 
-use model::{Tiger, LISTEN};
+use model::{family, Tiger, LISTEN, OPEN_LEFT, OPEN_RIGHT};
 
 const EVAL_RUNS: usize = 20_000;
 const EVAL_SEED: u64 = 2026;
@@ -27,6 +27,16 @@ fn trials(n: usize) -> SolverParams {
     }
 }
 
+/// A Tiger variant that one trial solves poorly (about half its optimum), so a warm start
+/// has room to improve.
+fn patient() -> Tiger {
+    family()
+        .into_iter()
+        .find(|(name, _)| name == "patient")
+        .expect("the family has a patient variant")
+        .1
+}
+
 fn go_on(_: &Progress) -> Control {
     Control::Continue
 }
@@ -37,8 +47,8 @@ fn warm(tiger: &Tiger, from: &PolicyGraph, n: usize) -> Solution {
 
 #[test]
 fn a_warm_solve_returns_its_start_or_a_better_graph() {
-    let tiger = Tiger::classic();
-    let weak = solve(&tiger, &trials(2), &mut go_on).graph;
+    let tiger = patient();
+    let weak = solve(&tiger, &trials(1), &mut go_on).graph;
 
     // No trials: the warm start itself, node for node.
     let same = warm(&tiger, &weak, 0);
@@ -97,18 +107,50 @@ fn a_warm_start_that_does_not_fit_is_refused_with_the_reason() {
         Start::ByObservation(vec![Some(1), None]),
     );
     assert!(refused(by_observation).contains("one start node"));
+}
 
-    // Tiger's α-values need an acyclic graph: a listening loop is refused.
-    let cycle = PolicyGraph::from_parts(
+#[test]
+fn a_warm_start_with_cycles_is_evaluated_and_improved() {
+    // "Listen until one side has been heard twice more than the other, open the other
+    // door, start over", written with its cycles: worth about 3.6 on patient Tiger.
+    let tiger = patient();
+    let node = |action, next: [NodeId; 2]| {
+        Some(Node {
+            action,
+            next: next.to_vec(),
+        })
+    };
+    let count_two = PolicyGraph::from_parts(
         2,
         vec![
             None,
-            Some(Node {
-                action: LISTEN,
-                next: vec![1, 1],
-            }),
+            node(LISTEN, [2, 3]),
+            node(LISTEN, [4, 1]),
+            node(LISTEN, [1, 5]),
+            node(OPEN_RIGHT, [1, 1]),
+            node(OPEN_LEFT, [1, 1]),
         ],
         Start::Node(1),
     );
-    assert!(refused(cycle).contains("cycle"));
+    let on = |g: &PolicyGraph| outcomes(&tiger, g, EVAL_RUNS, EVAL_SEED, EVAL_STEPS);
+    let start = Summary::of(&on(&count_two)).value;
+
+    let same = warm(&tiger, &count_two, 0);
+    assert_eq!(same.graph, count_two);
+    let reported = same.progress.lower_bound;
+    assert!(
+        (reported - start.mean).abs() <= same.progress.lower_ci95 + start.ci95,
+        "count-two reported at {reported}, simulated {} ± {}",
+        start.mean,
+        start.ci95
+    );
+    let better = Summary::of(&on(&warm(&tiger, &count_two, 40).graph)).value;
+    assert!(
+        better.mean - better.ci95 > start.mean + start.ci95,
+        "40 trials from count-two: {} ± {} (count-two {} ± {})",
+        better.mean,
+        better.ci95,
+        start.mean,
+        start.ci95
+    );
 }

@@ -32,6 +32,18 @@ pub enum Start {
     ByObservation(Vec<Option<NodeId>>),
 }
 
+impl Start {
+    /// The same start with every node id passed through `map`.
+    pub fn map(&self, map: impl Fn(NodeId) -> NodeId) -> Start {
+        match self {
+            Start::Node(id) => Start::Node(map(*id)),
+            Start::ByObservation(e) => {
+                Start::ByObservation(e.iter().map(|o| o.map(&map)).collect())
+            }
+        }
+    }
+}
+
 /// A policy graph over `num_observations` observations. `nodes[0]` is the release node and
 /// is stored as `None`.
 #[derive(Clone, Debug, PartialEq)]
@@ -170,6 +182,17 @@ impl PolicyGraph {
         (self.nodes.len() - 1) as NodeId
     }
 
+    /// Points every edge and the start through `map` (old successor → new successor); the
+    /// nodes keep their ids and actions. The graph may gain cycles.
+    pub fn redirect(&mut self, map: impl Fn(NodeId) -> NodeId) {
+        for node in self.nodes.iter_mut().flatten() {
+            for next in &mut node.next {
+                *next = map(*next);
+            }
+        }
+        self.start = self.start.map(map);
+    }
+
     /// Removes the most recently inserted node; only valid while nothing refers to it.
     pub fn pop_last(&mut self) {
         if self.nodes.len() > 1 {
@@ -275,12 +298,7 @@ impl PolicyGraph {
                 })
             })
             .collect();
-        let start = match &self.start {
-            Start::Node(id) => Start::Node(map(*id)),
-            Start::ByObservation(e) => {
-                Start::ByObservation(e.iter().map(|o| o.map(&map)).collect())
-            }
-        };
+        let start = self.start.map(map);
         PolicyGraph {
             num_observations: self.num_observations,
             nodes,
@@ -434,6 +452,21 @@ mod tests {
         assert_eq!(g.start(), &Start::Node(1));
         assert_eq!(g.node(1).unwrap().next, vec![2, RELEASE]);
         assert!(g.validate(2).is_ok());
+    }
+
+    #[test]
+    fn redirecting_a_node_points_every_edge_at_its_replacement_and_may_close_a_cycle() {
+        let mut g = chain();
+        // Node 1 replaced by node 3, whose edges lead back to node 2: 2 → 3 → 2.
+        g.redirect(|id| if id == 1 { 3 } else { id });
+        assert_eq!(g.node(2).unwrap().next, vec![3, RELEASE]);
+        assert_eq!(g.node(3).unwrap().next, vec![2, 2]);
+        assert_eq!(g.start(), &Start::Node(2));
+        let reachable = g.pruned();
+        assert_eq!(reachable.len(), 3, "node 1 is no longer reachable");
+        assert!(reachable.validate(2).is_ok());
+        g.redirect(|id| if id == 2 { 3 } else { id });
+        assert_eq!(g.start(), &Start::Node(3), "the start is redirected too");
     }
 
     /// A problem with two observations where observation 0 may repeat at most twice; with

@@ -11,7 +11,10 @@
 //! * candidate successor nodes are compared on *common random numbers*, and the chosen node
 //!   is scored on an independent stream, so the lower bound is not the maximum of noise;
 //! * every node gets a successor for every observation, and only nodes reachable from the
-//!   start are returned.
+//!   start are returned;
+//! * for a finite-state problem, α-values are evaluated exactly on a sampled model, every
+//!   node is a candidate, and dominated nodes are merged into the nodes that dominate them,
+//!   so its graph may have cycles.
 //!
 //! Time and stopping are the caller's: [`solve`] reports after every trial to an
 //! [`Observer`], which may stop it (time limit, Ctrl-C). Nothing here reads a clock.
@@ -254,17 +257,18 @@ pub struct Mcvi<'a, P: Pomdp> {
     entries: Vec<Entry>,
     backups: u64,
     trials: u64,
-    /// The best graph found so far, as its start (nodes never change once made), with its
-    /// value on the check streams and the episodes behind it.
+    /// The best graph found so far, as its start (nodes never change once made, but for a
+    /// finite-state problem's merges, which only raise values), with its value on the check
+    /// streams and the episodes behind it.
     best: (Start, Estimate, usize),
     /// The best graph's outcome on every check episode, for paired comparisons.
     best_outcomes: Vec<Outcome>,
     /// The start most recently checked.
     checked: Start,
     /// A finite-state problem whose walk never re-enters the graph by an initial observation
-    /// (a restart at the single start node is solved for, [`Mcvi::solve_restart`]):
-    /// α-values, the value of continuing at a cursor from a state, each evaluated once and
-    /// reused by every backup.
+    /// and whose streaks do not matter (a restart at the single start node is evaluated
+    /// for, [`Mcvi::evaluate_alpha`]): α-values, the value of continuing at a cursor from a
+    /// state, each evaluated once and reused by every backup.
     alpha: Option<Alpha<P::State>>,
     /// Whether a walk's streak changes what it does ([`Pomdp::max_run`] limits some run).
     streaks_matter: bool,
@@ -345,13 +349,6 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         warm.validate(pomdp.num_actions())
             .map_err(|e| format!("the warm start is not a valid graph: {e}"))?;
         let ordered = oldest_first(warm);
-        if ordered.is_none() && pomdp.num_states().is_some() {
-            return Err(
-                "the warm start has a cycle: a finite-state problem's α-values need \
-                        every successor older than its node"
-                    .into(),
-            );
-        }
         Self::starting(pomdp, params, Some(ordered.as_ref().unwrap_or(warm)))
     }
 
@@ -373,6 +370,7 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         let by_observation = particles
             .iter()
             .any(|s| pomdp.initial_observation(s).is_some());
+        let streaks_matter = (0..no).any(|o| pomdp.max_run(o).is_some());
         let start = if by_observation {
             Start::ByObservation(vec![None; no])
         } else {
@@ -424,10 +422,27 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             ),
             best_outcomes: Vec::new(),
             checked: Start::ByObservation(Vec::new()),
-            alpha: (pomdp.num_states().is_some() && !by_observation).then(Alpha::default),
-            streaks_matter: (0..no).any(|o| pomdp.max_run(o).is_some()),
+            alpha: (pomdp.num_states().is_some() && !by_observation && !streaks_matter)
+                .then(Alpha::default),
+            streaks_matter,
         };
 
+        if let Some(alpha) = &solver.alpha {
+            // b0's states have α-values from the start; a warm graph's nodes are evaluated
+            // (they may form cycles) before any belief asks for one.
+            let mut states = alpha.states.lock().expect("α states");
+            for s in &particles {
+                let i = pomdp.state_index(s);
+                if states.len() <= i {
+                    states.resize(i + 1, None);
+                }
+                states[i].get_or_insert_with(|| s.clone());
+            }
+            drop(states);
+            if warm.is_some() {
+                solver.evaluate_alpha();
+            }
+        }
         let total = particles.len() as f64;
         let mut groups: Vec<(Option<usize>, Vec<P::State>)> = Vec::new();
         for s in particles {
@@ -537,6 +552,9 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         }
         let checked = self.graph.start().clone();
         self.checked = checked.clone();
+        if self.alpha.is_some() {
+            return self.check_exactly(checked);
+        }
         let most = self.params.check_runs / 2;
         let mut outcomes = self.simulate(
             &checked,
@@ -563,6 +581,39 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
                 self.best_outcomes.extend(extra);
             }
         }
+    }
+
+    /// [`Mcvi::check`] for a finite-state problem: the graph's value at b0 on the sampled
+    /// model ([`Mcvi::exact_value`]) is exact and free of the check streams' noise, and
+    /// merging dominated nodes changes the values of graphs already checked, which
+    /// re-simulating would make costly. `checked` replaces the best graph when it is worth
+    /// more.
+    fn check_exactly(&mut self, checked: Start) {
+        let value = self.exact_value(&checked);
+        if value > self.best.1.mean + EVALUATION_TOLERANCE {
+            self.best = (
+                checked,
+                Estimate {
+                    mean: value,
+                    ci95: 0.0,
+                },
+                0,
+            );
+        }
+    }
+
+    /// A finite-state problem's graph, started at `start`, valued at b0 on the sampled
+    /// model: its start's α-values over b0's particles.
+    fn exact_value(&self, start: &Start) -> f64 {
+        let (Some(alpha), &Start::Node(node)) = (&self.alpha, start) else {
+            return f64::NEG_INFINITY;
+        };
+        let b0 = &self.tree.get(self.entries[0].belief).particles;
+        let v = self.alpha_of(alpha, start);
+        b0.iter()
+            .map(|s| v[node as usize][self.pomdp.state_index(s)])
+            .sum::<f64>()
+            / b0.len() as f64
     }
 
     /// Simulates the best graph on `check_runs` episodes of streams that took no part in
@@ -592,12 +643,37 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         .value
     }
 
+    /// [`Mcvi::rollout`], remembering a finite-state problem's α-values in `memo` by slot
+    /// and state index: a backup asks for the same few (node, state) pairs for every one of
+    /// its particles, and the shared α cache is behind a lock. The caller gives each cursor
+    /// its own `slot` (a backup's cursor depends only on the observation); the value is the
+    /// same either way.
+    fn rollout_memo(
+        &self,
+        memo: &mut Vec<Option<f64>>,
+        slot: usize,
+        cursor: Cursor,
+        state: &P::State,
+        purpose: Purpose,
+        key: &[u64],
+    ) -> f64 {
+        let Some(states) = self.pomdp.num_states().filter(|_| self.alpha.is_some()) else {
+            return self.rollout(cursor, state, purpose, key);
+        };
+        let i = slot * states + self.pomdp.state_index(state);
+        if memo.len() <= i {
+            memo.resize(i + 1, None);
+        }
+        *memo[i].get_or_insert_with(|| self.rollout(cursor, state, purpose, key))
+    }
+
     /// α at (`cursor`, `state`) of a finite-state problem, by the one-step recursion of
     /// policy evaluation on the sampled model: a node's α is its action's mean reward plus
     /// γ times its successors' α-values weighted by the sampled (next state, observation)
-    /// frequencies. Successors are always older nodes, so the recursion ends at the release
-    /// node: the default policy's value, simulated, or for a problem that restarts the
-    /// start's α-values that [`Mcvi::solve_restart`] solved for.
+    /// frequencies. Every node but the newest is in the cache ([`Mcvi::evaluate_alpha`]
+    /// evaluates them all whenever the graph's start or edges change), so the recursion is
+    /// one step deep; the release node's α is the default policy's value, simulated, or for
+    /// a problem that restarts the start's α-values.
     fn alpha_value(&self, alpha: &Alpha<P::State>, cursor: Cursor, state: &P::State) -> f64 {
         let s = self.pomdp.state_index(state);
         let cursor = match cursor {
@@ -616,24 +692,7 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             0.0
         } else {
             match cursor.node().and_then(|id| self.graph.node(id)) {
-                None => {
-                    let n = ALPHA_SAMPLES / 64;
-                    (0..n as u64)
-                        .map(|j| {
-                            let rng = &mut stream(self.params.seed, Purpose::Alpha, &[s as u64, j]);
-                            run(
-                                self.pomdp,
-                                &self.graph,
-                                state,
-                                Cursor::Default,
-                                rng,
-                                self.horizon,
-                            )
-                            .value
-                        })
-                        .sum::<f64>()
-                        / n as f64
-                }
+                None => return self.default_alpha(alpha, s, state),
                 Some(node) => {
                     let streak = match cursor {
                         Cursor::Node(_, streak) => streak,
@@ -656,6 +715,32 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             }
         };
         alpha.values.lock().expect("α cache").insert((cursor, s), v);
+        v
+    }
+
+    /// The default policy's value from `state` (index `s`), simulated once and cached.
+    fn default_alpha(&self, alpha: &Alpha<P::State>, s: usize, state: &P::State) -> f64 {
+        let key = (Cursor::Default, s);
+        if let Some(&v) = alpha.values.lock().expect("α cache").get(&key) {
+            return v;
+        }
+        let n = ALPHA_SAMPLES / 64;
+        let v = (0..n as u64)
+            .map(|j| {
+                let rng = &mut stream(self.params.seed, Purpose::Alpha, &[s as u64, j]);
+                run(
+                    self.pomdp,
+                    &self.graph,
+                    state,
+                    Cursor::Default,
+                    rng,
+                    self.horizon,
+                )
+                .value
+            })
+            .sum::<f64>()
+            / n as f64;
+        alpha.values.lock().expect("α cache").insert(key, v);
         v
     }
 
@@ -898,6 +983,7 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             self.tree.update_upper(b, gamma, self.pomdp.num_actions());
         }
         self.update_corners();
+        self.merge_dominated();
         self.update_start();
         self.check();
         self.trials += 1;
@@ -918,71 +1004,217 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         };
         if *self.graph.start() != start {
             self.graph.set_start(start);
-            self.solve_restart();
+            if self.pomdp.restarts() {
+                self.evaluate_alpha();
+            }
         }
     }
 
-    /// For a finite-state problem that restarts ([`Pomdp::restarts`]): every released walk
-    /// continues at the start node, so the start's α-values r enter every node's α. α is
-    /// affine in r (α(start) = c + M·r, the leaves being r or terminal), so r is solved
-    /// exactly from c and M, each column of M one evaluation of the start with a unit r;
-    /// the cache is then cleared so every node is evaluated with that r. A no-op otherwise.
-    fn solve_restart(&self) {
-        let (Some(alpha), &Start::Node(start)) = (&self.alpha, self.graph.start()) else {
+    /// Hansen's pruning, for a finite-state problem: a node whose α-vector another node's
+    /// dominates (at least as good from every state, better from one) is never needed.
+    /// Every edge into it, the start and every belief's best node are pointed at the node
+    /// that dominates it with the largest total α instead, which can only raise every
+    /// node's value (policy evaluation is monotone). The graph may then have cycles, and a
+    /// node made for one belief serves every walk that reaches an equivalent one — Tiger's
+    /// "heard left twice more than right", however the walk got there — which an acyclic
+    /// graph can only unroll up to its depth. A no-op for other problems.
+    fn merge_dominated(&mut self) {
+        let Some(alpha) = &self.alpha else {
             return;
         };
-        if !self.pomdp.restarts() {
-            return;
-        }
-        // The states with a representative: the only ones a sampled transition reaches.
-        let states: Vec<(usize, P::State)> = alpha
+        let states: Vec<P::State> = alpha
             .states
             .lock()
             .expect("α states")
             .iter()
-            .enumerate()
-            .filter_map(|(i, s)| s.clone().map(|s| (i, s)))
+            .flatten()
+            .cloned()
             .collect();
-        let n = states.len();
-        let width = states.last().map_or(0, |(i, _)| i + 1);
-        // Every cached α-value depends on r: a new r empties the cache.
-        let set = |r: Vec<f64>| {
-            *alpha.restart.write().expect("α restart") = r;
-            alpha.values.lock().expect("α cache").clear();
-        };
-        if start == RELEASE {
-            return set(Vec::new());
-        }
-        let at_start = |r: Vec<f64>| -> Vec<f64> {
-            set(r);
-            states
+        let n = self.graph.len();
+        let vectors: Vec<Vec<f64>> = (0..n as NodeId)
+            .map(|id| {
+                if id == RELEASE {
+                    return Vec::new();
+                }
+                states
+                    .iter()
+                    .map(|s| self.alpha_value(alpha, Cursor::Node(id, Streak::NONE), s))
+                    .collect()
+            })
+            .collect();
+        let total = |w: usize| vectors[w].iter().sum::<f64>();
+        let dominates = |w: usize, u: usize| {
+            vectors[w]
                 .iter()
-                .map(|(_, s)| self.alpha_value(alpha, Cursor::Node(start, Streak::NONE), s))
-                .collect()
+                .zip(&vectors[u])
+                .all(|(a, b)| *a >= b - DOMINANCE_SLACK)
+                && total(w) > total(u) + DOMINANCE_SLACK
         };
-        let c = at_start(vec![0.0; width]);
-        // a = I − M, row-major over the states with a representative.
-        let mut a = vec![vec![0.0; n]; n];
-        for (j, &(sj, _)) in states.iter().enumerate() {
-            let mut unit = vec![0.0; width];
-            unit[sj] = 1.0;
-            let column = at_start(unit);
-            for i in 0..n {
-                a[i][j] = f64::from(u8::from(i == j)) - (column[i] - c[i]);
+        let map: Vec<NodeId> = (0..n)
+            .map(|u| {
+                if u == RELEASE as usize {
+                    return RELEASE;
+                }
+                (1..n)
+                    .filter(|&w| w != u && dominates(w, u))
+                    .max_by(|&a, &b| total(a).total_cmp(&total(b)).then(b.cmp(&a)))
+                    .map_or(u as NodeId, |w| w as NodeId)
+            })
+            .collect();
+        if map.iter().enumerate().all(|(u, &w)| u as NodeId == w) {
+            return;
+        }
+        self.graph.redirect(|id| map[id as usize]);
+        for b in 0..self.tree.len() {
+            let belief = self.tree.get_mut(b as BeliefId);
+            belief.best = map[belief.best as usize];
+        }
+        self.evaluate_alpha();
+        // The values of the best graph and of the current one have moved: check again.
+        self.best.0 = self.best.0.map(|id| map[id as usize]);
+        self.best.1.mean = self.exact_value(&self.best.0);
+        self.checked = Start::ByObservation(Vec::new());
+    }
+
+    /// Every node's α-values on the sampled model for the graph as it is, into the α cache
+    /// ([`Mcvi::alpha_of`]); with a restart, the start's α-values become the restart vector.
+    /// A no-op for problems without α-values.
+    fn evaluate_alpha(&self) {
+        let Some(alpha) = &self.alpha else {
+            return;
+        };
+        let start = self.graph.start().clone();
+        let restart = self.restart_node(&start);
+        if restart.is_none() {
+            alpha.restart.write().expect("α restart").clear();
+        }
+        let v = self.alpha_of(alpha, &start);
+        let mut cache = alpha.values.lock().expect("α cache");
+        cache.retain(|(cursor, _), _| *cursor == Cursor::Default);
+        for (id, row) in v.iter().enumerate().skip(1) {
+            for (s, &x) in row.iter().enumerate() {
+                cache.insert((Cursor::Node(id as NodeId, Streak::NONE), s), x);
             }
         }
-        let x = solve_linear(a, c);
-        let mut r = vec![0.0; width];
-        for (&(si, _), v) in states.iter().zip(x) {
-            r[si] = v;
+        if let Some(start) = restart {
+            *alpha.restart.write().expect("α restart") = v[start as usize].clone();
         }
-        set(r);
+    }
+
+    /// The node a released walk continues at when the graph starts at `start`: the start
+    /// node of a problem that restarts ([`Pomdp::restarts`]), otherwise none (the default
+    /// policy runs).
+    fn restart_node(&self, start: &Start) -> Option<NodeId> {
+        match *start {
+            Start::Node(id) if self.pomdp.restarts() && id != RELEASE => Some(id),
+            _ => None,
+        }
+    }
+
+    /// Every node's α-values (by node id, then state index) on the sampled model if the
+    /// graph started at `start`, by Gauss–Seidel policy evaluation: the graph may have
+    /// cycles once dominated nodes are merged. A released walk continues at
+    /// [`Mcvi::restart_node`] or, without one, with the default policy's simulated value,
+    /// which is the release node's row.
+    fn alpha_of(&self, alpha: &Alpha<P::State>, start: &Start) -> Vec<Vec<f64>> {
+        let restart = self.restart_node(start);
+        // Sample every (state, node action) a walk can reach; sampling finds new states.
+        let n = self.graph.len();
+        let mut width = 0;
+        let states = loop {
+            let states: Vec<Option<P::State>> = alpha.states.lock().expect("α states").clone();
+            if states.len() == width {
+                break states;
+            }
+            width = states.len();
+            for (s, state) in states.iter().enumerate() {
+                if let Some(state) = state {
+                    for node in self.graph.nodes().iter().flatten() {
+                        self.transition(alpha, state, s, node.action);
+                    }
+                }
+            }
+        };
+        let default: Vec<f64> = states
+            .iter()
+            .enumerate()
+            .map(|(i, s)| match (s, restart) {
+                (Some(s), None) if !self.pomdp.is_terminal(s) => self.default_alpha(alpha, i, s),
+                _ => 0.0,
+            })
+            .collect();
+        let models: Vec<Vec<Option<std::sync::Arc<Transition>>>> = (0..n as NodeId)
+            .map(|id| {
+                states
+                    .iter()
+                    .enumerate()
+                    .map(|(s, state)| match (self.graph.node(id), state) {
+                        (Some(node), Some(state)) if !self.pomdp.is_terminal(state) => {
+                            Some(self.transition(alpha, state, s, node.action))
+                        }
+                        _ => None,
+                    })
+                    .collect()
+            })
+            .collect();
+        let gamma = self.pomdp.discount();
+        // Gauss–Seidel sweeps from the values cached so far (merging only raises them, and
+        // the fixed point does not depend on where the sweeps start).
+        let mut v: Vec<Vec<f64>> = {
+            let cache = alpha.values.lock().expect("α cache");
+            (0..n as NodeId)
+                .map(|id| {
+                    (0..width)
+                        .map(|s| {
+                            let key = (Cursor::Node(id, Streak::NONE), s);
+                            cache.get(&key).copied().unwrap_or(0.0)
+                        })
+                        .collect()
+                })
+                .collect()
+        };
+        for _ in 0..MAX_EVALUATION_SWEEPS {
+            let mut change: f64 = 0.0;
+            for id in 1..n as NodeId {
+                let Some(node) = self.graph.node(id) else {
+                    continue;
+                };
+                for s in 0..width {
+                    let Some(t) = &models[id as usize][s] else {
+                        continue;
+                    };
+                    let future: f64 = t
+                        .next
+                        .iter()
+                        .map(|&(sn, o, p)| {
+                            p * match (node.next[o], restart) {
+                                (RELEASE, Some(start)) => v[start as usize][sn],
+                                (RELEASE, None) => default[sn],
+                                (next, _) => v[next as usize][sn],
+                            }
+                        })
+                        .sum();
+                    let x = t.reward + gamma * future;
+                    change = change.max((x - v[id as usize][s]).abs());
+                    v[id as usize][s] = x;
+                }
+            }
+            if change <= EVALUATION_TOLERANCE {
+                break;
+            }
+        }
+        v[RELEASE as usize] = match restart {
+            Some(start) => v[start as usize].clone(),
+            None => default,
+        };
+        v
     }
 
     /// The nodes a backup at `id` may choose as successors: the release node, the best nodes
     /// of its children and of the entry beliefs, and the `candidate_pool` most recently
-    /// created nodes. Bounding the set keeps a backup's cost constant as the graph grows;
-    /// the children's best nodes are the ones the trial has just improved.
+    /// created nodes (every node, for a finite-state problem). Bounding the set keeps a
+    /// backup's cost constant as the graph grows; the children's best nodes are the ones
+    /// the trial has just improved.
     fn candidates(&self, id: BeliefId) -> Vec<NodeId> {
         let mut c: Vec<NodeId> = vec![RELEASE];
         if let Some(branches) = &self.tree.get(id).branches {
@@ -995,11 +1227,13 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         }
         c.extend(self.entries.iter().map(|e| self.tree.get(e.belief).best));
         let newest = self.graph.len() as NodeId;
-        c.extend(
-            newest
-                .saturating_sub(self.params.candidate_pool as NodeId)
-                .max(1)..newest,
-        );
+        // A finite-state problem's candidate costs an α lookup per observation and state
+        // (`rollout_memo`), not rollouts: every node is one.
+        let pool = match self.alpha {
+            Some(_) => newest,
+            None => self.params.candidate_pool as NodeId,
+        };
+        c.extend(newest.saturating_sub(pool).max(1)..newest);
         c.sort_unstable();
         c.dedup();
         c
@@ -1061,6 +1295,7 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             let more: Vec<Vec<f64>> = tasks
                 .par_iter()
                 .map(|&(a, c)| {
+                    let mut memo = Vec::new();
                     (used..upto)
                         .map(|i| {
                             let step = &steps[a][i];
@@ -1069,7 +1304,9 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
                             }
                             // Where the walk stands after this observation with c next.
                             let after = streak.then(step.observation);
-                            self.rollout(
+                            self.rollout_memo(
+                                &mut memo,
+                                step.observation,
                                 Cursor::following(c, after, self.pomdp),
                                 &step.state,
                                 Purpose::BackupSelect,
@@ -1232,20 +1469,46 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
     fn mean_value(&self, id: BeliefId, node: NodeId, key: &[u64]) -> f64 {
         let belief = self.tree.get(id);
         let (particles, streak) = (&belief.particles, belief.streak);
-        let values: Vec<f64> = particles
-            .par_iter()
-            .enumerate()
-            .map(|(i, s)| {
-                let k: Vec<u64> = key.iter().copied().chain([i as u64]).collect();
-                self.rollout(Cursor::at(node, streak), s, Purpose::BackupScore, &k)
-            })
-            .collect();
+        let value = |memo: &mut Vec<_>, (i, s): (usize, &P::State)| {
+            let k: Vec<u64> = key.iter().copied().chain([i as u64]).collect();
+            self.rollout_memo(
+                memo,
+                0,
+                Cursor::at(node, streak),
+                s,
+                Purpose::BackupScore,
+                &k,
+            )
+        };
+        let values: Vec<f64> = if self.alpha.is_some() {
+            let mut memo = Vec::new();
+            particles
+                .iter()
+                .enumerate()
+                .map(|p| value(&mut memo, p))
+                .collect()
+        } else {
+            particles
+                .par_iter()
+                .enumerate()
+                .map(|p| value(&mut Vec::new(), p))
+                .collect()
+        };
         values.iter().sum::<f64>() / values.len().max(1) as f64
     }
 }
 
 /// Samples of each (state, action) of a finite-state problem's one-step model.
 const ALPHA_SAMPLES: usize = 1 << 17;
+
+/// Policy evaluation of a finite-state problem's graph stops when no α-value moved by more
+/// than this in a sweep, or after this many sweeps (γ^20000 is negligible for any γ < 0.999).
+const EVALUATION_TOLERANCE: f64 = 1e-10;
+const MAX_EVALUATION_SWEEPS: usize = 20_000;
+
+/// α-values closer than this count as equal when one node is judged to dominate another:
+/// ten times what the evaluation leaves unconverged.
+const DOMINANCE_SLACK: f64 = 10.0 * EVALUATION_TOLERANCE;
 
 /// A finite-state problem's sampled one-step model and the α-values evaluated on it.
 struct Alpha<S> {
@@ -1350,34 +1613,6 @@ fn verdict(candidate: &[Outcome], best: &[Outcome], most: usize) -> Verdict {
     }
 }
 
-/// The solution x of a·x = b by Gaussian elimination with partial pivoting (a small, regular
-/// system: I − M of a discounted policy evaluation is diagonally dominant).
-fn solve_linear(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Vec<f64> {
-    let n = b.len();
-    for k in 0..n {
-        let pivot = (k..n)
-            .max_by(|&i, &j| a[i][k].abs().total_cmp(&a[j][k].abs()))
-            .expect("k < n");
-        a.swap(k, pivot);
-        b.swap(k, pivot);
-        let (upper, lower) = a.split_at_mut(k + 1);
-        let pivot_row = &upper[k];
-        for (i, row) in lower.iter_mut().enumerate() {
-            let f = row[k] / pivot_row[k];
-            for (x, p) in row[k..].iter_mut().zip(&pivot_row[k..]) {
-                *x -= f * p;
-            }
-            b[k + 1 + i] -= f * b[k];
-        }
-    }
-    let mut x = vec![0.0; n];
-    for k in (0..n).rev() {
-        let tail: f64 = (k + 1..n).map(|j| a[k][j] * x[j]).sum();
-        x[k] = (b[k] - tail) / a[k][k];
-    }
-    x
-}
-
 /// Index of the largest value (the first one on ties, so results are deterministic).
 /// In a node [`Mcvi::choose`] makes: an edge back to that node, resolved on insertion.
 const ITSELF: NodeId = NodeId::MAX;
@@ -1459,17 +1694,6 @@ mod tests {
             Verdict::Replace,
             "the first graph checked is kept"
         );
-    }
-
-    #[test]
-    fn linear_systems_are_solved_with_pivoting() {
-        // 0·x + 2·y = 4, 3·x + 1·y = 5: the first pivot must come from the second row.
-        let x = solve_linear(vec![vec![0.0, 2.0], vec![3.0, 1.0]], vec![4.0, 5.0]);
-        assert!(
-            (x[0] - 1.0).abs() < 1e-12 && (x[1] - 2.0).abs() < 1e-12,
-            "{x:?}"
-        );
-        assert!(solve_linear(Vec::new(), Vec::new()).is_empty());
     }
 
     #[test]

@@ -372,11 +372,11 @@ fn family_with_defaults() -> Vec<Report> {
     reports
 }
 
-/// The reported lower bound is an unbiased estimate with a 95% interval, so on one of ten
-/// variants it lies above the optimum by more than that interval one time in four by chance
-/// alone; the interval widened to 2.81 standard errors (99.5% per variant) keeps the
-/// family-wide chance of a false alarm at 5%.
-const FAMILY_WIDE: f64 = 2.81 / 1.96;
+/// The reported lower bound is an unbiased estimate with a 95% interval, so it lies above
+/// the optimum by more than that half-width with probability 2.5% per variant, on one of
+/// ten variants one time in five by chance alone; 2.576 standard errors (one-sided 99.5%
+/// per variant) keep the family-wide chance of a false alarm at 5%.
+const FAMILY_WIDE: f64 = 2.576 / 1.96;
 
 #[test]
 fn mcvi_with_defaults_bounds_every_tiger_optimum_reports_its_own_value_and_nears_it() {

@@ -58,11 +58,12 @@ pub struct SolverParams {
     /// Refill draws per missing particle when building a rare child belief.
     pub refill_factor: usize,
     /// Recently created nodes offered to every backup as successors, besides the
-    /// children's and the entries' best nodes.
+    /// children's and the entries' best nodes (a finite-state problem offers every node).
     pub candidate_pool: usize,
     /// Episodes of the independent simulation that gives the reported lower bound of the
     /// graph returned. While solving, every new graph is simulated on an eighth as many
-    /// episodes of other streams, and the best of them is the one returned.
+    /// episodes of other streams (a finite-state problem's is valued exactly instead), and
+    /// the best of them is the one returned.
     #[serde(default = "default_check_runs")]
     pub check_runs: usize,
 }
@@ -172,13 +173,15 @@ impl SolverParams {
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Progress {
     pub iteration: usize,
-    /// The value at b0 of the graph as it stands, by simulation on streams no choice of the
-    /// solver used (an unbiased estimate; the graph's value is a lower bound on the optimum).
+    /// The value at b0 of the best graph so far: while solving, by the check's simulation
+    /// (for a finite-state problem, exactly on the sampled model); at the end, by
+    /// simulation on streams no choice of the solver used (an unbiased estimate; the
+    /// graph's value is a lower bound on the optimum).
     pub lower_bound: f64,
-    /// Half-width of its 95% confidence interval.
+    /// Half-width of its 95% confidence interval (0 for an exact check).
     pub lower_ci95: f64,
-    /// Episodes behind it (an eighth to a half of `check_runs` while solving, all of them at
-    /// the end).
+    /// Episodes behind it (an eighth to a half of `check_runs` while solving, 0 for an exact
+    /// check, all of them at the end).
     pub lower_runs: usize,
     /// Upper bound on the optimal value at b0: the problem's per-state bound tightened by
     /// Bellman updates over the belief tree (and by interpolation for finite-state problems).
@@ -266,12 +269,13 @@ pub struct Mcvi<'a, P: Pomdp> {
     /// The start most recently checked.
     checked: Start,
     /// A finite-state problem whose walk never re-enters the graph by an initial observation
-    /// and whose streaks do not matter (a restart at the single start node is evaluated
-    /// for, [`Mcvi::evaluate_alpha`]): α-values, the value of continuing at a cursor from a
-    /// state, each evaluated once and reused by every backup.
+    /// and whose streaks do not matter ([`Pomdp::max_run`] is never set; other problems keep
+    /// their rollouts): α-values, the value of continuing at a node from a state on the
+    /// sampled model, cached and re-evaluated whenever the graph's start or edges change.
     alpha: Option<Alpha<P::State>>,
-    /// Whether a walk's streak changes what it does ([`Pomdp::max_run`] limits some run).
-    streaks_matter: bool,
+    /// Nodes merged into a node that dominates them: nothing refers to them any more, and
+    /// they are neither candidates nor merged again.
+    retired: Vec<bool>,
 }
 
 /// Solves `pomdp` with `params`, reporting to `observer` after every trial.
@@ -424,7 +428,7 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             checked: Start::ByObservation(Vec::new()),
             alpha: (pomdp.num_states().is_some() && !by_observation && !streaks_matter)
                 .then(Alpha::default),
-            streaks_matter,
+            retired: Vec::new(),
         };
 
         if let Some(alpha) = &solver.alpha {
@@ -539,7 +543,7 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
     }
 
     /// Checks the graph if its start changed since the last check (its value changes only
-    /// then) and keeps it as the best if it beats the best so far by more than the 95%
+    /// then, or when dominated nodes are merged) and keeps it as the best if it beats the best so far by more than the 95%
     /// interval of their paired difference. All checks run on the same episodes (common
     /// random numbers), and the margin keeps a graph that is no better from winning by the
     /// luck of those episodes: the graph returned improves with solve time, not with noise.
@@ -670,15 +674,18 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
     /// α at (`cursor`, `state`) of a finite-state problem, by the one-step recursion of
     /// policy evaluation on the sampled model: a node's α is its action's mean reward plus
     /// γ times its successors' α-values weighted by the sampled (next state, observation)
-    /// frequencies. Every node but the newest is in the cache ([`Mcvi::evaluate_alpha`]
-    /// evaluates them all whenever the graph's start or edges change), so the recursion is
-    /// one step deep; the release node's α is the default policy's value, simulated, or for
-    /// a problem that restarts the start's α-values.
+    /// frequencies; the release node's α is the default policy's value, simulated, or for
+    /// a problem that restarts the start's α-values. Streaks never matter here (such
+    /// problems keep their rollouts). [`Mcvi::evaluate_alpha`] caches every node whenever
+    /// the graph's start or edges change; nodes made since then are evaluated here, and
+    /// their successors are older nodes or other new ones, so the recursion ends on cached
+    /// values (a node whose edge points at itself, which only a problem that may not
+    /// release makes on its first backup, would not).
     fn alpha_value(&self, alpha: &Alpha<P::State>, cursor: Cursor, state: &P::State) -> f64 {
         let s = self.pomdp.state_index(state);
         let cursor = match cursor {
-            Cursor::Node(id, _) if !self.streaks_matter => Cursor::Node(id, Streak::NONE),
-            c => c,
+            Cursor::Node(id, _) => Cursor::Node(id, Streak::NONE),
+            Cursor::Default => Cursor::Default,
         };
         if cursor == Cursor::Default {
             if let Some(&v) = alpha.restart.read().expect("α restart").get(s) {
@@ -694,16 +701,12 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             match cursor.node().and_then(|id| self.graph.node(id)) {
                 None => return self.default_alpha(alpha, s, state),
                 Some(node) => {
-                    let streak = match cursor {
-                        Cursor::Node(_, streak) => streak,
-                        Cursor::Default => Streak::NONE,
-                    };
                     let t = self.transition(alpha, state, s, node.action);
                     let future: f64 = t
                         .next
                         .iter()
                         .map(|&(next, o, p)| {
-                            let after = Cursor::following(node.next[o], streak.then(o), self.pomdp);
+                            let after = Cursor::at(node.next[o], Streak::NONE);
                             let rep = alpha.states.lock().expect("α states")[next]
                                 .clone()
                                 .expect("a sampled state has a representative");
@@ -1022,47 +1025,46 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         let Some(alpha) = &self.alpha else {
             return;
         };
-        let states: Vec<P::State> = alpha
-            .states
-            .lock()
-            .expect("α states")
-            .iter()
-            .flatten()
-            .cloned()
-            .collect();
         let n = self.graph.len();
-        let vectors: Vec<Vec<f64>> = (0..n as NodeId)
-            .map(|id| {
-                if id == RELEASE {
-                    return Vec::new();
-                }
-                states
-                    .iter()
-                    .map(|s| self.alpha_value(alpha, Cursor::Node(id, Streak::NONE), s))
-                    .collect()
-            })
-            .collect();
-        let total = |w: usize| vectors[w].iter().sum::<f64>();
+        self.retired.resize(n, false);
+        // Judged as the graph stands and, if the best graph restarts elsewhere, as it would
+        // stand from the best graph's start too: neither graph's value may fall.
+        let current = self.graph.start().clone();
+        let mut evaluations = vec![self.alpha_of(alpha, &current)];
+        if self.restart_node(&self.best.0) != self.restart_node(&current) {
+            evaluations.push(self.alpha_of(alpha, &self.best.0));
+        }
+        let total = |e: &[Vec<f64>], w: usize| e[w].iter().sum::<f64>();
         let dominates = |w: usize, u: usize| {
-            vectors[w]
-                .iter()
-                .zip(&vectors[u])
-                .all(|(a, b)| *a >= b - DOMINANCE_SLACK)
-                && total(w) > total(u) + DOMINANCE_SLACK
+            evaluations.iter().all(|e| {
+                e[w].iter()
+                    .zip(&e[u])
+                    .all(|(a, b)| *a >= b - DOMINANCE_SLACK)
+                    && total(e, w) > total(e, u) + DOMINANCE_SLACK
+            })
         };
+        let live = |id: usize| !self.retired[id];
         let map: Vec<NodeId> = (0..n)
             .map(|u| {
-                if u == RELEASE as usize {
-                    return RELEASE;
+                if u == RELEASE as usize || !live(u) {
+                    return u as NodeId;
                 }
                 (1..n)
-                    .filter(|&w| w != u && dominates(w, u))
-                    .max_by(|&a, &b| total(a).total_cmp(&total(b)).then(b.cmp(&a)))
+                    .filter(|&w| w != u && live(w) && dominates(w, u))
+                    .max_by(|&a, &b| {
+                        let e = &evaluations[0];
+                        total(e, a).total_cmp(&total(e, b)).then(b.cmp(&a))
+                    })
                     .map_or(u as NodeId, |w| w as NodeId)
             })
             .collect();
         if map.iter().enumerate().all(|(u, &w)| u as NodeId == w) {
             return;
+        }
+        for (u, &w) in map.iter().enumerate() {
+            if u as NodeId != w {
+                self.retired[u] = true;
+            }
         }
         self.graph.redirect(|id| map[id as usize]);
         for b in 0..self.tree.len() {
@@ -1089,10 +1091,17 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             alpha.restart.write().expect("α restart").clear();
         }
         let v = self.alpha_of(alpha, &start);
+        let sampled: Vec<bool> = alpha
+            .states
+            .lock()
+            .expect("α states")
+            .iter()
+            .map(Option::is_some)
+            .collect();
         let mut cache = alpha.values.lock().expect("α cache");
         cache.retain(|(cursor, _), _| *cursor == Cursor::Default);
         for (id, row) in v.iter().enumerate().skip(1) {
-            for (s, &x) in row.iter().enumerate() {
+            for (s, &x) in row.iter().enumerate().filter(|&(s, _)| sampled[s]) {
                 cache.insert((Cursor::Node(id as NodeId, Streak::NONE), s), x);
             }
         }
@@ -1118,23 +1127,25 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
     /// which is the release node's row.
     fn alpha_of(&self, alpha: &Alpha<P::State>, start: &Start) -> Vec<Vec<f64>> {
         let restart = self.restart_node(start);
-        // Sample every (state, node action) a walk can reach; sampling finds new states.
+        // Sample every (state, action) from the states known until no new state appears, so
+        // that any state a later node's action reaches has its α-values already.
         let n = self.graph.len();
-        let mut width = 0;
+        let mut known = 0;
         let states = loop {
             let states: Vec<Option<P::State>> = alpha.states.lock().expect("α states").clone();
-            if states.len() == width {
+            if states.iter().flatten().count() == known {
                 break states;
             }
-            width = states.len();
+            known = states.iter().flatten().count();
             for (s, state) in states.iter().enumerate() {
                 if let Some(state) = state {
-                    for node in self.graph.nodes().iter().flatten() {
-                        self.transition(alpha, state, s, node.action);
+                    for action in 0..self.pomdp.num_actions() {
+                        self.transition(alpha, state, s, action);
                     }
                 }
             }
         };
+        let width = states.len();
         let default: Vec<f64> = states
             .iter()
             .enumerate()
@@ -1199,7 +1210,8 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
                     v[id as usize][s] = x;
                 }
             }
-            if change <= EVALUATION_TOLERANCE {
+            // A sweep that moves nothing by more than δ leaves an error of at most δ·γ/(1 − γ).
+            if change <= EVALUATION_TOLERANCE * (1.0 - gamma) {
                 break;
             }
         }
@@ -1233,7 +1245,10 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             Some(_) => newest,
             None => self.params.candidate_pool as NodeId,
         };
-        c.extend(newest.saturating_sub(pool).max(1)..newest);
+        c.extend(
+            (newest.saturating_sub(pool).max(1)..newest)
+                .filter(|&id| !self.retired.get(id as usize).copied().unwrap_or(false)),
+        );
         c.sort_unstable();
         c.dedup();
         c
@@ -1340,6 +1355,10 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         };
         let node_id = self.graph.insert(node);
         let created = self.graph.len() > before;
+        // A retired node the backup made again is in use again.
+        if let Some(retired) = self.retired.get_mut(node_id as usize) {
+            *retired = false;
+        }
         // Keep the new node only if it beats the belief's best node on common random numbers;
         // then report the winner's value on a stream that took no part in any choice, so the
         // lower bound is an unbiased estimate and not the maximum of noisy ones.
@@ -1501,8 +1520,9 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
 /// Samples of each (state, action) of a finite-state problem's one-step model.
 const ALPHA_SAMPLES: usize = 1 << 17;
 
-/// Policy evaluation of a finite-state problem's graph stops when no α-value moved by more
-/// than this in a sweep, or after this many sweeps (γ^20000 is negligible for any γ < 0.999).
+/// Policy evaluation of a finite-state problem's graph stops when its α-values are within
+/// this of the fixed point, or after this many sweeps (γ^20000 is negligible for any
+/// γ < 0.999).
 const EVALUATION_TOLERANCE: f64 = 1e-10;
 const MAX_EVALUATION_SWEEPS: usize = 20_000;
 

@@ -75,17 +75,21 @@ echo "== fuzzing: every cargo-fuzz target, briefly"
 await "$fuzz_build" target/background/fuzz-build.log "building the fuzz targets"
 scripts/fuzz.sh 5
 
-echo "== Tiger: the solved graph against the exact optimum, with the default solver settings"
-tiger=$(cargo run --release --locked --quiet --example tiger -- --json)
+echo "== Tiger family: every variant's solved graph against its exact optimum, with the default solver settings"
+tiger=$(cargo run --release --locked --quiet --example tiger -- --family --json)
 echo "$tiger"
 python3 - "$tiger" <<'PY'
 import json, sys
-r = json.loads(sys.argv[1])
-# ≥ 98% of the optimum, an upper bound above it, and well within 20 s (8 s on an idle
-# 2-core machine; CI gets slack).
-ok = r["ratio"] >= 0.98 and r["upper_bound"] >= r["exact"] and r["seconds"] <= 20.0 * 1.5
-print(("1 passed, 0 failed" if ok else "0 passed, 1 failed") + ": tiger value %.3f ± %.3f (exact %.3f, ratio %.4f), bounds [%.3f, %.3f], in %.1f s" % (r["value"], r["ci95"], r["exact"], r["ratio"], r["lower_bound"], r["upper_bound"], r["seconds"]))
-sys.exit(0 if ok else 1)
+reports = json.loads(sys.argv[1])
+# Each variant: ≥ 98% of the optimum, an upper bound above it, and within 20 s (1–5 s on an
+# idle 2-core machine, docs/solver.md; CI gets slack).
+failed = 0
+for r in reports:
+    ok = r["ratio"] >= 0.98 and r["upper_bound"] >= r["exact"] and r["seconds"] <= 20.0 * 1.5
+    failed += not ok
+    print("%s %s: value %.3f ± %.3f (exact %.3f, ratio %.4f), bounds [%.3f, %.3f], in %.1f s" % ("ok" if ok else "FAILED", r["name"], r["value"], r["ci95"], r["exact"], r["ratio"], r["lower_bound"], r["upper_bound"], r["seconds"]))
+print("%d passed, %d failed: the Tiger family" % (len(reports) - failed, failed))
+sys.exit(1 if failed or not reports else 0)
 PY
 
 echo "== independent pymavlink peer against the daemon (tests/peer/px4_peer.py)"

@@ -445,17 +445,29 @@ fn has_cycle(graph: &PolicyGraph) -> bool {
 }
 
 #[test]
-fn a_noisy_tigers_solved_graph_listens_in_cycles() {
+fn a_noisy_tigers_solved_graph_listens_in_cycles_the_same_on_one_and_two_threads() {
     // The optimum listens until one side has been heard five times more than the other: an
     // acyclic graph can only unroll that count, a merged one returns to the node that
-    // stands for it however the walk got there.
+    // stands for it however the walk got there. Merges, Gauss–Seidel evaluation and exact
+    // checks give the same graph whatever the thread count.
     let (_, tiger) = family()
         .into_iter()
         .find(|(name, _)| name == "noisy-deadly")
         .expect("the family has noisy-deadly");
-    let solution = solve(&tiger, &SolverParams::default(), &mut |_: &Progress| {
-        Control::Continue
-    });
-    assert!(has_cycle(&solution.graph), "{:?}", solution.graph);
-    assert!(solution.graph.validate(3).is_ok());
+    let on = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("a thread pool")
+            .install(|| {
+                solve(&tiger, &SolverParams::default(), &mut |_: &Progress| {
+                    Control::Continue
+                })
+            })
+    };
+    let (one, two) = (on(1), on(2));
+    assert!(has_cycle(&two.graph), "{:?}", two.graph);
+    assert!(two.graph.validate(3).is_ok());
+    assert_eq!(one.graph, two.graph);
+    assert_eq!(one.progress, two.progress);
 }

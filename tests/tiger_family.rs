@@ -13,7 +13,6 @@ mod exact;
 mod model;
 
 use px4_cas::pomdp::evaluate::{evaluate, Controller};
-use px4_cas::pomdp::graph::{NodeId, PolicyGraph};
 use px4_cas::pomdp::mcvi::{solve, Control, Progress, SolverParams};
 
 use compare::{solve_and_compare, Report, EVAL_RUNS, EVAL_SEED, EVAL_STEPS};
@@ -423,27 +422,6 @@ fn mcvi_with_defaults_bounds_every_tiger_optimum_reports_its_own_value_and_nears
     }
 }
 
-/// Whether some walk through `graph`'s edges (not counting a release's restart at the
-/// start) comes back to a node it has left.
-fn has_cycle(graph: &PolicyGraph) -> bool {
-    // 0: unvisited, 1: on the current path, 2: done.
-    fn visit(graph: &PolicyGraph, id: NodeId, marks: &mut [u8]) -> bool {
-        match marks[id as usize] {
-            1 => return true,
-            2 => return false,
-            _ => {}
-        }
-        marks[id as usize] = 1;
-        let found = graph
-            .node(id)
-            .is_some_and(|n| n.next.iter().any(|&s| visit(graph, s, marks)));
-        marks[id as usize] = 2;
-        found
-    }
-    let mut marks = vec![0; graph.len()];
-    (0..graph.len() as NodeId).any(|id| visit(graph, id, &mut marks))
-}
-
 #[test]
 fn a_noisy_tigers_solved_graph_listens_in_cycles_the_same_on_one_and_two_threads() {
     // The optimum listens until one side has been heard five times more than the other: an
@@ -466,7 +444,11 @@ fn a_noisy_tigers_solved_graph_listens_in_cycles_the_same_on_one_and_two_threads
             })
     };
     let (one, two) = (on(1), on(2));
-    assert!(has_cycle(&two.graph), "{:?}", two.graph);
+    assert!(
+        two.graph.oldest_first().is_none(),
+        "no cycle: {:?}",
+        two.graph
+    );
     assert!(two.graph.validate(3).is_ok());
     assert_eq!(one.graph, two.graph);
     assert_eq!(one.progress, two.progress);

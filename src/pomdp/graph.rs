@@ -306,6 +306,50 @@ impl PolicyGraph {
         }
     }
 
+    /// The graph renumbered so that every node's successors are older than it (children
+    /// first), as acyclic solver graphs are; `None` if it has a cycle (a hand-written graph,
+    /// or a finite-state problem's solved one, may).
+    pub fn oldest_first(&self) -> Option<PolicyGraph> {
+        #[derive(Clone, Copy, PartialEq)]
+        enum Mark {
+            New,
+            Open,
+            Done(NodeId),
+        }
+        fn visit(
+            graph: &PolicyGraph,
+            id: NodeId,
+            marks: &mut [Mark],
+            order: &mut Vec<NodeId>,
+        ) -> bool {
+            match marks[id as usize] {
+                Mark::Done(_) => return true,
+                Mark::Open => return false,
+                Mark::New => {}
+            }
+            marks[id as usize] = Mark::Open;
+            let next = graph.node(id).map_or(&[][..], |n| &n.next[..]);
+            if !next.iter().all(|&n| visit(graph, n, marks, order)) {
+                return false;
+            }
+            marks[id as usize] = Mark::Done(order.len() as NodeId);
+            order.push(id);
+            true
+        }
+        let graph = self;
+        let mut marks = vec![Mark::New; graph.len()];
+        let mut order = Vec::with_capacity(graph.len());
+        for id in 0..graph.len() as NodeId {
+            if !visit(graph, id, &mut marks, &mut order) {
+                return None;
+            }
+        }
+        Some(graph.renumbered(&order, |id| match marks[id as usize] {
+            Mark::Done(new) => new,
+            _ => unreachable!("every node was numbered"),
+        }))
+    }
+
     /// Checks that every edge and start points at a node, every node has an action below
     /// `num_actions` and a successor for every observation, and node 0 is the release node.
     pub fn validate(&self, num_actions: usize) -> Result<(), String> {

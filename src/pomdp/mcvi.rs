@@ -352,7 +352,7 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         }
         warm.validate(pomdp.num_actions())
             .map_err(|e| format!("the warm start is not a valid graph: {e}"))?;
-        let ordered = oldest_first(warm);
+        let ordered = warm.oldest_first();
         Self::starting(pomdp, params, Some(ordered.as_ref().unwrap_or(warm)))
     }
 
@@ -1577,43 +1577,6 @@ enum Verdict {
     Keep,
     /// Better on average but within chance: look again on this many episodes.
     Extend(usize),
-}
-
-/// `graph` renumbered so that every node's successors are older than it (children first),
-/// as the solver's graphs are; `None` if it has a cycle (a hand-written graph may).
-fn oldest_first(graph: &PolicyGraph) -> Option<PolicyGraph> {
-    #[derive(Clone, Copy, PartialEq)]
-    enum Mark {
-        New,
-        Open,
-        Done(NodeId),
-    }
-    fn visit(graph: &PolicyGraph, id: NodeId, marks: &mut [Mark], order: &mut Vec<NodeId>) -> bool {
-        match marks[id as usize] {
-            Mark::Done(_) => return true,
-            Mark::Open => return false,
-            Mark::New => {}
-        }
-        marks[id as usize] = Mark::Open;
-        let next = graph.node(id).map_or(&[][..], |n| &n.next[..]);
-        if !next.iter().all(|&n| visit(graph, n, marks, order)) {
-            return false;
-        }
-        marks[id as usize] = Mark::Done(order.len() as NodeId);
-        order.push(id);
-        true
-    }
-    let mut marks = vec![Mark::New; graph.len()];
-    let mut order = Vec::with_capacity(graph.len());
-    for id in 0..graph.len() as NodeId {
-        if !visit(graph, id, &mut marks, &mut order) {
-            return None;
-        }
-    }
-    Some(graph.renumbered(&order, |id| match marks[id as usize] {
-        Mark::Done(new) => new,
-        _ => unreachable!("every node was numbered"),
-    }))
 }
 
 /// The verdict on `candidate` against `best` (same episodes), looking at no more than

@@ -64,11 +64,12 @@ struct Spec {
     vehicle_boot_s: f64,
 }
 
-/// Flies the opposite encounter with the shipped configuration; the vehicle boots
+/// Flies the opposite encounter with the L/R/N flight policy's configuration (whose
+/// horizontal-only avoidance the decision phase moves most); the vehicle boots
 /// `vehicle_boot_s` after the daemon and starts its mission `mission_start_s` after boot.
 fn fly(vehicle_boot_s: f64, mission_start_s: f64) -> Flight {
     fly_spec(&Spec {
-        config: "config/px4-cas.toml",
+        config: "config/px4-cas-flight.toml",
         scenario: Scenario::Opposite,
         seed: 2026,
         vehicle: VehicleParams {
@@ -252,10 +253,11 @@ fn model_3d() -> ModelParams {
     ModelParams::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("config/model-3d.toml")).unwrap()
 }
 
-/// The shipped 3-D configuration flying `scenario` for `seed` on the default bench vehicle.
+/// The shipped configuration (the 3-D policy) flying `scenario` for `seed` on the default
+/// bench vehicle.
 fn fly_3d(scenario: Scenario, seed: u64, vehicle: VehicleParams) -> Flight {
     fly_spec(&Spec {
-        config: "config/px4-cas-3d.toml",
+        config: "config/px4-cas.toml",
         scenario,
         seed,
         vehicle,

@@ -12,9 +12,18 @@ fn px4_cas(args: &[&str]) -> Output {
         .expect("px4-cas runs")
 }
 
+fn config(name: &str) -> String {
+    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(name)).unwrap()
+}
+
+/// The shipped configuration (the 3-D policy).
 fn shipped() -> String {
-    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("config/px4-cas.toml"))
-        .unwrap()
+    config("config/px4-cas.toml")
+}
+
+/// The shipped configuration flying the L/R/N flight policy.
+fn flight() -> String {
+    config("config/px4-cas-flight.toml")
 }
 
 fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
@@ -60,7 +69,7 @@ fn unknown_keys_and_bad_values_are_located() {
     refused(
         &shipped().replace("stale_s = 3.0", "stale = 3.0"),
         &[
-            "px4-cas.toml:54: key `traffic.stale`",
+            "px4-cas.toml:56: key `traffic.stale`",
             "unknown field `stale`",
         ],
     );
@@ -98,7 +107,7 @@ fn a_bad_policy_stops_start_up() {
     let dir = tempfile::tempdir().unwrap();
     let policy = write(dir.path(), "broken.json", "{\"format\": \"px4-cas-policy\"");
     refused(
-        &shipped().replace("policies/flight.json", policy.to_str().unwrap()),
+        &shipped().replace("policies/3d.json", policy.to_str().unwrap()),
         &[policy.to_str().unwrap()],
     );
 }
@@ -113,15 +122,16 @@ fn settings(text: &str) -> Vec<String> {
 
 #[test]
 fn a_3d_policy_flies_with_its_model_and_is_refused_with_a_plane_one() {
-    // The shipped 3-D configuration is the shipped one but for its policy and model.
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let three_d = std::fs::read_to_string(root.join("config/px4-cas-3d.toml")).unwrap();
+    // The shipped configuration flies the 3-D policy; the flight one is the same file but
+    // for its policy and model.
     let expected = shipped()
-        .replace("policies/flight.json", "policies/3d.json")
-        .replace("config/model-flight.toml", "config/model-3d.toml");
-    assert_eq!(settings(&three_d), settings(&expected));
-    let o = px4_cas(&["config", "check", "config/px4-cas-3d.toml", "--json"]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        .replace("policies/3d.json", "policies/flight.json")
+        .replace("config/model-3d.toml", "config/model-flight.toml");
+    assert_eq!(settings(&flight()), settings(&expected));
+    for file in ["config/px4-cas.toml", "config/px4-cas-flight.toml"] {
+        let o = px4_cas(&["config", "check", file, "--json"]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
     for (policy, model, theirs, ours) in [
         (
             "policies/3d.json",
@@ -136,7 +146,7 @@ fn a_3d_policy_flies_with_its_model_and_is_refused_with_a_plane_one() {
             "3-D ([vertical]: climb, descend, hold)",
         ),
     ] {
-        let text = shipped()
+        let text = flight()
             .replace("policies/flight.json", policy)
             .replace("config/model-flight.toml", model)
             .replace(
@@ -166,7 +176,7 @@ fn a_negative_floor_is_refused() {
 
 #[test]
 fn a_policy_for_another_sensor_is_refused_even_when_overridden() {
-    let text = shipped()
+    let text = flight()
         .replace("policies/flight.json", "policies/informed.json")
         .replace(
             "allow_model_mismatch = false",
@@ -190,7 +200,7 @@ fn a_policy_for_another_model_is_refused_unless_overridden() {
         .unwrap()
         .replace("detection_range_m = 10.0", "detection_range_m = 12.0");
     let model = write(dir.path(), "model.toml", &model);
-    let text = shipped().replace("config/model-flight.toml", model.to_str().unwrap());
+    let text = flight().replace("config/model-flight.toml", model.to_str().unwrap());
     refused(
         &text,
         &[
@@ -232,7 +242,7 @@ fn key_files_are_refused_unless_private_present_and_of_a_key_length() {
     let dir = tempfile::tempdir().unwrap();
     let key = dir.path().join("mavlink-key");
     let shown = key.to_str().unwrap();
-    let line = "px4-cas.toml:17: key `links.autopilot.key_file`";
+    let line = "px4-cas.toml:19: key `links.autopilot.key_file`";
     refused(
         &signed(&key),
         &[line, shown, "No such file", "head -c 32 /dev/urandom"],
@@ -282,7 +292,7 @@ fn listening_on_every_interface_needs_signatures() {
     refused(
         &wildcard,
         &[
-            "px4-cas.toml:12: key `links.autopilot.address`",
+            "px4-cas.toml:14: key `links.autopilot.address`",
             "listens on every interface",
             "signing = \"require\"",
         ],

@@ -224,11 +224,12 @@ impl Peer {
     }
 }
 
-/// The shipped configuration listening on `port`, recording into `dir`, with `edits`
+/// The shipped configuration flying the L/R/N flight policy (whose L/R observations and
+/// "on RIGHT" these tests read) listening on `port`, recording into `dir`, with `edits`
 /// (text replacements) applied, written to `dir/px4-cas.toml`.
 fn config_file(dir: &Path, port: u16, edits: &[(&str, &str)]) -> std::path::PathBuf {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let mut config = std::fs::read_to_string(root.join("config/px4-cas.toml"))
+    let mut config = std::fs::read_to_string(root.join("config/px4-cas-flight.toml"))
         .unwrap()
         .replace("udpin:127.0.0.1:14540", &format!("udpin:127.0.0.1:{port}"))
         .replace(

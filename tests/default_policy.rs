@@ -171,37 +171,52 @@ fn policy_info_reports_the_walk_each_shipped_policy_was_solved_for() {
     }
 }
 
-/// The policy the shipped daemon configuration flies banks away from a head-on intruder
-/// first seen close ahead, on either side. The daemon re-enters the graph so after a
-/// telemetry gap (`tests/faults.rs`, "telemetry gap"); a policy whose entry flies straight
-/// collides there (docs/experiments.md, "The informed policy").
+/// The policies the shipped daemon configurations fly avoid a head-on intruder first seen
+/// close ahead, on either side: the L/R/N flight policy banks away from it, the 3-D policy
+/// (the shipped `config/px4-cas.toml`) banks away, climbs or descends — never flies on
+/// straight or hovers in its path. The daemon re-enters the graph so after a telemetry gap
+/// (`tests/faults.rs`, "telemetry gap"); a policy whose entry flies straight collides there
+/// (docs/experiments.md, "The informed policy").
 #[test]
-fn the_daemons_policy_banks_away_from_a_close_head_on_intruder_at_first_sight() {
+fn the_daemons_policies_avoid_a_close_head_on_intruder_at_first_sight() {
     use px4_cas::cas::classifier::{classify, Intruder, Own};
     use px4_cas::cas::executor::McviExecutor;
     use px4_cas::cas::{Avoidance, Command};
     use px4_cas::encounter::geometry::{Pose, Turn};
+    use px4_cas::encounter::vertical::Manoeuvre;
     use std::f64::consts::FRAC_PI_2;
 
-    let text = std::fs::read_to_string(root().join("config/px4-cas.toml")).unwrap();
-    let config: toml::Value = toml::from_str(&text).unwrap();
-    let file = config["policy"]["file"].as_str().expect("[policy] file");
-    let policy = std::sync::Arc::new(EncounterPolicy::load(&root().join(file)).unwrap());
-    let own = Own::flying(Pose::new(0.0, 0.0, FRAC_PI_2), 1.0);
-    // 4 m ahead, 0.5 m to the East (right) or West (left), flying South at our speed.
-    for (x_m, away) in [(0.5, Turn::Left), (-0.5, Turn::Right)] {
-        let intruder = Intruder::flying(7, &Pose::new(x_m, 4.0, -FRAC_PI_2), 1.0);
-        let mut executor = McviExecutor::new(policy.clone());
-        let sensor = executor
-            .sensor()
-            .expect("a policy brings its sensor")
-            .clone();
-        let seen = classify(&sensor, &own, &[intruder]).observation;
-        assert_eq!(
-            executor.decide(seen),
-            Command::Bank(away),
-            "{file}: intruder 4 m ahead, {x_m} m East, seen as {}",
-            sensor.name(seen)
-        );
+    for (config_file, vertical) in [
+        ("config/px4-cas.toml", true),
+        ("config/px4-cas-flight.toml", false),
+    ] {
+        let text = std::fs::read_to_string(root().join(config_file)).unwrap();
+        let config: toml::Value = toml::from_str(&text).unwrap();
+        let file = config["policy"]["file"].as_str().expect("[policy] file");
+        let policy = std::sync::Arc::new(EncounterPolicy::load(&root().join(file)).unwrap());
+        assert_eq!(policy.model.is_3d(), vertical, "{config_file}: {file}");
+        let own = Own::flying(Pose::new(0.0, 0.0, FRAC_PI_2), 1.0);
+        // 4 m ahead, 0.5 m to the East (right) or West (left), flying South at our speed.
+        for (x_m, away) in [(0.5, Turn::Left), (-0.5, Turn::Right)] {
+            let intruder = Intruder::flying(7, &Pose::new(x_m, 4.0, -FRAC_PI_2), 1.0);
+            let mut executor = McviExecutor::new(policy.clone());
+            let sensor = executor
+                .sensor()
+                .expect("a policy brings its sensor")
+                .clone();
+            let seen = classify(&sensor, &own, &[intruder]).observation;
+            let command = executor.decide(seen);
+            let avoids = command == Command::Bank(away)
+                || (vertical
+                    && matches!(
+                        command,
+                        Command::Manoeuvre(Manoeuvre::Climb | Manoeuvre::Descend)
+                    ));
+            assert!(
+                avoids,
+                "{file}: intruder 4 m ahead, {x_m} m East, seen as {}: {command:?}",
+                sensor.name(seen)
+            );
+        }
     }
 }

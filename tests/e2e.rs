@@ -1,8 +1,10 @@
 //! End to end over loopback UDP: `px4-cas run` (the daemon, as deployed) against the bench
 //! vehicle and the injector, each its own process (`bench::rig`), in real time.
 //!
-//! Two flights run at once in threads (each ≈ 40 s): the opposite and a random encounter
-//! flown normally. The faults (OFFBOARD refused, pilot take-over, telemetry loss, the
+//! Five flights run at once in threads (each ≈ 40 s): the opposite and a random encounter
+//! flown by the L/R/N flight policy (`config/px4-cas-flight.toml`), a crossing by the
+//! informed policy, and the opposite and a crossing by the shipped configuration
+//! (`config/px4-cas.toml`, the 3-D policy). The faults (OFFBOARD refused, pilot take-over, telemetry loss, the
 //! injector dying, and the rest) are tests/faults.rs. Every child is killed and reaped by
 //! the rig's guards whatever happens; every wait has a deadline.
 //!
@@ -133,7 +135,7 @@ fn near_the_simulator(f: &Flight, scenario: Scenario, seed: u64) -> Result<(), S
 
 fn normal(scenario: Scenario, seed: u64) -> Result<(), String> {
     let dir = tempfile::tempdir().unwrap();
-    let config = root().join("config/px4-cas.toml");
+    let config = root().join("config/px4-cas-flight.toml");
     let f = flown_with(config, "flight.json", dir.path(), scenario, seed)?;
     no_flip_back(&f)?;
     eprintln!(
@@ -157,13 +159,13 @@ fn normal(scenario: Scenario, seed: u64) -> Result<(), String> {
 /// no NMAC, OFFBOARD entered and left, the release reported, the mission completed.
 fn informed(scenario: Scenario, seed: u64) -> Result<(), String> {
     let dir = tempfile::tempdir().unwrap();
-    let shipped = std::fs::read_to_string(root().join("config/px4-cas.toml")).unwrap();
+    let flight = std::fs::read_to_string(root().join("config/px4-cas-flight.toml")).unwrap();
     let config = dir.path().join("informed.toml");
     let policy = root().join("policies/informed.json");
     let model = root().join("config/model-informed.toml");
     std::fs::write(
         &config,
-        shipped
+        flight
             .replace(
                 "file = \"policies/flight.json\"",
                 &format!("file = {:?}", policy.display().to_string()),
@@ -219,13 +221,13 @@ fn flown_with(
     Ok(f)
 }
 
-/// The shipped 3-D configuration (`config/px4-cas-3d.toml`, `policies/3d.json`): no NMAC
+/// The shipped configuration (`config/px4-cas.toml`, `policies/3d.json`): no NMAC
 /// (by the model's cylinder), a vertical manoeuvre said, OFFBOARD entered and left, handed
 /// back on the mission's altitude (the model's tolerance, a quarter metre more for the
 /// second PX4 takes to confirm) and the mission completed.
 fn three_d(scenario: Scenario, seed: u64) -> Result<(), String> {
     let dir = tempfile::tempdir().unwrap();
-    let config = root().join("config/px4-cas-3d.toml");
+    let config = root().join("config/px4-cas.toml");
     let f = flown_with(config, "3d.json", dir.path(), scenario, seed)?;
     check(
         ["CAS: climbing", "CAS: descending", "CAS: holding"]
@@ -251,12 +253,13 @@ fn three_d(scenario: Scenario, seed: u64) -> Result<(), String> {
 #[test]
 fn bench_flights_end_to_end() {
     type Case = (&'static str, fn() -> Result<(), String>);
-    let cases: [Case; 4] = [
+    let cases: [Case; 5] = [
         ("opposite", || normal(Scenario::Opposite, 2026)),
         ("random (seed 2026)", || normal(Scenario::Random, 2026)),
         ("crossing, informed policy", || {
             informed(Scenario::Crossing, 2026)
         }),
+        ("opposite, 3-D policy", || three_d(Scenario::Opposite, 2026)),
         ("crossing, 3-D policy", || three_d(Scenario::Crossing, 2026)),
     ];
     let start = Instant::now();
@@ -272,6 +275,6 @@ fn bench_flights_end_to_end() {
             Err(_) => Some(format!("{name}: panicked")),
         })
         .collect();
-    eprintln!("4 flights in {:.1} s", start.elapsed().as_secs_f64());
+    eprintln!("5 flights in {:.1} s", start.elapsed().as_secs_f64());
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }

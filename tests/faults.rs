@@ -13,11 +13,11 @@
 //! cargo test --release --test faults -- --nocapture
 //! ```
 //!
-//! The daemon flies the shipped configuration (`config/px4-cas.toml`); to run the same
-//! faults with another, e.g. the 3-D policy's, set `PX4_CAS_FAULTS_CONFIG`:
+//! The daemon flies the shipped configuration (`config/px4-cas.toml`, the 3-D policy); to run
+//! the same faults with another, e.g. the L/R/N flight policy's, set `PX4_CAS_FAULTS_CONFIG`:
 //!
 //! ```sh
-//! PX4_CAS_FAULTS_CONFIG=config/px4-cas-3d.toml cargo test --release --test faults -- --nocapture
+//! PX4_CAS_FAULTS_CONFIG=config/px4-cas-flight.toml cargo test --release --test faults -- --nocapture
 //! ```
 //!
 //! Times are on the vehicle's clock (its report's mode changes and setpoint streams); the

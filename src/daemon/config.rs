@@ -392,8 +392,8 @@ impl Default for Links {
 impl Default for Policy {
     fn default() -> Self {
         Policy {
-            file: "policies/flight.json".into(),
-            model: "config/model-flight.toml".into(),
+            file: "policies/3d.json".into(),
+            model: "config/model-3d.toml".into(),
             allow_model_mismatch: false,
         }
     }

@@ -10,6 +10,36 @@ use std::f64::consts::PI;
 
 use serde::{Deserialize, Serialize};
 
+/// `x.sin_cos()`, bit for bit, from a small per-thread table of the latest angles.
+///
+/// The simulator's hot path: every step of every rollout turns both aircraft and looks
+/// through own body frame, and an aircraft that banks by the model's fixed angle flies a
+/// handful of headings per encounter, so most calls repeat an angle seen moments before
+/// (the solver's candidates replay one particle's intruder on the same stream). A hit
+/// costs a multiply and a compare instead of libm's sine and cosine; a miss computes and
+/// stores. The answer never depends on what is in the table, so results are the same with
+/// or without it, on any thread.
+pub fn sin_cos(x: f64) -> (f64, f64) {
+    const SLOTS: usize = 256;
+    thread_local! {
+        static TABLE: std::cell::RefCell<[(u64, f64, f64); SLOTS]> =
+            const { std::cell::RefCell::new([(u64::MAX, 0.0, 0.0); SLOTS]) };
+    }
+    let bits = x.to_bits();
+    // Fibonacci hashing: headings differ in their low mantissa bits as much as the high.
+    let slot = (bits.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 56) as usize % SLOTS;
+    TABLE.with(|t| {
+        let mut t = t.borrow_mut();
+        let (key, s, c) = t[slot];
+        if key == bits {
+            return (s, c);
+        }
+        let (s, c) = x.sin_cos();
+        t[slot] = (bits, s, c);
+        (s, c)
+    })
+}
+
 /// Position and heading of one aircraft.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Pose {
@@ -51,11 +81,17 @@ impl Pose {
     /// Eq. (6): change heading by `turn_rad` (ω·Δt_h), then fly `distance_m` (u·Δt_f).
     pub fn advance(&self, turn_rad: f64, distance_m: f64) -> Pose {
         let heading_rad = wrap_angle(self.heading_rad + turn_rad);
+        let (s, c) = sin_cos(heading_rad);
         Pose {
-            x_m: self.x_m + distance_m * heading_rad.cos(),
-            y_m: self.y_m + distance_m * heading_rad.sin(),
+            x_m: self.x_m + distance_m * c,
+            y_m: self.y_m + distance_m * s,
             heading_rad,
         }
+    }
+
+    /// (sin, cos) of the heading, memoised ([`sin_cos`]).
+    pub fn heading_sin_cos(&self) -> (f64, f64) {
+        sin_cos(self.heading_rad)
     }
 
     pub fn distance_to(&self, x_m: f64, y_m: f64) -> f64 {
@@ -76,7 +112,7 @@ impl Pose {
     /// Eq. (7): a point in this aircraft's body frame, as (x′ to the right, y′ ahead).
     pub fn body_frame(&self, x_m: f64, y_m: f64) -> (f64, f64) {
         let (dx, dy) = (x_m - self.x_m, y_m - self.y_m);
-        let (s, c) = self.heading_rad.sin_cos();
+        let (s, c) = self.heading_sin_cos();
         (dx * s - dy * c, dx * c + dy * s)
     }
 
@@ -183,9 +219,18 @@ impl Observation {
     }
 }
 
+/// Relative margin on the squared range beyond which [`observe`] skips the body frame.
+const OUT_OF_RANGE_MARGIN: f64 = 1e-9;
+
 /// Eqs. (7)–(9): what own aircraft at `own` observes of an intruder at (x, y) with
 /// detection range `range_m`.
 pub fn observe(own: &Pose, x_m: f64, y_m: f64, range_m: f64) -> Observation {
+    // Hot path (every simulated step): an intruder clearly out of range needs no rotation.
+    // The rotation keeps the squared distance to within a few ulps, far inside this
+    // margin, so the answer is the one the rotated test below gives.
+    if own.distance_squared_to(x_m, y_m) > range_m * range_m * (1.0 + OUT_OF_RANGE_MARGIN) {
+        return Observation::None;
+    }
     let (xr, yr) = own.body_frame(x_m, y_m);
     if yr < 0.0 || xr * xr + yr * yr > range_m * range_m {
         Observation::None
@@ -223,6 +268,61 @@ mod tests {
     use std::f64::consts::FRAC_PI_2;
 
     const NORTH: f64 = FRAC_PI_2;
+
+    #[test]
+    fn the_memoised_sine_and_cosine_are_libms_bit_for_bit() {
+        use rand::{Rng as _, SeedableRng as _};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        // Far more angles than slots, each asked for twice in a row and again later, so
+        // that hits, misses and evictions all happen; the headings a bank of π/6 reaches.
+        let mut angles: Vec<f64> = (0..5_000).map(|_| rng.gen_range(-PI..=PI)).collect();
+        angles.extend((0..24).map(|k| wrap_angle(0.3 + f64::from(k) * PI / 6.0)));
+        angles.extend([0.0, -0.0, PI, -PI, f64::NAN, f64::INFINITY, 1e300]);
+        for round in 0..2 {
+            for &x in &angles {
+                for _ in 0..2 {
+                    let (s, c) = sin_cos(x);
+                    let (s0, c0) = x.sin_cos();
+                    assert_eq!(
+                        (s.to_bits(), c.to_bits()),
+                        (s0.to_bits(), c0.to_bits()),
+                        "{x} (round {round})"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_out_of_range_shortcut_gives_the_rotated_answer_at_the_edge() {
+        use rand::{Rng as _, SeedableRng as _};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(11);
+        let range_m = 10.0;
+        for _ in 0..100_000 {
+            let own = Pose::new(
+                rng.gen_range(-50.0..50.0),
+                rng.gen_range(-50.0..50.0),
+                rng.gen_range(-PI..=PI),
+            );
+            // On the detection circle to within a few ulps, on either side of it.
+            let bearing: f64 = rng.gen_range(-PI..=PI);
+            let r = range_m * (1.0 + rng.gen_range(-4.0..4.0) * f64::EPSILON);
+            let (x, y) = (own.x_m + r * bearing.cos(), own.y_m + r * bearing.sin());
+            let (xr, yr) = own.body_frame(x, y);
+            let rotated = if yr < 0.0 || xr * xr + yr * yr > range_m * range_m {
+                Observation::None
+            } else if xr < 0.0 {
+                Observation::Left
+            } else {
+                Observation::Right
+            };
+            assert_eq!(
+                observe(&own, x, y, range_m),
+                rotated,
+                "{own:?} → ({x}, {y})"
+            );
+        }
+    }
 
     #[test]
     fn body_frame_puts_east_on_the_right_when_flying_north() {

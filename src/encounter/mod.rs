@@ -118,6 +118,13 @@ impl EncounterModel {
 
     /// The observation in state `s`: eqs. (7)–(9), or the informed sensor's.
     pub fn observation(&self, s: &EncounterState) -> usize {
+        if let SensorModel::Lrn { range_m } = self.sensor {
+            // Hot path: L/R/N needs the positions only, not the velocities (two sines and
+            // cosines a step).
+            let [ex, ey] = s.report_error_m;
+            let (x_m, y_m) = (s.intruder.x_m + ex, s.intruder.y_m + ey);
+            return geometry::observe(&s.own, x_m, y_m, range_m).index();
+        }
         let own = Own::flying(s.own, s.speed_mps).at_altitude(s.own_z_m);
         self.sensor.observe(&own, &self.reported_intruder(s))
     }

@@ -67,7 +67,7 @@ impl Intruder {
 
     /// A level track flying `pose`'s heading at `speed_mps`, at the mission's altitude.
     pub fn flying(id: u32, pose: &Pose, speed_mps: f64) -> Intruder {
-        let (s, c) = pose.heading_rad.sin_cos();
+        let (s, c) = pose.heading_sin_cos();
         Intruder {
             id,
             x_m: pose.x_m,
@@ -102,7 +102,7 @@ pub struct Own {
 impl Own {
     /// Own aircraft flying its heading at `speed_mps`, at the mission's altitude.
     pub fn flying(pose: Pose, speed_mps: f64) -> Own {
-        let (s, c) = pose.heading_rad.sin_cos();
+        let (s, c) = pose.heading_sin_cos();
         Own {
             pose,
             vx_mps: speed_mps * c,

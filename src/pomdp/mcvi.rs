@@ -1305,32 +1305,44 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         let mut values: Vec<Vec<f64>> = vec![Vec::new(); tasks.len()];
         let mut used = 0;
         let mut batch = (k / 16).max(32).min(k);
+        // The value of continuing at candidate c after action a from particle i.
+        let value = |memo: &mut Vec<Option<f64>>, (a, c): (usize, NodeId), i: usize| {
+            let step = &steps[a][i];
+            if self.pomdp.is_terminal(&step.state) {
+                return 0.0;
+            }
+            // Where the walk stands after this observation with c next.
+            let after = streak.then(step.observation);
+            self.rollout_memo(
+                memo,
+                step.observation,
+                Cursor::following(c, after, self.pomdp),
+                &step.state,
+                Purpose::BackupSelect,
+                &[key, i as u64],
+            )
+        };
         let node = loop {
             let upto = (used + batch).min(k);
-            let more: Vec<Vec<f64>> = tasks
-                .par_iter()
-                .map(|&(a, c)| {
-                    let mut memo = Vec::new();
-                    (used..upto)
-                        .map(|i| {
-                            let step = &steps[a][i];
-                            if self.pomdp.is_terminal(&step.state) {
-                                return 0.0;
-                            }
-                            // Where the walk stands after this observation with c next.
-                            let after = streak.then(step.observation);
-                            self.rollout_memo(
-                                &mut memo,
-                                step.observation,
-                                Cursor::following(c, after, self.pomdp),
-                                &step.state,
-                                Purpose::BackupSelect,
-                                &[key, i as u64],
-                            )
-                        })
-                        .collect()
-                })
-                .collect();
+            let more: Vec<Vec<f64>> = if self.alpha.is_some() {
+                // α lookups, memoised per task: one task per (action, candidate).
+                tasks
+                    .par_iter()
+                    .map(|&t| {
+                        let mut memo = Vec::new();
+                        (used..upto).map(|i| value(&mut memo, t, i)).collect()
+                    })
+                    .collect()
+            } else {
+                // Rollouts of uneven length: one work item per (task, particle), so that
+                // no thread waits on another's last long task.
+                let n = upto - used;
+                let flat: Vec<f64> = (0..tasks.len() * n)
+                    .into_par_iter()
+                    .map(|j| value(&mut Vec::new(), tasks[j / n], used + j % n))
+                    .collect();
+                flat.chunks(n.max(1)).map(<[f64]>::to_vec).collect()
+            };
             for (v, m) in values.iter_mut().zip(more) {
                 v.extend(m);
             }

@@ -262,7 +262,7 @@ fn wait_running(daemon: &mut Reaped, stderr: &Path) {
     }
 }
 
-/// A daemon running the shipped configuration with `edits` on a free port, logging into
+/// A daemon running the flight policy's configuration ([`config_file`]) with `edits` on a free port, logging into
 /// its own directory.
 struct Running {
     dir: tempfile::TempDir,

@@ -40,7 +40,10 @@ fn fly(dir: &Path, flood_per_s: f64) -> (Finished, Analysis) {
     rig.wait_vehicle(Duration::from_secs(90), &|| false);
     let finished = rig.finish();
     let text = std::fs::read_to_string(&finished.log).unwrap();
-    let params = ModelParams::load(&root.join("config/model.toml")).unwrap();
+    // Judged by the configuration's own model: the shipped 3-D policy's NMAC is a cylinder
+    // (it passes under or over the intruder, horizontally close).
+    let config = px4_cas::daemon::DaemonConfig::load(&spec.config).unwrap();
+    let params = ModelParams::load(&root.join(&config.policy.model)).unwrap();
     let analysis = analyze(&text, &params).unwrap();
     (finished, analysis)
 }

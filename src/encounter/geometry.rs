@@ -23,7 +23,8 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     const SLOTS: usize = 256;
     thread_local! {
         static TABLE: std::cell::RefCell<[(u64, f64, f64); SLOTS]> =
-            const { std::cell::RefCell::new([(u64::MAX, 0.0, 0.0); SLOTS]) };
+            // Empty slots hold the exact sine and cosine of 0.
+            const { std::cell::RefCell::new([(0, 0.0, 1.0); SLOTS]) };
     }
     let bits = x.to_bits();
     // Fibonacci hashing: headings differ in their low mantissa bits as much as the high.
@@ -278,6 +279,7 @@ mod tests {
         let mut angles: Vec<f64> = (0..5_000).map(|_| rng.gen_range(-PI..=PI)).collect();
         angles.extend((0..24).map(|k| wrap_angle(0.3 + f64::from(k) * PI / 6.0)));
         angles.extend([0.0, -0.0, PI, -PI, f64::NAN, f64::INFINITY, 1e300]);
+        angles.push(f64::from_bits(u64::MAX));
         for round in 0..2 {
             for &x in &angles {
                 for _ in 0..2 {
@@ -304,9 +306,15 @@ mod tests {
                 rng.gen_range(-50.0..50.0),
                 rng.gen_range(-PI..=PI),
             );
-            // On the detection circle to within a few ulps, on either side of it.
+            // On the detection circle to within a few ulps, on either side of it, or where
+            // the shortcut starts to apply.
             let bearing: f64 = rng.gen_range(-PI..=PI);
-            let r = range_m * (1.0 + rng.gen_range(-4.0..4.0) * f64::EPSILON);
+            let edge = if rng.gen_bool(0.5) {
+                1.0
+            } else {
+                (1.0 + OUT_OF_RANGE_MARGIN).sqrt()
+            };
+            let r = range_m * edge * (1.0 + rng.gen_range(-4.0..4.0) * f64::EPSILON);
             let (x, y) = (own.x_m + r * bearing.cos(), own.y_m + r * bearing.sin());
             let (xr, yr) = own.body_frame(x, y);
             let rotated = if yr < 0.0 || xr * xr + yr * yr > range_m * range_m {

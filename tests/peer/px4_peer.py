@@ -303,6 +303,8 @@ def check_remote_id(peer, summary, check):
 
 
 def config(root, port, recorder, key_file):
+    # The shipped configuration (the 3-D policy). The point mass flies the setpoints' North
+    # and East only and reports the mission's height: the protocol is checked, not climbs.
     text = open(os.path.join(root, "config", "px4-cas.toml")).read()
     for old, new in [
         ("udpin:127.0.0.1:14540", "udpin:127.0.0.1:%d" % port),

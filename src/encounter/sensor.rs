@@ -291,11 +291,16 @@ impl SensorModel {
                 if !self.sees(pose, intruder.x_m, intruder.y_m) {
                     return NOT_DETECTED;
                 }
-                let (right_m, ahead_m) = pose.body_frame(intruder.x_m, intruder.y_m);
-                // Clockwise from dead ahead, in [0, 2π); sector 0 starts dead ahead.
-                let bearing = right_m.atan2(ahead_m).rem_euclid(2.0 * PI);
-                let width = 2.0 * PI / *sectors as f64;
-                let sector = (bearing / width) as usize % sectors;
+                // One sector (the 3-D model's) needs no bearing: the hot path of its solves.
+                let sector = if *sectors == 1 {
+                    0
+                } else {
+                    let (right_m, ahead_m) = pose.body_frame(intruder.x_m, intruder.y_m);
+                    // Clockwise from dead ahead, in [0, 2π); sector 0 starts dead ahead.
+                    let bearing = right_m.atan2(ahead_m).rem_euclid(2.0 * PI);
+                    let width = 2.0 * PI / *sectors as f64;
+                    (bearing / width) as usize % sectors
+                };
                 let distance_m = pose.distance_to(intruder.x_m, intruder.y_m);
                 let bin = bin_edges_m.iter().filter(|e| distance_m >= **e).count();
                 let (dx, dy) = (intruder.x_m - pose.x_m, intruder.y_m - pose.y_m);
@@ -584,6 +589,21 @@ mod tests {
         assert!(named(&s, &own, at_bearing(-0.1)).starts_with("b315-360/"));
         assert!(named(&s, &own, at_bearing(179.9)).starts_with("b135-180/"));
         assert!(named(&s, &own, at_bearing(180.1)).starts_with("b180-225/"));
+    }
+
+    #[test]
+    fn one_sector_reads_every_bearing_alike() {
+        let mut s = informed();
+        if let SensorModel::Informed { sectors, .. } = &mut s {
+            *sectors = 1;
+        }
+        let own = north();
+        for deg in [0.0, 0.1, 44.9, 90.0, 179.9, 180.0, 180.1, 270.0, 359.9] {
+            let b = f64::to_radians(deg);
+            let t = Intruder::at(9, 7.0 * b.sin(), 7.0 * b.cos());
+            let name = named(&s, &own, t);
+            assert!(name.starts_with("b0-360/r5-10/"), "{deg}°: {name}");
+        }
     }
 
     #[test]

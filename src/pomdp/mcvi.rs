@@ -1324,25 +1324,15 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         };
         let node = loop {
             let upto = (used + batch).min(k);
-            let more: Vec<Vec<f64>> = if self.alpha.is_some() {
-                // α lookups, memoised per task: one task per (action, candidate).
-                tasks
-                    .par_iter()
-                    .map(|&t| {
-                        let mut memo = Vec::new();
-                        (used..upto).map(|i| value(&mut memo, t, i)).collect()
-                    })
-                    .collect()
-            } else {
-                // Rollouts of uneven length: one work item per (task, particle), so that
-                // no thread waits on another's last long task.
-                let n = upto - used;
-                let flat: Vec<f64> = (0..tasks.len() * n)
-                    .into_par_iter()
-                    .map(|j| value(&mut Vec::new(), tasks[j / n], used + j % n))
-                    .collect();
-                flat.chunks(n.max(1)).map(<[f64]>::to_vec).collect()
-            };
+            // One task per (action, candidate); a finite-state problem's α lookups are
+            // memoised within it.
+            let more: Vec<Vec<f64>> = tasks
+                .par_iter()
+                .map(|&t| {
+                    let mut memo = Vec::new();
+                    (used..upto).map(|i| value(&mut memo, t, i)).collect()
+                })
+                .collect();
             for (v, m) in values.iter_mut().zip(more) {
                 v.extend(m);
             }

@@ -411,14 +411,17 @@ fn mcvi_with_defaults_bounds_every_tiger_optimum_reports_its_own_value_and_nears
             "{name}: {:.4} of the optimum, expected at least 0.98",
             r.ratio
         );
-        if name == "classic" {
-            let gap = r.upper_bound - r.lower_bound;
-            assert!(
-                gap <= 0.25 * r.value,
-                "classic: gap {gap} at value {}",
-                r.value
-            );
-        }
+        // The grid bound on the sampled model is within about 1% of the optimum: the final
+        // gap is far inside the 25% of the value asked for, on every variant.
+        let gap = r.upper_bound - r.lower_bound;
+        assert!(
+            gap <= 0.25 * r.value && r.upper_bound <= 1.02 * r.exact,
+            "{name}: bounds [{}, {}] at value {}, optimum {}",
+            r.lower_bound,
+            r.upper_bound,
+            r.value,
+            r.exact
+        );
     }
 }
 
@@ -452,4 +455,52 @@ fn a_noisy_tigers_solved_graph_listens_in_cycles_the_same_on_one_and_two_threads
     assert!(two.graph.validate(3).is_ok());
     assert_eq!(one.graph, two.graph);
     assert_eq!(one.progress, two.progress);
+}
+
+/// The fixed-grid bound (`px4_cas::pomdp::grid_bound`) on the explicit matrices: above the
+/// exact optimum at every belief tried, and within 0.1% of it (the solver's bound differs
+/// from it only by the sampled model's error).
+#[test]
+fn the_grid_bound_on_the_exact_model_is_above_and_near_every_optimum() {
+    use px4_cas::pomdp::grid_bound::{GridBound, Row, Transition};
+    for (name, tiger) in family() {
+        let finite = tiger.as_finite();
+        let transitions: Vec<Vec<Transition>> = (0..2)
+            .map(|s| {
+                (0..3)
+                    .map(|a| Transition {
+                        reward: finite.reward[a][s],
+                        next: (0..2)
+                            .flat_map(|s2| (0..2).map(move |o| (s2, o)))
+                            .map(|(s2, o)| {
+                                (
+                                    s2,
+                                    o,
+                                    finite.transition[a][s][s2] * finite.observation[a][s2][o],
+                                )
+                            })
+                            .collect(),
+                    })
+                    .collect()
+            })
+            .collect();
+        let rows: Vec<Row> = transitions
+            .iter()
+            .map(|t| Row::Live(t.iter().collect()))
+            .collect();
+        let grid = GridBound::new(&rows, 2, tiger.discount).expect("two states");
+        let solution = optimum(&tiger);
+        for p in [0.0, 0.1, 0.3, 0.5, 0.8, 0.97, 1.0] {
+            let (upper, exact) = (grid.at(&[p, 1.0 - p]), solution.value(p));
+            println!("{name:<13} at {p}: grid {upper:.4}, exact {exact:.4}");
+            assert!(
+                upper >= exact - 1e-6,
+                "{name} at {p}: {upper} below {exact}"
+            );
+            assert!(
+                upper <= exact + 1e-3 * exact.abs(),
+                "{name} at {p}: {upper} above {exact}"
+            );
+        }
+    }
 }

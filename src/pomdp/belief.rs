@@ -8,16 +8,16 @@
 //!
 //! Upper bounds start at the problem's per-state bound and are tightened by Bellman updates
 //! over the children. For a problem with finitely many states ([`Pomdp::num_states`]) every
-//! belief is also a distribution over them, and an unexpanded belief's bound is interpolated
-//! from the others (HSVI's sawtooth: Smith & Simmons 2004): the corner beliefs (all particles
-//! in one state) anchor it, and any belief point improves it where it dominates. Without
-//! it, a problem that never terminates keeps its leaves at the per-state bound and the root's
-//! upper bound shrinks only by γ per level of the tree.
+//! belief is also a distribution over them, and its bound is the fixed-grid bound at that
+//! distribution (`grid_bound`), computed once on the solver's sampled model: a fixed point
+//! of the Bellman operator over the whole belief simplex, which the tree's updates, made
+//! with particle estimates, could only blur.
 
 use rand::Rng as _;
 use rayon::prelude::*;
 
 use super::graph::{NodeId, Streak};
+use super::grid_bound::GridBound;
 use super::{Pomdp, Step};
 use crate::rng::{stream, Purpose};
 
@@ -60,16 +60,15 @@ pub struct Belief<S> {
 #[derive(Debug)]
 pub struct BeliefTree<S> {
     beliefs: Vec<Belief<S>>,
-    /// Finite-state problems: the corner belief of each state (`None`: no particle of b0 was
-    /// in it, so beliefs that give it weight have no interpolated bound).
-    corners: Vec<Option<BeliefId>>,
+    /// Finite-state problems small enough: the fixed-grid bound, which caps every belief's.
+    grid: Option<GridBound>,
 }
 
 impl<S: Clone + Send + Sync> BeliefTree<S> {
     pub fn new() -> Self {
         BeliefTree {
             beliefs: Vec::new(),
-            corners: Vec::new(),
+            grid: None,
         }
     }
     pub fn len(&self) -> usize {
@@ -89,8 +88,8 @@ impl<S: Clone + Send + Sync> BeliefTree<S> {
     }
 
     /// Adds a belief whose lower bound is `lower`, the value of node `best` there, and whose
-    /// upper bound is the mean of the problem's per-state bound, tightened by interpolation
-    /// for a finite-state problem.
+    /// upper bound is the mean of the problem's per-state bound, or the grid bound where
+    /// that is tighter.
     pub fn add<P: Pomdp<State = S>>(
         &mut self,
         pomdp: &P,
@@ -110,9 +109,10 @@ impl<S: Clone + Send + Sync> BeliefTree<S> {
             h.iter_mut().for_each(|x| *x /= total);
             h
         });
-        let interpolated = histogram
-            .as_deref()
-            .map_or(f64::INFINITY, |h| self.sawtooth(h));
+        let interpolated = match (histogram.as_deref(), &self.grid) {
+            (Some(h), Some(grid)) => grid.at(h),
+            _ => f64::INFINITY,
+        };
         self.beliefs.push(Belief {
             particles,
             depth,
@@ -126,65 +126,19 @@ impl<S: Clone + Send + Sync> BeliefTree<S> {
         self.beliefs.len() - 1
     }
 
-    /// Makes `id` the corner belief of state `state` (all its particles are in that state).
-    pub fn set_corner(&mut self, state: usize, id: BeliefId) {
-        if self.corners.len() <= state {
-            self.corners.resize(state + 1, None);
-        }
-        self.corners[state] = Some(id);
+    /// Bounds every belief added from now on by `grid`, a fixed point of the Bellman
+    /// operator on the sampled model: such a belief's bound is then never updated from its
+    /// children, whose particle estimates (branch
+    /// probabilities, children's distributions) would only add their sampling error, and
+    /// with a bound this tight that error pushed it below the optimum (Tiger `myopic`:
+    /// 29.4 against 30.04).
+    pub fn set_grid(&mut self, grid: GridBound) {
+        self.grid = Some(grid);
     }
 
-    /// The corner beliefs, for the solver to keep their bounds backed up.
-    pub fn corners(&self) -> impl Iterator<Item = BeliefId> + '_ {
-        self.corners.iter().flatten().copied()
-    }
-
-    /// The sawtooth upper bound at distribution `h`: the corners' bounds mixed by `h`, lowered
-    /// by the belief point that dominates it most. `∞` when `h` weighs a state with no corner.
-    fn sawtooth(&self, h: &[f64]) -> f64 {
-        let corner = |s: usize| {
-            self.corners
-                .get(s)
-                .copied()
-                .flatten()
-                .map_or(f64::INFINITY, |c| self.beliefs[c].upper)
-        };
-        let base = |b: &[f64]| -> f64 {
-            b.iter()
-                .enumerate()
-                .filter(|(_, &p)| p > 0.0)
-                .map(|(s, &p)| p * corner(s))
-                .sum()
-        };
-        let at = base(h);
-        if !at.is_finite() {
-            return at;
-        }
-        let mut drop = 0.0f64;
-        for b in &self.beliefs {
-            let Some(point) = b.histogram.as_deref() else {
-                continue;
-            };
-            let ratio = point
-                .iter()
-                .zip(h)
-                .filter(|(&p, _)| p > 0.0)
-                .map(|(&p, &x)| x / p)
-                .fold(f64::INFINITY, f64::min);
-            if ratio > 0.0 && ratio.is_finite() {
-                drop = drop.min(ratio * (b.upper - base(point)));
-            }
-        }
-        at + drop
-    }
-
-    /// The upper bound at `id`: its own, or the interpolated one where that is tighter.
+    /// The upper bound at `id`.
     pub fn upper(&self, id: BeliefId) -> f64 {
-        let b = &self.beliefs[id];
-        match (&b.histogram, b.branches.is_some()) {
-            (Some(h), false) => b.upper.min(self.sawtooth(h)).max(b.lower),
-            _ => b.upper,
-        }
+        self.beliefs[id].upper
     }
 
     /// Upper minus lower bound at `id`.
@@ -206,7 +160,8 @@ impl<S: Clone + Send + Sync> BeliefTree<S> {
 
     /// Bellman update of the upper bound at an expanded belief (never loosens it).
     pub fn update_upper(&mut self, id: BeliefId, discount: f64, num_actions: usize) {
-        if self.beliefs[id].branches.is_none() {
+        let b = &self.beliefs[id];
+        if b.branches.is_none() || (b.histogram.is_some() && self.grid.is_some()) {
             return;
         }
         let best = (0..num_actions)

@@ -28,6 +28,7 @@ use serde::{Deserialize, Serialize};
 use super::belief::{split, BeliefId, BeliefTree, Branch, Expansion};
 use super::evaluate::{outcomes_on, paired_difference, run, Estimate, Outcome, Summary};
 use super::graph::{Cursor, Node, NodeId, PolicyGraph, Start, Streak, RELEASE};
+use super::grid_bound::{GridBound, Row, Transition};
 use super::{effective_horizon, Pomdp, Step};
 use crate::rng::{stream, Purpose};
 
@@ -431,10 +432,19 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             retired: Vec::new(),
         };
 
-        if let Some(alpha) = &solver.alpha {
-            // b0's states have α-values from the start; a warm graph's nodes are evaluated
-            // (they may form cycles) before any belief asks for one.
-            let mut states = alpha.states.lock().expect("α states");
+        if pomdp.num_states().is_some() {
+            // A finite-state problem's sampled model starts from b0's states: it bounds every
+            // belief (the grid) and, on the α path, values every node; a warm graph's nodes
+            // are evaluated (they may form cycles) before any belief asks for one.
+            let scratch;
+            let model = match &solver.alpha {
+                Some(alpha) => alpha,
+                None => {
+                    scratch = Alpha::default();
+                    &scratch
+                }
+            };
+            let mut states = model.states.lock().expect("α states");
             for s in &particles {
                 let i = pomdp.state_index(s);
                 if states.len() <= i {
@@ -443,6 +453,9 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
                 states[i].get_or_insert_with(|| s.clone());
             }
             drop(states);
+            if let Some(grid) = solver.grid_bound(model) {
+                solver.tree.set_grid(grid);
+            }
             if warm.is_some() {
                 solver.evaluate_alpha();
             }
@@ -471,55 +484,11 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
                 belief,
             });
         }
-        solver.add_corners();
         if warm.is_some() {
             solver.update_start();
         }
         solver.check();
         Ok(solver)
-    }
-
-    /// A finite-state problem's corner beliefs: all particles in one state, one per state
-    /// that b0 holds. Their upper bounds anchor the interpolated bound (see `belief`).
-    fn add_corners(&mut self) {
-        let Some(n) = self.pomdp.num_states() else {
-            return;
-        };
-        for s in 0..n {
-            let entry_particles = self
-                .entries
-                .iter()
-                .flat_map(|e| &self.tree.get(e.belief).particles);
-            let Some(state) = entry_particles
-                .into_iter()
-                .find(|p| self.pomdp.state_index(p) == s)
-                .cloned()
-            else {
-                continue;
-            };
-            let id = self.add_belief(
-                vec![state; self.params.particles],
-                0,
-                Streak::NONE,
-                &[RELEASE],
-            );
-            self.tree.set_corner(s, id);
-        }
-    }
-
-    /// Bellman updates of the corners' upper bounds (a few sweeps: each corner's children
-    /// are interpolated from the others).
-    fn update_corners(&mut self) {
-        let corners: Vec<BeliefId> = self.tree.corners().collect();
-        for &c in &corners {
-            self.expand(c);
-        }
-        for _ in 0..3 {
-            for &c in &corners {
-                self.tree
-                    .update_upper(c, self.pomdp.discount(), self.pomdp.num_actions());
-            }
-        }
     }
 
     /// The graph from `start` simulated from b0 on `episodes` of `purpose`.
@@ -727,7 +696,7 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         if let Some(&v) = alpha.values.lock().expect("α cache").get(&key) {
             return v;
         }
-        let n = ALPHA_SAMPLES / 64;
+        let n = self.pair_samples() / 64;
         let v = (0..n as u64)
             .map(|j| {
                 let rng = &mut stream(self.params.seed, Purpose::Alpha, &[s as u64, j]);
@@ -747,6 +716,12 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         v
     }
 
+    /// Samples of each (state, action) of the sampled model ([`MODEL_SAMPLES`] shared).
+    fn pair_samples(&self) -> usize {
+        let pairs = self.pomdp.num_states().unwrap_or(1) * self.pomdp.num_actions();
+        (MODEL_SAMPLES / pairs.max(1)).clamp(MIN_PAIR_SAMPLES, MAX_PAIR_SAMPLES)
+    }
+
     /// The sampled one-step model of (`state` = index `s`, `action`), sampled on first use.
     fn transition(
         &self,
@@ -761,7 +736,8 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         let mut counts: HashMap<(usize, usize), usize> = HashMap::new();
         let mut representatives: HashMap<usize, P::State> = HashMap::new();
         let mut reward = 0.0;
-        for j in 0..ALPHA_SAMPLES as u64 {
+        let samples = self.pair_samples();
+        for j in 0..samples as u64 {
             let rng = &mut stream(
                 self.params.seed,
                 Purpose::Alpha,
@@ -784,11 +760,11 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         }
         let mut next: Vec<(usize, usize, f64)> = counts
             .into_iter()
-            .map(|((sn, o), c)| (sn, o, c as f64 / ALPHA_SAMPLES as f64))
+            .map(|((sn, o), c)| (sn, o, c as f64 / samples as f64))
             .collect();
         next.sort_by_key(|&(s, o, _)| (s, o));
         let t = std::sync::Arc::new(Transition {
-            reward: reward / ALPHA_SAMPLES as f64,
+            reward: reward / samples as f64,
             next,
         });
         alpha
@@ -985,7 +961,6 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             self.backup(b);
             self.tree.update_upper(b, gamma, self.pomdp.num_actions());
         }
-        self.update_corners();
         self.merge_dominated();
         self.update_start();
         self.check();
@@ -1120,21 +1095,15 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         }
     }
 
-    /// Every node's α-values (by node id, then state index) on the sampled model if the
-    /// graph started at `start`, by Gauss–Seidel policy evaluation: the graph may have
-    /// cycles once dominated nodes are merged. A released walk continues at
-    /// [`Mcvi::restart_node`] or, without one, with the default policy's simulated value,
-    /// which is the release node's row.
-    fn alpha_of(&self, alpha: &Alpha<P::State>, start: &Start) -> Vec<Vec<f64>> {
-        let restart = self.restart_node(start);
-        // Sample every (state, action) from the states known until no new state appears, so
-        // that any state a later node's action reaches has its α-values already.
-        let n = self.graph.len();
+    /// Samples every (state, action) from the states known until no new state appears, so
+    /// that any state a node's action reaches has its one-step model already; returns one
+    /// representative per state index (`None`: never reached).
+    fn close_model(&self, alpha: &Alpha<P::State>) -> Vec<Option<P::State>> {
         let mut known = 0;
-        let states = loop {
+        loop {
             let states: Vec<Option<P::State>> = alpha.states.lock().expect("α states").clone();
             if states.iter().flatten().count() == known {
-                break states;
+                return states;
             }
             known = states.iter().flatten().count();
             for (s, state) in states.iter().enumerate() {
@@ -1144,7 +1113,46 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
                     }
                 }
             }
-        };
+        }
+    }
+
+    /// The fixed-grid upper bound (`grid_bound`) on the sampled model closed over b0's
+    /// states: `None` for a problem too large for it.
+    fn grid_bound(&self, alpha: &Alpha<P::State>) -> Option<GridBound> {
+        let states = self.close_model(alpha);
+        let transitions: Vec<Option<Vec<std::sync::Arc<Transition>>>> = states
+            .iter()
+            .enumerate()
+            .map(|(s, state)| {
+                let state = state.as_ref()?;
+                (!self.pomdp.is_terminal(state)).then(|| {
+                    (0..self.pomdp.num_actions())
+                        .map(|a| self.transition(alpha, state, s, a))
+                        .collect()
+                })
+            })
+            .collect();
+        let rows: Vec<Row<'_>> = states
+            .iter()
+            .zip(&transitions)
+            .map(|(state, t)| match (state, t) {
+                (_, Some(t)) => Row::Live(t.iter().map(|x| x.as_ref()).collect()),
+                (Some(_), None) => Row::Terminal,
+                (None, _) => Row::Unknown,
+            })
+            .collect();
+        GridBound::new(&rows, self.pomdp.num_observations(), self.pomdp.discount())
+    }
+
+    /// Every node's α-values (by node id, then state index) on the sampled model if the
+    /// graph started at `start`, by Gauss–Seidel policy evaluation: the graph may have
+    /// cycles once dominated nodes are merged. A released walk continues at
+    /// [`Mcvi::restart_node`] or, without one, with the default policy's simulated value,
+    /// which is the release node's row.
+    fn alpha_of(&self, alpha: &Alpha<P::State>, start: &Start) -> Vec<Vec<f64>> {
+        let restart = self.restart_node(start);
+        let n = self.graph.len();
+        let states = self.close_model(alpha);
         let width = states.len();
         let default: Vec<f64> = states
             .iter()
@@ -1519,8 +1527,14 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
     }
 }
 
-/// Samples of each (state, action) of a finite-state problem's one-step model.
-const ALPHA_SAMPLES: usize = 1 << 17;
+/// Samples of a finite-state problem's one-step model, shared among its (state, action)
+/// pairs, and the most and fewest one pair gets. The sampled model's errors make
+/// uninformative observations slightly informative, and information is worth something, so
+/// values on it are biased upwards, by about 1/samples: with 2^17 samples a pair, Tiger's
+/// optimum on the sampled model was 3% above the exact one, with 2^21 0.4%.
+const MODEL_SAMPLES: usize = 1 << 24;
+const MAX_PAIR_SAMPLES: usize = 1 << 21;
+const MIN_PAIR_SAMPLES: usize = 1 << 14;
 
 /// Policy evaluation of a finite-state problem's graph stops when its α-values are within
 /// this of the fixed point, or after this many sweeps (γ^20000 is negligible for any
@@ -1552,13 +1566,6 @@ impl<S> Default for Alpha<S> {
             states: Mutex::new(Vec::new()),
         }
     }
-}
-
-/// One (state, action) of the sampled model: mean reward, and the frequency of each
-/// (next state, observation).
-struct Transition {
-    reward: f64,
-    next: Vec<(usize, usize, f64)>,
 }
 
 /// What [`Mcvi::choose`] found.

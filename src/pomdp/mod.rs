@@ -10,6 +10,7 @@
 pub mod belief;
 pub mod evaluate;
 pub mod graph;
+pub mod grid_bound;
 pub mod mcvi;
 pub mod policy_file;
 
@@ -100,11 +101,11 @@ pub trait Pomdp: Sync {
     fn is_failure(&self, _state: &Self::State) -> bool {
         false
     }
-    /// For a problem with finitely many states: how many. The solver then reads each
-    /// particle belief as a distribution over them and tightens its upper bounds by
-    /// interpolating between belief points (HSVI's sawtooth bound), which is what makes the
-    /// bound converge on problems that never terminate (Tiger). `None` (the default):
-    /// states are not enumerable (the encounter model).
+    /// For a problem with finitely many states: how many. The solver then samples its
+    /// one-step model, reads each particle belief as a distribution over the states and
+    /// bounds it by value iteration over a grid of beliefs (`grid_bound`), which is what
+    /// makes the bound tight on problems that never terminate (Tiger). `None` (the
+    /// default): states are not enumerable (the encounter model).
     fn num_states(&self) -> Option<usize> {
         None
     }

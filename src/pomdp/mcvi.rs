@@ -1605,10 +1605,10 @@ fn verdict(candidate: &[Outcome], best: &[Outcome], most: usize) -> Verdict {
     }
 }
 
-/// Index of the largest value (the first one on ties, so results are deterministic).
 /// In a node [`Mcvi::choose`] makes: an edge back to that node, resolved on insertion.
 const ITSELF: NodeId = NodeId::MAX;
 
+/// Index of the largest value (the first one on ties, so results are deterministic).
 fn argmax(values: impl Iterator<Item = f64>) -> usize {
     let mut best = (0, f64::NEG_INFINITY);
     for (i, v) in values.enumerate() {

@@ -7,6 +7,8 @@
 # 3-D policy's sensor (scripts/plots/vertical_rule.py: climb or descend away from a closing
 # intruder predicted just below or above; not shipped, a yardstick for the solver).
 # Usage: scripts/experiments-3d.sh [ENCOUNTERS_IDEAL] [ENCOUNTERS_MULTICOPTER]
+# Then the crossing-angle sweep in that world for the plane and 3-D policies
+# (docs/results/sweep-3d-compare.*).
 # CONTROLLERS="mcvi-3d vertical-rule" scripts/experiments-3d.sh re-flies only those controllers
 # and keeps the other rows of docs/results/campaigns-3d.jsonl (e.g. after a new 3-D policy:
 # the plane controllers never leave the mission's altitude, so the 3-D model's release and
@@ -61,3 +63,16 @@ else
 fi
 python3 scripts/plots/campaign_table.py "$runs" > "$out/campaigns-3d.md"
 echo "wrote $out/campaigns-3d.md"
+
+# The crossing-angle sweep in the same world, 5° steps, 10,000 encounters per angle and
+# controller: the plane policies (--across-models) and the 3-D policy on one plot.
+for p in flight informed 3d; do
+  across=(--across-models); [ "$p" = 3d ] && across=()
+  "$bin" sim sweep --encounters 10000 --step-deg 5 --policy "policies/$p.json" "${world[@]}" \
+    "${across[@]}" --out "$out/sweep5-3d-world-$p" --json > /dev/null 2>&1
+done
+python3 scripts/plots/sweep_compare.py "$out/sweep-3d-compare.svg" "$out/sweep-3d-compare.md" \
+  "flight policy (L/R/N)=$out/sweep5-3d-world-flight/sweep.json" \
+  "informed policy=$out/sweep5-3d-world-informed/sweep.json" \
+  "3-D policy=$out/sweep5-3d-world-3d/sweep.json"
+echo "wrote $out/sweep-3d-compare.md"

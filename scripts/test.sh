@@ -81,11 +81,13 @@ echo "$tiger"
 python3 - "$tiger" <<'PY'
 import json, sys
 reports = json.loads(sys.argv[1])
-# Each variant: ≥ 98% of the optimum, an upper bound above it, and within 20 s (1–5 s on an
-# idle 2-core machine, docs/solver.md; CI gets slack).
+# Each variant: ≥ 98% of the optimum, an upper bound above it up to the sampled model's error
+# (1%, as tests/tiger_family.rs allows; `wary` is 0.12% below), the gap within 25% of the
+# value, and within 20 s (1–4 s on an idle 2-core machine, docs/solver.md; CI gets slack).
 failed = 0
 for r in reports:
-    ok = r["ratio"] >= 0.98 and r["upper_bound"] >= r["exact"] and r["seconds"] <= 20.0 * 1.5
+    ok = (r["ratio"] >= 0.98 and r["upper_bound"] >= 0.99 * r["exact"]
+          and r["upper_bound"] - r["lower_bound"] <= 0.25 * r["value"] and r["seconds"] <= 20.0 * 1.5)
     failed += not ok
     print("%s %s: value %.3f ± %.3f (exact %.3f, ratio %.4f), bounds [%.3f, %.3f], in %.1f s" % ("ok" if ok else "FAILED", r["name"], r["value"], r["ci95"], r["exact"], r["ratio"], r["lower_bound"], r["upper_bound"], r["seconds"]))
 print("%d passed, %d failed: the Tiger family" % (len(reports) - failed, failed))

@@ -504,3 +504,84 @@ fn the_grid_bound_on_the_exact_model_is_above_and_near_every_optimum() {
         }
     }
 }
+
+/// Tiger whose walks may follow at most four edges of one observation in a row: its streaks
+/// matter, so the solver keeps its rollouts instead of exact α-values — and its upper bound
+/// is still the grid's, which the streak rule cannot change (it restricts graphs, not the
+/// optimum).
+struct Streaky(Tiger);
+
+impl px4_cas::pomdp::Pomdp for Streaky {
+    type State = model::Side;
+    fn num_actions(&self) -> usize {
+        self.0.num_actions()
+    }
+    fn num_observations(&self) -> usize {
+        self.0.num_observations()
+    }
+    fn action_name(&self, a: usize) -> String {
+        self.0.action_name(a)
+    }
+    fn observation_name(&self, o: usize) -> String {
+        self.0.observation_name(o)
+    }
+    fn discount(&self) -> f64 {
+        self.0.discount()
+    }
+    fn max_abs_reward(&self) -> f64 {
+        self.0.max_abs_reward()
+    }
+    fn sample_initial_state(&self, rng: &mut px4_cas::pomdp::Rng) -> model::Side {
+        self.0.sample_initial_state(rng)
+    }
+    fn step(
+        &self,
+        s: &model::Side,
+        a: usize,
+        rng: &mut px4_cas::pomdp::Rng,
+    ) -> px4_cas::pomdp::Step<model::Side> {
+        self.0.step(s, a, rng)
+    }
+    fn is_terminal(&self, s: &model::Side) -> bool {
+        self.0.is_terminal(s)
+    }
+    fn upper_bound(&self, s: &model::Side) -> f64 {
+        self.0.upper_bound(s)
+    }
+    fn default_action(&self, s: &model::Side) -> usize {
+        self.0.default_action(s)
+    }
+    fn max_run(&self, _: usize) -> Option<usize> {
+        Some(4)
+    }
+    fn num_states(&self) -> Option<usize> {
+        self.0.num_states()
+    }
+    fn state_index(&self, s: &model::Side) -> usize {
+        self.0.state_index(s)
+    }
+}
+
+#[test]
+fn a_finite_state_problem_off_the_alpha_path_is_bounded_by_the_grid_too() {
+    use px4_cas::pomdp::Pomdp as _;
+    let tiger = Tiger::classic();
+    let exact = optimum(&tiger).value(0.5);
+    let params = SolverParams {
+        max_iterations: 2,
+        initial_particles: 512,
+        particles: 128,
+        check_runs: 8_000,
+        ..SolverParams::default()
+    };
+    let solution = solve(&Streaky(tiger), &params, &mut |_: &Progress| {
+        Control::Continue
+    });
+    let upper = solution.progress.upper_bound;
+    assert!(Streaky(tiger).max_run(0).is_some());
+    // Without the grid this problem's bound is the per-state one, 10/(1 − 0.95) = 200.
+    assert!(
+        upper >= 0.99 * exact && upper <= 1.05 * exact,
+        "upper bound {upper} against the optimum {exact}"
+    );
+}

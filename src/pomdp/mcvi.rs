@@ -28,7 +28,7 @@ use serde::{Deserialize, Serialize};
 use super::belief::{split, BeliefId, BeliefTree, Branch, Expansion};
 use super::evaluate::{outcomes_on, paired_difference, run, Estimate, Outcome, Summary};
 use super::graph::{Cursor, Node, NodeId, PolicyGraph, Start, Streak, RELEASE};
-use super::grid_bound::{GridBound, Row, Transition};
+use super::grid_bound::{self, GridBound, Row, Transition};
 use super::{effective_horizon, Pomdp, Step};
 use crate::rng::{stream, Purpose};
 
@@ -1119,6 +1119,10 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
     /// The fixed-grid upper bound (`grid_bound`) on the sampled model closed over b0's
     /// states: `None` for a problem too large for it.
     fn grid_bound(&self, alpha: &Alpha<P::State>) -> Option<GridBound> {
+        // More states than grid points: no grid, and no model to sample for one.
+        if self.pomdp.num_states()? > grid_bound::MAX_POINTS {
+            return None;
+        }
         let states = self.close_model(alpha);
         let transitions: Vec<Option<Vec<std::sync::Arc<Transition>>>> = states
             .iter()

@@ -158,10 +158,24 @@ impl<S: Clone + Send + Sync> BeliefTree<S> {
         branch.reward + discount * future
     }
 
-    /// Bellman update of the upper bound at an expanded belief (never loosens it).
+    /// Bellman update of the upper bound at an expanded belief (never loosens it); for a
+    /// belief the grid bounds, its grid value raised to its current lower bound.
     pub fn update_upper(&mut self, id: BeliefId, discount: f64, num_actions: usize) {
         let b = &self.beliefs[id];
-        if b.branches.is_none() || (b.histogram.is_some() && self.grid.is_some()) {
+        // A belief the grid bounds keeps the grid's value, raised only to its current lower
+        // bound (a backup may have raised the bound to an estimate since fallen); one whose
+        // distribution the grid cannot bound (a state the sampled model never reached) is
+        // updated from its children like any other.
+        let gridded = match (&b.histogram, &self.grid) {
+            (Some(h), Some(grid)) => Some(grid.at(h)).filter(|u| u.is_finite()),
+            _ => None,
+        };
+        if let Some(grid) = gridded {
+            let b = &mut self.beliefs[id];
+            b.upper = grid.max(b.lower);
+            return;
+        }
+        if b.branches.is_none() {
             return;
         }
         let best = (0..num_actions)
@@ -244,4 +258,108 @@ pub fn split<P: Pomdp>(
         }
     }
     (reward, probability, groups)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pomdp::grid_bound::{Row, Transition};
+    use crate::pomdp::Rng;
+
+    /// Three states that never change, observed by nothing: state 0 pays 1 a step, state 1
+    /// nothing, state 2 is never sampled. γ = 0.5, so V*(state 0) = 2.
+    struct Still;
+
+    impl Pomdp for Still {
+        type State = usize;
+        fn num_actions(&self) -> usize {
+            1
+        }
+        fn num_observations(&self) -> usize {
+            1
+        }
+        fn action_name(&self, _: usize) -> String {
+            "stay".into()
+        }
+        fn observation_name(&self, _: usize) -> String {
+            "nothing".into()
+        }
+        fn discount(&self) -> f64 {
+            0.5
+        }
+        fn max_abs_reward(&self) -> f64 {
+            1.0
+        }
+        fn sample_initial_state(&self, _: &mut Rng) -> usize {
+            0
+        }
+        fn step(&self, s: &usize, _: usize, _: &mut Rng) -> Step<usize> {
+            Step {
+                state: *s,
+                observation: 0,
+                reward: if *s == 0 { 1.0 } else { 0.0 },
+            }
+        }
+        fn is_terminal(&self, _: &usize) -> bool {
+            false
+        }
+        fn upper_bound(&self, _: &usize) -> f64 {
+            10.0
+        }
+        fn default_action(&self, _: &usize) -> usize {
+            0
+        }
+        fn num_states(&self) -> Option<usize> {
+            Some(3)
+        }
+        fn state_index(&self, s: &usize) -> usize {
+            *s
+        }
+    }
+
+    fn tree() -> BeliefTree<usize> {
+        let pays = Transition {
+            reward: 1.0,
+            next: vec![(0, 0, 1.0)],
+        };
+        let nothing = Transition {
+            reward: 0.0,
+            next: vec![(1, 0, 1.0)],
+        };
+        let rows = [
+            Row::Live(vec![&pays]),
+            Row::Live(vec![&nothing]),
+            Row::Unknown,
+        ];
+        let mut tree = BeliefTree::new();
+        tree.set_grid(GridBound::new(&rows, 1, 0.5).expect("two live states"));
+        tree
+    }
+
+    #[test]
+    fn a_gridded_bound_returns_to_the_grid_once_a_noisy_lower_bound_falls() {
+        let mut tree = tree();
+        let id = tree.add(&Still, vec![0, 0, 1, 1], 0, Streak::NONE, (0.5, 0));
+        // Half the particles in the paying state: ½·2 + ½·0.
+        assert!((tree.upper(id) - 1.0).abs() < 1e-6, "{}", tree.upper(id));
+        // A backup's estimate above the bound raises it (upper ≥ lower) ...
+        tree.get_mut(id).lower = 5.0;
+        tree.get_mut(id).upper = 5.0;
+        tree.update_upper(id, 0.5, 1);
+        assert_eq!(tree.upper(id), 5.0);
+        // ... and once the estimate falls the grid's value is back.
+        tree.get_mut(id).lower = 0.5;
+        tree.update_upper(id, 0.5, 1);
+        assert!((tree.upper(id) - 1.0).abs() < 1e-6, "{}", tree.upper(id));
+    }
+
+    #[test]
+    fn a_belief_the_grid_cannot_bound_keeps_the_per_state_bound() {
+        let mut tree = tree();
+        // A particle in the state the model never sampled: no grid value there.
+        let id = tree.add(&Still, vec![0, 2], 0, Streak::NONE, (0.5, 0));
+        assert_eq!(tree.upper(id), 10.0);
+        tree.update_upper(id, 0.5, 1);
+        assert_eq!(tree.upper(id), 10.0, "unexpanded: nothing to update from");
+    }
 }

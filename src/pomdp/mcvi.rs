@@ -696,7 +696,7 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         if let Some(&v) = alpha.values.lock().expect("α cache").get(&key) {
             return v;
         }
-        let n = self.pair_samples() / 64;
+        let n = DEFAULT_POLICY_RUNS;
         let v = (0..n as u64)
             .map(|j| {
                 let rng = &mut stream(self.params.seed, Purpose::Alpha, &[s as u64, j]);
@@ -1537,6 +1537,8 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
 /// values on it are biased upwards, by about 1/samples: with 2^17 samples a pair, Tiger's
 /// optimum on the sampled model was 3% above the exact one, with 2^21 0.4%.
 const MODEL_SAMPLES: usize = 1 << 24;
+/// Simulations of the default policy behind a finite-state problem's release α-values.
+const DEFAULT_POLICY_RUNS: usize = 1 << 11;
 const MAX_PAIR_SAMPLES: usize = 1 << 21;
 const MIN_PAIR_SAMPLES: usize = 1 << 14;
 

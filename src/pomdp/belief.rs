@@ -50,8 +50,9 @@ pub struct Belief<S> {
     pub lower: f64,
     /// That node.
     pub best: NodeId,
-    /// The particles' distribution over states (finite-state problems only).
-    pub histogram: Option<Vec<f64>>,
+    /// The grid bound at the particles' distribution over states (finite-state problems
+    /// with a grid, where it is finite): this belief's bound, never updated from its children.
+    pub grid_upper: Option<f64>,
     /// One branch per action, once expanded.
     pub branches: Option<Vec<Branch>>,
 }
@@ -100,27 +101,26 @@ impl<S: Clone + Send + Sync> BeliefTree<S> {
     ) -> BeliefId {
         let upper = particles.iter().map(|s| pomdp.upper_bound(s)).sum::<f64>()
             / particles.len().max(1) as f64;
-        let histogram = pomdp.num_states().map(|n| {
-            let mut h = vec![0.0; n];
-            for s in &particles {
-                h[pomdp.state_index(s)] += 1.0;
+        let grid_upper = match (pomdp.num_states(), &self.grid) {
+            (Some(n), Some(grid)) => {
+                let mut h = vec![0.0; n];
+                for s in &particles {
+                    h[pomdp.state_index(s)] += 1.0;
+                }
+                let total = particles.len().max(1) as f64;
+                h.iter_mut().for_each(|x| *x /= total);
+                Some(grid.at(&h)).filter(|u| u.is_finite())
             }
-            let total = particles.len().max(1) as f64;
-            h.iter_mut().for_each(|x| *x /= total);
-            h
-        });
-        let interpolated = match (histogram.as_deref(), &self.grid) {
-            (Some(h), Some(grid)) => grid.at(h),
-            _ => f64::INFINITY,
+            _ => None,
         };
         self.beliefs.push(Belief {
             particles,
             depth,
             streak,
-            upper: upper.min(interpolated),
+            upper: grid_upper.map_or(upper, |g| upper.min(g)),
             lower,
             best,
-            histogram,
+            grid_upper,
             branches: None,
         });
         self.beliefs.len() - 1
@@ -161,17 +161,12 @@ impl<S: Clone + Send + Sync> BeliefTree<S> {
     /// Bellman update of the upper bound at an expanded belief (never loosens it); for a
     /// belief the grid bounds, its grid value raised to its current lower bound.
     pub fn update_upper(&mut self, id: BeliefId, discount: f64, num_actions: usize) {
-        let b = &self.beliefs[id];
+        let b = &mut self.beliefs[id];
         // A belief the grid bounds keeps the grid's value, raised only to its current lower
         // bound (a backup may have raised the bound to an estimate since fallen); one whose
         // distribution the grid cannot bound (a state the sampled model never reached) is
         // updated from its children like any other.
-        let gridded = match (&b.histogram, &self.grid) {
-            (Some(h), Some(grid)) => Some(grid.at(h)).filter(|u| u.is_finite()),
-            _ => None,
-        };
-        if let Some(grid) = gridded {
-            let b = &mut self.beliefs[id];
+        if let Some(grid) = b.grid_upper {
             b.upper = grid.max(b.lower);
             return;
         }

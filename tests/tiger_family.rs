@@ -462,7 +462,7 @@ fn a_noisy_tigers_solved_graph_listens_in_cycles_the_same_on_one_and_two_threads
 /// from it only by the sampled model's error).
 #[test]
 fn the_grid_bound_on_the_exact_model_is_above_and_near_every_optimum() {
-    use px4_cas::pomdp::grid_bound::{GridBound, Row, Transition};
+    use px4_cas::pomdp::grid_bound::{GridBound, Row, Transition, MAX_SWEEPS};
     for (name, tiger) in family() {
         let finite = tiger.as_finite();
         let transitions: Vec<Vec<Transition>> = (0..2)
@@ -489,6 +489,11 @@ fn the_grid_bound_on_the_exact_model_is_above_and_near_every_optimum() {
             .map(|t| Row::Live(t.iter().collect()))
             .collect();
         let grid = GridBound::new(&rows, 2, tiger.discount).expect("two states");
+        println!("{name:<13} grid: {} sweeps", grid.sweeps);
+        assert!(
+            grid.sweeps < MAX_SWEEPS,
+            "{name}: the sweeps did not converge"
+        );
         let solution = optimum(&tiger);
         for p in [0.0, 0.1, 0.3, 0.5, 0.8, 0.97, 1.0] {
             let (upper, exact) = (grid.at(&[p, 1.0 - p]), solution.value(p));

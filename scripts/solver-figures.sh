@@ -10,7 +10,7 @@ runs=${1:-1000000}
 out=docs/results/solver
 mkdir -p "$out"
 cargo build --release --locked --quiet --bins --examples
-bin=target/release/px4-cas
+bin=${CARGO_TARGET_DIR:-target}/release/px4-cas
 # The timed solves are kept for inspection (policy info, policy compare) under target/.
 work=target/solver-figures
 mkdir -p "$work"
@@ -31,5 +31,5 @@ for model in model model-flight; do
   "$bin" policy compare policies/default.json policies/flight.json "${policies[@]}" \
     --model "config/$model.toml" --across-models --runs "$runs" --json > "$out/$model-compare.json"
 done
-target/release/examples/tiger --family --json > "$out/tiger-family.json"
+"${CARGO_TARGET_DIR:-target}"/release/examples/tiger --family --json > "$out/tiger-family.json"
 echo "wrote $out"

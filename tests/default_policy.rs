@@ -2,10 +2,14 @@
 //! the paper's model (`config/model.toml`), `policies/flight.json` for the flight model
 //! (`config/model-flight.toml`), `policies/informed.json` for the informed sensor's model
 //! (`config/model-informed.toml`), `policies/3d.json` for the 3-D model
-//! (`config/model-3d.toml`), all with `config/solver.toml` (each with its own seed), and each
-//! reproduced bit for bit by re-solving with its recorded seed (the flight, informed and
-//! 3-D policies' re-solves are `--ignored`); `policies/3d.json` was solved starting from
-//! `policies/3d-start.json` (`solve --warm-start`), and its re-solve starts there too.
+//! (`config/model-3d.toml`), all with `config/solver.toml` (each with its own seed).
+//! `policies/default.json` is this solver's solve of its model started from the previous
+//! default policy (`policies/default-start.json`, `solve --warm-start`), and re-solving it
+//! so reproduces it bit for bit. The flight, informed and 3-D policies were solved by the
+//! solver before its trials went on from the checked graph (docs/solver.md, "The shipped
+//! policies"): this solver, started from each of them, returns graphs worth more on their
+//! models that collide more in the scenarios, so they are shipped as solved then and this
+//! solver does not reproduce them.
 
 use std::path::Path;
 use std::process::Command;
@@ -52,7 +56,10 @@ fn shipped_policies_were_solved_with_the_shipped_solver_settings() {
 }
 
 /// The policy each shipped policy was solved from (`solve --warm-start`), if any.
-const WARM_STARTS: [(&str, &str); 1] = [("policies/3d.json", "policies/3d-start.json")];
+const WARM_STARTS: [(&str, &str); 2] = [
+    ("policies/default.json", "policies/default-start.json"),
+    ("policies/3d.json", "policies/3d-start.json"),
+];
 
 fn warm_start_of(policy: &str) -> Option<&'static str> {
     WARM_STARTS
@@ -122,31 +129,6 @@ fn resolving_reproduces(policy: &str, model: &str) {
 #[test]
 fn resolving_with_the_recorded_seed_reproduces_the_default_policy() {
     resolving_reproduces("policies/default.json", "config/model.toml");
-}
-
-/// The same for the flight policy: another minute of solving, so not in the suite (the
-/// code path is the one the default policy's test runs):
-/// `cargo test --release --test default_policy -- --ignored`.
-#[test]
-#[ignore]
-fn resolving_with_the_recorded_seed_reproduces_the_flight_policy() {
-    resolving_reproduces("policies/flight.json", "config/model-flight.toml");
-}
-
-/// The same for the informed policy: five to six minutes on 2 cores, so not in the suite
-/// either: `cargo test --release --test default_policy -- --ignored`.
-#[test]
-#[ignore]
-fn resolving_with_the_recorded_seed_reproduces_the_informed_policy() {
-    resolving_reproduces("policies/informed.json", "config/model-informed.toml");
-}
-
-/// The same for the 3-D policy: seven to eight minutes on 2 cores:
-/// `cargo test --release --test default_policy -- --ignored`.
-#[test]
-#[ignore]
-fn resolving_with_the_recorded_seed_reproduces_the_3d_policy() {
-    resolving_reproduces("policies/3d.json", "config/model-3d.toml");
 }
 
 #[test]

@@ -836,21 +836,27 @@ mod tests {
             check_runs: 500,
             ..SolverParams::default()
         };
-        let releases = |m: &EncounterModel| {
-            let g = solve(m, &params, &mut |_: &_| Control::Continue).graph;
-            g.nodes()
-                .iter()
-                .flatten()
-                .flat_map(|n| closing.iter().map(|&o| n.next[o]))
-                .filter(|&next| next == RELEASE)
-                .count()
+        // Release edges on closing observations in the graphs solved with seeds 1-4.
+        let releases = |m: &EncounterModel| -> Vec<usize> {
+            (1..=4)
+                .map(|seed| {
+                    let params = SolverParams { seed, ..params };
+                    let g = solve(m, &params, &mut |_: &_| Control::Continue).graph;
+                    g.nodes()
+                        .iter()
+                        .flatten()
+                        .flat_map(|n| closing.iter().map(|&o| n.next[o]))
+                        .filter(|&next| next == RELEASE)
+                        .count()
+                })
+                .collect()
         };
         assert!(
-            releases(&m) > 0,
-            "unconstrained, it releases on closing intruders"
+            releases(&m).iter().sum::<usize>() > 0,
+            "unconstrained, some solve releases on closing intruders"
         );
         p.protocol.release_while_closing = Some(false);
-        assert_eq!(releases(&EncounterModel::new(p).unwrap()), 0);
+        assert_eq!(releases(&EncounterModel::new(p).unwrap()), [0; 4]);
     }
 
     #[test]

@@ -484,9 +484,7 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
                 belief,
             });
         }
-        if warm.is_some() {
-            solver.update_start();
-        }
+        solver.update_start();
         solver.check();
         Ok(solver)
     }
@@ -543,7 +541,7 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
                     self.best_outcomes = outcomes;
                     return;
                 }
-                Verdict::Keep => return,
+                Verdict::Keep => return self.follow_best(),
                 Verdict::Extend(more) => more,
             };
             outcomes.extend(self.simulate(&checked, n..more, Purpose::SolverCheck));
@@ -556,6 +554,34 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         }
     }
 
+    /// After a check kept the best graph: the entry beliefs take the best graph's start
+    /// nodes back (with their values measured afresh there), so the trials that follow
+    /// improve the graph the solve would return, not one the check found no better.
+    fn follow_best(&mut self) {
+        let best = self.best.0.clone();
+        // A key no backup uses: backups score on [number, 0] and [number, 1].
+        let key = self.backups;
+        self.backups += 1;
+        for i in 0..self.entries.len() {
+            let node = match (&best, self.entries[i].observation) {
+                (Start::Node(n), _) => *n,
+                (Start::ByObservation(e), Some(o)) => e[o].unwrap_or(RELEASE),
+                (Start::ByObservation(_), None) => RELEASE,
+            };
+            let id = self.entries[i].belief;
+            if node == self.tree.get(id).best {
+                continue;
+            }
+            let lower = self.mean_value(id, node, &[key, 2 + i as u64]);
+            let belief = self.tree.get_mut(id);
+            belief.best = node;
+            belief.lower = lower;
+            belief.upper = belief.upper.max(lower);
+        }
+        self.update_start();
+        self.checked = self.graph.start().clone();
+    }
+
     /// [`Mcvi::check`] for a finite-state problem: the graph's value at b0 on the sampled
     /// model ([`Mcvi::exact_value`]) is exact and free of the check streams' noise, and
     /// merging dominated nodes changes the values of graphs already checked, which
@@ -563,16 +589,17 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
     /// more.
     fn check_exactly(&mut self, checked: Start) {
         let value = self.exact_value(&checked);
-        if value > self.best.1.mean + EVALUATION_TOLERANCE {
-            self.best = (
-                checked,
-                Estimate {
-                    mean: value,
-                    ci95: 0.0,
-                },
-                0,
-            );
+        if value <= self.best.1.mean + EVALUATION_TOLERANCE {
+            return self.follow_best();
         }
+        self.best = (
+            checked,
+            Estimate {
+                mean: value,
+                ci95: 0.0,
+            },
+            0,
+        );
     }
 
     /// A finite-state problem's graph, started at `start`, valued at b0 on the sampled
@@ -1692,6 +1719,50 @@ mod tests {
             Verdict::Replace,
             "the first graph checked is kept"
         );
+    }
+
+    #[test]
+    fn trials_go_on_from_the_graph_the_check_kept() {
+        // A small encounter solve, whose checks are simulated.
+        let model =
+            crate::encounter::EncounterModel::new(crate::encounter::params::ModelParams::default())
+                .expect("default model");
+        let params = SolverParams {
+            initial_particles: 256,
+            particles: 96,
+            check_runs: 4000,
+            ..SolverParams::default()
+        };
+        let mut solver = Mcvi::new(&model, &params);
+        for _ in 0..4 {
+            solver.trial();
+            assert_eq!(solver.graph.start(), &solver.best.0);
+        }
+        let best = solver.best.0.clone();
+        let Start::ByObservation(nodes) = &best else {
+            panic!("the encounter enters by observation")
+        };
+        let entry = &solver.entries[0];
+        let (id, node) = (
+            entry.belief,
+            nodes[entry.observation.expect("by observation")],
+        );
+        assert_ne!(
+            node,
+            Some(RELEASE),
+            "the solve has a node in charge at first sight"
+        );
+        assert_ne!(node, None, "the entry's observation starts a walk");
+        // As if a backup had given the entry the release node (flying on at first sight),
+        // which the check finds no better than the best graph.
+        solver.tree.get_mut(id).best = RELEASE;
+        solver.update_start();
+        assert_ne!(solver.graph.start(), &best);
+        solver.check();
+        assert_eq!(solver.best.0, best, "the check keeps the best graph");
+        // The next trial starts from the graph the solve would return.
+        assert_eq!(solver.graph.start(), &best);
+        assert_eq!(Some(solver.tree.get(id).best), node);
     }
 
     #[test]

@@ -84,6 +84,14 @@ impl<S: Clone + Send + Sync> BeliefTree<S> {
     pub fn get_mut(&mut self, id: BeliefId) -> &mut Belief<S> {
         &mut self.beliefs[id]
     }
+    /// Puts `node` in charge at belief `id`, worth `lower` there (measured on a stream no
+    /// choice used); the bound is raised to it if it was below.
+    pub fn set_best(&mut self, id: BeliefId, node: NodeId, lower: f64) {
+        let belief = &mut self.beliefs[id];
+        belief.best = node;
+        belief.lower = lower;
+        belief.upper = belief.upper.max(lower);
+    }
     pub fn iter(&self) -> impl Iterator<Item = &Belief<S>> {
         self.beliefs.iter()
     }

@@ -42,6 +42,16 @@ impl Start {
             }
         }
     }
+
+    /// The node a walk begins at, given the initial observation (if the problem has one);
+    /// `None`: it begins released.
+    pub fn entry(&self, initial_observation: Option<usize>) -> Option<NodeId> {
+        match (self, initial_observation) {
+            (Start::Node(id), _) => Some(*id),
+            (Start::ByObservation(entries), Some(o)) => entries.get(o).copied().flatten(),
+            (Start::ByObservation(_), None) => None,
+        }
+    }
 }
 
 /// A policy graph over `num_observations` observations. `nodes[0]` is the release node and
@@ -202,15 +212,10 @@ impl PolicyGraph {
 
     /// Where a walk begins, given the initial observation (if the problem has one).
     pub fn enter(&self, initial_observation: Option<usize>) -> Cursor {
-        match (&self.start, initial_observation) {
-            (Start::Node(id), _) => Cursor::at(*id, Streak::NONE),
-            (Start::ByObservation(entries), Some(o)) => entries
-                .get(o)
-                .copied()
-                .flatten()
-                .map_or(Cursor::Default, |id| Cursor::at(id, Streak::NONE.then(o))),
-            (Start::ByObservation(_), None) => Cursor::Default,
-        }
+        let streak = initial_observation.map_or(Streak::NONE, |o| Streak::NONE.then(o));
+        self.start
+            .entry(initial_observation)
+            .map_or(Cursor::Default, |id| Cursor::at(id, streak))
     }
 
     /// Where a walk at `cursor` stands: a released walk of a problem that restarts

@@ -514,6 +514,7 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
     /// interval of their paired difference. All checks run on the same episodes (common
     /// random numbers), and the margin keeps a graph that is no better from winning by the
     /// luck of those episodes: the graph returned improves with solve time, not with noise.
+    /// A graph kept out sends the trials back to the best one ([`Mcvi::follow_best`]).
     /// A graph better on average but within chance is judged again on twice the episodes
     /// (both graphs), up to half of `check_runs`: a small real gain is not lost to the
     /// check's width, and a clear verdict costs only the first `check_runs`/8.
@@ -563,20 +564,12 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         let key = self.backups;
         self.backups += 1;
         for i in 0..self.entries.len() {
-            let node = match (&best, self.entries[i].observation) {
-                (Start::Node(n), _) => *n,
-                (Start::ByObservation(e), Some(o)) => e[o].unwrap_or(RELEASE),
-                (Start::ByObservation(_), None) => RELEASE,
-            };
+            let node = best.entry(self.entries[i].observation).unwrap_or(RELEASE);
             let id = self.entries[i].belief;
-            if node == self.tree.get(id).best {
-                continue;
+            if node != self.tree.get(id).best {
+                let lower = self.mean_value(id, node, &[key, 2 + i as u64]);
+                self.tree.set_best(id, node, lower);
             }
-            let lower = self.mean_value(id, node, &[key, 2 + i as u64]);
-            let belief = self.tree.get_mut(id);
-            belief.best = node;
-            belief.lower = lower;
-            belief.upper = belief.upper.max(lower);
         }
         self.update_start();
         self.checked = self.graph.start().clone();
@@ -1420,10 +1413,7 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             }
         }
         let lower = self.mean_value(id, winner, &[key, 1]);
-        let belief = self.tree.get_mut(id);
-        belief.best = winner;
-        belief.lower = lower;
-        belief.upper = belief.upper.max(lower);
+        self.tree.set_best(id, winner, lower);
     }
 
     /// The best node a backup can make from the first `values[_].len()` particles: per

@@ -187,3 +187,31 @@ fn across_models_judges_a_policy_on_an_objective_it_was_not_solved_for() {
     assert!(f64_of(&rows[1], "value").is_finite());
     assert_eq!(v["runs"], 2000);
 }
+
+#[test]
+fn the_hindsight_bound_lies_above_every_row_on_every_encounter() {
+    let c = compare_default_twice("--hindsight");
+    let h = &c["hindsight"];
+    assert!(
+        f64_of(h, "min_margin") >= 0.0,
+        "a controller beat the best action sequence on its own encounter: {h}"
+    );
+    let bound = f64_of(h, "value");
+    let rows = c["rows"].as_array().unwrap();
+    let below = h["below"].as_array().unwrap();
+    assert_eq!(below.len(), rows.len());
+    for (row, b) in rows.iter().zip(below) {
+        assert_eq!(row["name"], b["name"]);
+        assert_close(
+            f64_of(b, "mean"),
+            bound - f64_of(row, "value"),
+            "bound − row",
+        );
+        assert!(
+            f64_of(b, "mean") > f64_of(b, "ci95"),
+            "the bound is not above {row}"
+        );
+    }
+    assert!(f64_of(h, "exact_fraction") > 0.9, "{h}");
+    assert!(compare_default_twice("").get("hindsight").is_none());
+}

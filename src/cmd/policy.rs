@@ -15,7 +15,9 @@ use px4_cas::pomdp::evaluate::{
     outcomes, paired_difference, Controller, Estimate, Outcome, Summary,
 };
 use px4_cas::pomdp::graph::Start;
+use px4_cas::pomdp::hindsight;
 use px4_cas::pomdp::Pomdp;
+use px4_cas::rng::Purpose;
 use px4_cas::sim::stats::Proportion;
 use serde_json::json;
 
@@ -73,6 +75,11 @@ pub enum Command {
         /// solved for. Without it such a policy is refused.
         #[arg(long = "across-models")]
         across_models: bool,
+        /// Also bound the optimal value from above on the same encounters: on each, the best
+        /// return of any action sequence, knowing every random draw in advance (the hindsight
+        /// bound, docs/solver.md), and every row's paired distance below it.
+        #[arg(long)]
+        hindsight: bool,
         /// Print rows, pairs and the best row as JSON on stdout (the table goes to stderr).
         #[arg(long)]
         json: bool,
@@ -118,8 +125,9 @@ pub fn run(command: Command) -> Result<()> {
             model,
             sampling,
             across_models,
+            hindsight,
             json,
-        } => compare(&files, model, sampling, across_models, json),
+        } => compare(&files, model, sampling, (across_models, hindsight), json),
     }
 }
 
@@ -310,8 +318,87 @@ fn fly<C: Controller<EncounterModel>>(
     runs: usize,
     seed: u64,
 ) -> Vec<Outcome> {
-    let max_steps = model.params().mission.max_steps as usize + 1;
-    outcomes(model, controller, runs, seed, max_steps)
+    outcomes(model, controller, runs, seed, episode_steps(model))
+}
+
+/// The most steps an encounter of `eval` and `compare` is flown.
+fn episode_steps(model: &EncounterModel) -> usize {
+    model.params().mission.max_steps as usize + 1
+}
+
+/// States one encounter's hindsight search may expand before it bounds what it has not
+/// finished (`--hindsight`).
+const HINDSIGHT_BUDGET: u64 = 200_000;
+
+/// The hindsight bound on `compare`'s encounters, and how far below it each row is.
+struct Bound {
+    value: Estimate,
+    /// Encounters whose search finished within the budget.
+    exact: usize,
+    expansions_per_run: f64,
+    /// Per row, the paired difference bound − row on the same encounters.
+    below: Vec<Estimate>,
+    /// The smallest per-encounter bound − row over every row and encounter: never negative,
+    /// since no controller's return beats the best action sequence on its encounter.
+    min_margin: f64,
+}
+
+impl Bound {
+    fn of(
+        model: &EncounterModel,
+        rows: &[(String, Vec<Outcome>)],
+        runs: usize,
+        seed: u64,
+    ) -> Bound {
+        let h = hindsight::on_episodes(
+            model,
+            0..runs,
+            (seed, Purpose::Evaluation),
+            episode_steps(model),
+            HINDSIGHT_BUDGET,
+        );
+        let margins = |o: &[Outcome]| -> Vec<f64> {
+            h.iter().zip(o).map(|(h, o)| h.value - o.value).collect()
+        };
+        Bound {
+            value: hindsight::estimate(&h),
+            exact: h.iter().filter(|h| h.exact).count(),
+            expansions_per_run: h.iter().map(|h| h.expansions as f64).sum::<f64>() / runs as f64,
+            below: rows
+                .iter()
+                .map(|(_, o)| Estimate::of(&margins(o)))
+                .collect(),
+            min_margin: rows
+                .iter()
+                .flat_map(|(_, o)| margins(o))
+                .fold(f64::INFINITY, f64::min),
+        }
+    }
+
+    /// `"hindsight"` of `compare --json`.
+    fn json(&self, names: &[String], runs: usize) -> serde_json::Value {
+        json!({
+            "value": self.value.mean,
+            "ci95": self.value.ci95,
+            "exact_fraction": self.exact as f64 / runs as f64,
+            "expansions_per_run": self.expansions_per_run,
+            "min_margin": self.min_margin,
+            "below": names.iter().zip(&self.below).map(|(name, e)| json!({
+                "name": name, "mean": e.mean, "ci95": e.ci95,
+            })).collect::<Vec<_>>(),
+        })
+    }
+
+    /// The bound's lines of `compare`'s table.
+    fn print(&self, names: &[String], runs: usize) {
+        eprintln!(
+            "hindsight upper bound on the optimal value: {:.3} ± {:.3} (exact on {} of {runs} encounters)",
+            self.value.mean, self.value.ci95, self.exact
+        );
+        for (name, e) in names.iter().zip(&self.below) {
+            eprintln!("  {name}: {:.3} ± {:.3} below it", e.mean, e.ci95);
+        }
+    }
 }
 
 /// The reference controllers flown on the same encounters: the paper's rule-based
@@ -543,7 +630,7 @@ fn compare(
     files: &[PathBuf],
     model: Option<PathBuf>,
     sampling: Sampling,
-    across_models: bool,
+    (across_models, hindsight): (bool, bool),
     json: bool,
 ) -> Result<()> {
     let (runs, seed) = sampling.start()?;
@@ -565,8 +652,12 @@ fn compare(
         .collect();
     rows.extend(baselines(&m, runs, seed).map(|(name, o)| (name.to_string(), o)));
     let comparison = Comparison::of(&rows);
+    let bound = hindsight.then(|| Bound::of(&m, &rows, runs, seed));
     if json {
         let mut out = comparison.json();
+        if let Some(b) = &bound {
+            out["hindsight"] = b.json(&comparison.names, runs);
+        }
         out["model"] = json!(label);
         out["fingerprint"] = json!(fingerprint);
         out["runs"] = json!(runs);
@@ -582,5 +673,8 @@ fn compare(
         label.display()
     );
     comparison.print(files.len());
+    if let Some(b) = &bound {
+        b.print(&comparison.names, runs);
+    }
     Ok(())
 }

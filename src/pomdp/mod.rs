@@ -11,6 +11,7 @@ pub mod belief;
 pub mod evaluate;
 pub mod graph;
 pub mod grid_bound;
+pub mod hindsight;
 pub mod mcvi;
 pub mod policy_file;
 

@@ -143,24 +143,56 @@ pub fn outcomes_on<P: Pomdp, C: Controller<P>>(
     pomdp: &P,
     controller: &C,
     episodes: std::ops::Range<usize>,
-    (seed, purpose): (u64, Purpose),
+    key: (u64, Purpose),
     max_steps: usize,
 ) -> Vec<Outcome> {
     (episodes.start as u64..episodes.end as u64)
         .into_par_iter()
-        .map(|i| {
-            let s0 = pomdp.sample_initial_state(&mut stream(seed, purpose, &[i, 0]));
-            let memory = controller.begin(pomdp, &s0);
-            run(
-                pomdp,
-                controller,
-                &s0,
-                memory,
-                &mut stream(seed, purpose, &[i, 1]),
-                max_steps,
-            )
-        })
+        .map(|i| Episode::draw(pomdp, key, i).fly(pomdp, controller, max_steps))
         .collect()
+}
+
+/// One episode of [`outcomes_on`]: its initial state and the stream its steps derive
+/// from. Drawing b0 can cost more than flying it (the encounter model simulates an
+/// approach until the first detection), so a caller that flies the same episodes again
+/// and again (the solver's checks) keeps them.
+#[derive(Clone, Debug)]
+pub struct Episode<S> {
+    pub initial: S,
+    rng: Rng,
+}
+
+impl<S: Clone> Episode<S> {
+    /// Episode `i` of the streams `(seed, purpose)`.
+    pub fn draw<P: Pomdp<State = S>>(pomdp: &P, (seed, purpose): (u64, Purpose), i: u64) -> Self {
+        Episode {
+            initial: pomdp.sample_initial_state(&mut stream(seed, purpose, &[i, 0])),
+            rng: stream(seed, purpose, &[i, 1]),
+        }
+    }
+
+    /// The base of the per-step streams ([`crate::rng::step_stream`]) [`run`] draws from.
+    pub fn step_base(&self) -> u64 {
+        self.rng.clone().gen()
+    }
+
+    /// `controller` flown on this episode for at most `max_steps` steps.
+    pub fn fly<P: Pomdp<State = S>, C: Controller<P>>(
+        &self,
+        pomdp: &P,
+        controller: &C,
+        max_steps: usize,
+    ) -> Outcome {
+        let memory = controller.begin(pomdp, &self.initial);
+        run(
+            pomdp,
+            controller,
+            &self.initial,
+            memory,
+            &mut self.rng.clone(),
+            max_steps,
+        )
+    }
 }
 
 /// Summary of an evaluation.

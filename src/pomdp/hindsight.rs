@@ -19,10 +19,9 @@
 
 use rayon::prelude::*;
 
-use super::evaluate::Estimate;
+use super::evaluate::{Episode, Estimate};
 use super::Pomdp;
-use crate::rng::{step_stream, stream, Purpose};
-use rand::Rng as _;
+use crate::rng::{step_stream, Purpose};
 
 /// The clairvoyant's best return on one episode.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -128,16 +127,15 @@ pub fn best_return<P: Pomdp>(
 pub fn on_episodes<P: Pomdp>(
     pomdp: &P,
     episodes: std::ops::Range<usize>,
-    (seed, purpose): (u64, Purpose),
+    key: (u64, Purpose),
     max_steps: usize,
     budget: u64,
 ) -> Vec<Hindsight> {
     (episodes.start as u64..episodes.end as u64)
         .into_par_iter()
         .map(|i| {
-            let s0 = pomdp.sample_initial_state(&mut stream(seed, purpose, &[i, 0]));
-            let base: u64 = stream(seed, purpose, &[i, 1]).gen();
-            best_return(pomdp, &s0, base, max_steps, budget)
+            let e = Episode::draw(pomdp, key, i);
+            best_return(pomdp, &e.initial, e.step_base(), max_steps, budget)
         })
         .collect()
 }
@@ -153,6 +151,8 @@ mod tests {
     use crate::encounter::params::ModelParams;
     use crate::encounter::EncounterModel;
     use crate::pomdp::evaluate::{outcomes_on, Controller};
+    use crate::rng::stream;
+    use rand::Rng as _;
 
     fn model() -> EncounterModel {
         EncounterModel::new(ModelParams::default()).unwrap()

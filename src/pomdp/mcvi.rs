@@ -26,7 +26,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::belief::{split, BeliefId, BeliefTree, Branch, Expansion};
-use super::evaluate::{outcomes_on, paired_difference, run, Estimate, Outcome, Summary};
+use super::evaluate::{outcomes_on, paired_difference, run, Episode, Estimate, Outcome, Summary};
 use super::graph::{Cursor, Node, NodeId, PolicyGraph, Start, Streak, RELEASE};
 use super::grid_bound::{self, GridBound, Row, Transition};
 use super::{effective_horizon, Pomdp, Step};
@@ -267,6 +267,8 @@ pub struct Mcvi<'a, P: Pomdp> {
     best: (Start, Estimate, usize),
     /// The best graph's outcome on every check episode, for paired comparisons.
     best_outcomes: Vec<Outcome>,
+    /// The checks' episodes drawn so far: every check flies the same ones.
+    check_episodes: Vec<Episode<P::State>>,
     /// The start most recently checked.
     checked: Start,
     /// A finite-state problem whose walk never re-enters the graph by an initial observation
@@ -430,6 +432,7 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
             alpha: (pomdp.num_states().is_some() && !by_observation && !streaks_matter)
                 .then(Alpha::default),
             retired: Vec::new(),
+            check_episodes: Vec::new(),
         };
 
         if pomdp.num_states().is_some() {
@@ -496,15 +499,25 @@ impl<'a, P: Pomdp> Mcvi<'a, P> {
         episodes: std::ops::Range<usize>,
         purpose: Purpose,
     ) -> Vec<Outcome> {
+        let key = (self.params.seed, purpose);
+        if purpose == Purpose::SolverCheck && self.check_episodes.len() < episodes.end {
+            let drawn = self.check_episodes.len() as u64..episodes.end as u64;
+            let more: Vec<_> = drawn
+                .into_par_iter()
+                .map(|i| Episode::draw(self.pomdp, key, i))
+                .collect();
+            self.check_episodes.extend(more);
+        }
         let current = self.graph.start().clone();
         self.graph.set_start(start.clone());
-        let outcomes = outcomes_on(
-            self.pomdp,
-            &self.graph,
-            episodes,
-            (self.params.seed, purpose),
-            self.horizon,
-        );
+        let outcomes = if purpose == Purpose::SolverCheck {
+            self.check_episodes[episodes]
+                .par_iter()
+                .map(|e| e.fly(self.pomdp, &self.graph, self.horizon))
+                .collect()
+        } else {
+            outcomes_on(self.pomdp, &self.graph, episodes, key, self.horizon)
+        };
         self.graph.set_start(current);
         outcomes
     }

@@ -74,10 +74,6 @@ cargo test --release --locked --lib --bins --examples --benches "${other_tests[@
 echo "== a campaign as a Slurm array job on a single-node Slurm cluster started here (installs slurm-wlm and munge)"
 scripts/slurm/campaign-test.sh
 
-echo "== fuzzing: every cargo-fuzz target, briefly"
-await "$fuzz_build" target/background/fuzz-build.log "building the fuzz targets"
-scripts/fuzz.sh 5
-
 echo "== Tiger family: every variant's solved graph against its exact optimum, with the default solver settings"
 tiger=$(cargo run --release --locked --quiet --example tiger -- --family --json)
 echo "$tiger"
@@ -112,6 +108,12 @@ cargo build --release --locked --quiet
 echo "== cargo test: ${solver_tests[*]}, run beside the steps above"
 await "$solver_run" target/background/solver-tests.log "the solver tests (${solver_tests[*]})"
 cat target/background/solver-tests.log
+
+# Last of the background steps: the fuzz build (the longest) has had every step above to
+# use the cores they left idle.
+echo "== fuzzing: every cargo-fuzz target, briefly"
+await "$fuzz_build" target/background/fuzz-build.log "building the fuzz targets"
+scripts/fuzz.sh 5
 
 echo "== the Debian package: cargo deb, its contents, control fields, config and unit in a scratch root, maintainer scripts with stubs (scripts/deb-test.sh; installs cargo-deb into target/tools once)"
 await "$deb_tools" target/background/deb-tools.log "installing cargo-deb"

@@ -222,8 +222,10 @@ PY
 else
     bad "px4-cas config check on the installed config: $(cat "$tmp/check.err")"
 fi
-check "usr/bin/px4-cas: stripped (no .debug_info), runs (--version)" \
-    sh -c '! readelf -S "$1" | grep -q "\.debug_info" && "$1" --version >/dev/null' _ "$root/usr/bin/px4-cas"
+# No symbol table either: scripts/test.sh builds without line tables, so only the symbols
+# tell a stripped binary from an unstripped one there.
+check "usr/bin/px4-cas: stripped (no .symtab, no .debug_info), runs (--version)" \
+    sh -c '! readelf -S "$1" | grep -qE "\.(symtab|debug_info)" && "$1" --version >/dev/null' _ "$root/usr/bin/px4-cas"
 
 packaged_unit=$root/lib/systemd/system/px4-cas.service
 check "unit: ExecStart=/usr/bin/px4-cas run --config /etc/px4-cas/px4-cas.toml" \

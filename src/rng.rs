@@ -47,8 +47,6 @@ pub enum Purpose {
     /// A simulated intruder's report errors (`sensor.position_sigma_m`), one pair per
     /// decision.
     ReportError = 15,
-    /// The episodes of the hindsight upper bound the solver reports (`pomdp::hindsight`).
-    Hindsight = 16,
 }
 
 /// SplitMix64 finaliser: a bijective mixer with full avalanche.

@@ -146,6 +146,12 @@ fn out_of_range_parameters_are_refused_with_the_expected_range() {
             "protocol.max_unseen_steps",
             "at most mission.max_steps = 60",
         ),
+        (
+            "bank_reward = -1.0",
+            "bank_reward = 1.0",
+            "reward.bank_reward",
+            "≤ 0 (banking must not pay)",
+        ),
     ];
     for (from, to, key, expected) in cases {
         let m = write(dir.path(), "model.toml", &shipped_model().replace(from, to));
@@ -609,6 +615,21 @@ fn compare_refuses_a_policy_for_another_model_naming_it_on_one_line() {
             "Re-solve with `px4-cas solve` or",
         ],
     );
+}
+
+#[test]
+fn hindsight_refuses_a_policy_with_actions_the_model_lacks() {
+    let o = px4_cas(&words(
+        "policy compare policies/3d.json --model config/model.toml --across-models --hindsight --runs 100",
+    ));
+    assert_fails_on_one_line(
+        &o,
+        &[
+            "error: policies/3d.json: --hindsight bounds config/model.toml's 3 actions",
+            "(left, straight, right, climb, descend, hold)",
+        ],
+    );
+    assert!(o.stdout.is_empty(), "nothing flown on bad input");
 }
 
 #[test]

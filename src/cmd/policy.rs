@@ -7,7 +7,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{anyhow, Result};
+use anyhow::{anyhow, bail, Result};
 use px4_cas::cas::{RuleBased, Unequipped};
 use px4_cas::encounter::policy::EncounterPolicy;
 use px4_cas::encounter::EncounterModel;
@@ -645,6 +645,25 @@ fn compare(
     let label = super::model_label(model.as_deref());
     let fingerprint = params.fingerprint();
     let m = EncounterModel::new(params).map_err(|e| anyhow!("{}: {e}", label.display()))?;
+    if hindsight {
+        // The search tries the model's actions and its mission flight: a graph solved for
+        // other actions (a 3-D policy on a plane model) flies moves it never tries.
+        let actions = m.num_actions();
+        if let Some((f, p)) = files.iter().zip(&policies).find(|(_, p)| {
+            p.graph
+                .nodes()
+                .iter()
+                .flatten()
+                .any(|n| n.action >= actions)
+        }) {
+            bail!(
+                "{}: --hindsight bounds {}'s {actions} actions, and this policy commands others ({}); compare it without --hindsight",
+                f.display(),
+                label.display(),
+                p.file.actions.join(", ")
+            );
+        }
+    }
     let mut rows: Vec<(String, Vec<Outcome>)> = files
         .iter()
         .zip(&policies)

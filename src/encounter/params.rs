@@ -840,8 +840,16 @@ impl ModelParams {
                 r.nmac_radius_m
             )
         })?;
-        finite("reward", "nmac_reward", r.nmac_reward)?;
-        finite("reward", "bank_reward", r.bank_reward)?;
+        // Only arrival may pay: the upper bound (`EncounterModel::upper_bound`) counts nothing
+        // else, and the solver's and the hindsight bound's validity rest on it.
+        for (key, v, what) in [
+            ("nmac_reward", r.nmac_reward, "an NMAC"),
+            ("bank_reward", r.bank_reward, "banking"),
+        ] {
+            require(v.is_finite() && v <= 0.0, "reward", key, || {
+                format!("{key} = {v} must be a finite number ≤ 0 ({what} must not pay)")
+            })?;
+        }
         finite("reward", "destination_reward", r.destination_reward)?;
         require(
             r.discount.is_finite() && (0.0..1.0).contains(&r.discount),
@@ -1082,5 +1090,23 @@ mod tests {
             .unwrap_err()
             .message
             .contains("positive, finite"));
+    }
+
+    #[test]
+    fn only_arrival_may_pay() {
+        let mut p = ModelParams::default();
+        p.reward.bank_reward = 0.5;
+        let e = p.validate().unwrap_err();
+        assert_eq!((e.section, e.key), ("reward", "bank_reward"));
+        assert_eq!(
+            e.message,
+            "bank_reward = 0.5 must be a finite number ≤ 0 (banking must not pay)"
+        );
+        let mut p = ModelParams::default();
+        p.reward.nmac_reward = 10.0;
+        assert_eq!(p.validate().unwrap_err().key, "nmac_reward");
+        p.reward.nmac_reward = 0.0;
+        p.reward.bank_reward = 0.0;
+        assert!(p.validate().is_ok(), "a zero price is allowed");
     }
 }

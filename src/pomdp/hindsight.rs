@@ -16,6 +16,8 @@
 //! has earned plus the problem's [`Pomdp::upper_bound`] of where it stands cannot beat the
 //! best sequence found. A search that reaches its expansion budget counts every branch it
 //! did not finish at that bound, so the result still bounds the best sequence from above.
+//! All of it relies on [`Pomdp::upper_bound`] bounding every run's return, also one cut
+//! short (the encounter model's: only arrival pays, every other reward is ≤ 0).
 
 use rayon::prelude::*;
 
@@ -23,11 +25,16 @@ use super::evaluate::{Episode, Estimate};
 use super::Pomdp;
 use crate::rng::{step_stream, Purpose};
 
+/// The deepest step the search descends to (its recursion stays well inside a thread's
+/// stack); a longer episode is bounded there like a branch the budget cut.
+const MAX_DEPTH: usize = 1_000;
+
 /// The clairvoyant's best return on one episode.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Hindsight {
-    /// At least the return of every action sequence on the episode (equal to the best
-    /// one's when `exact`).
+    /// At least the return of every action sequence on the episode: the best one's when
+    /// `exact` and the episode ends within `max_steps`, otherwise plus the problem's bound
+    /// on what it would earn after the cut.
     pub value: f64,
     /// Whether the search finished within its budget.
     pub exact: bool,
@@ -62,7 +69,7 @@ impl<P: Pomdp> Search<'_, P> {
                 .max(earned + weight * self.pomdp.upper_bound(state).max(0.0));
             return;
         }
-        if self.expansions >= self.budget {
+        if self.expansions >= self.budget || t >= MAX_DEPTH {
             self.open = self
                 .open
                 .max(earned + weight * self.pomdp.upper_bound(state));
@@ -188,8 +195,8 @@ mod tests {
     fn the_search_finds_the_best_sequence_that_enumeration_finds() {
         let m = model();
         for i in 0..40u64 {
-            let s0 = m.sample_initial_state(&mut stream(3, Purpose::Hindsight, &[i, 0]));
-            let base: u64 = stream(3, Purpose::Hindsight, &[i, 1]).gen();
+            let s0 = m.sample_initial_state(&mut stream(3, Purpose::Evaluation, &[i, 0]));
+            let base: u64 = stream(3, Purpose::Evaluation, &[i, 1]).gen();
             let found = best_return(&m, &s0, base, 6, u64::MAX);
             let best = enumerate(&m, &s0, base, 0, 6);
             assert!(found.exact, "episode {i}");
@@ -206,8 +213,8 @@ mod tests {
         let m = model();
         let mut cut = 0;
         for i in 0..40u64 {
-            let s0 = m.sample_initial_state(&mut stream(4, Purpose::Hindsight, &[i, 0]));
-            let base: u64 = stream(4, Purpose::Hindsight, &[i, 1]).gen();
+            let s0 = m.sample_initial_state(&mut stream(4, Purpose::Evaluation, &[i, 0]));
+            let base: u64 = stream(4, Purpose::Evaluation, &[i, 1]).gen();
             let exact = best_return(&m, &s0, base, 60, u64::MAX);
             let short = best_return(&m, &s0, base, 60, 5);
             assert!(exact.exact);

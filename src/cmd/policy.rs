@@ -357,20 +357,20 @@ impl Bound {
             episode_steps(model),
             HINDSIGHT_BUDGET,
         );
-        let margins = |o: &[Outcome]| -> Vec<f64> {
-            h.iter().zip(o).map(|(h, o)| h.value - o.value).collect()
-        };
+        // Per row, bound − row on every encounter.
+        let margins: Vec<Vec<f64>> = rows
+            .iter()
+            .map(|(_, o)| h.iter().zip(o).map(|(h, o)| h.value - o.value).collect())
+            .collect();
         Bound {
             value: hindsight::estimate(&h),
             exact: h.iter().filter(|h| h.exact).count(),
             expansions_per_run: h.iter().map(|h| h.expansions as f64).sum::<f64>() / runs as f64,
-            below: rows
+            below: margins.iter().map(|m| Estimate::of(m)).collect(),
+            min_margin: margins
                 .iter()
-                .map(|(_, o)| Estimate::of(&margins(o)))
-                .collect(),
-            min_margin: rows
-                .iter()
-                .flat_map(|(_, o)| margins(o))
+                .flatten()
+                .copied()
                 .fold(f64::INFINITY, f64::min),
         }
     }

@@ -10,7 +10,7 @@
 #    /var/log/px4-cas paths point into the scratch root), the shipped policies and models
 #    (identical to the repository's), the unit (`systemd-analyze verify --root` on the
 #    scratch root with this machine's systemd units copied in; `systemd-analyze security`
-#    as tests/service.rs) and the stripped binary;
+#    as tests/suite/service.rs) and the stripped binary;
 #  - runs postinst/prerm/postrm with adduser, addgroup, getent, systemctl, deb-systemd-invoke
 #    and the user-deleting commands replaced by stubs on PATH that record their arguments:
 #    the user is created once (idempotent), nothing is enabled, started or deleted.
@@ -245,7 +245,7 @@ else
     bad "systemd-analyze verify: $out"
 fi
 score=$(systemd-analyze security --offline=true --no-pager "$packaged_unit" 2>/dev/null | sed -n 's/.*Overall exposure level for [^:]*: \([0-9.]*\).*/\1/p')
-check "systemd-analyze security: the packaged unit's exposure ${score:-?} <= 2.0 (as tests/service.rs)" \
+check "systemd-analyze security: the packaged unit's exposure ${score:-?} <= 2.0 (as tests/suite/service.rs)" \
     python3 -c 'import sys; sys.exit(not (sys.argv[1] and float(sys.argv[1]) <= 2.0))' "${score:-}"
 
 # --- maintainer scripts, with stubs ---------------------------------------------------

@@ -43,33 +43,29 @@ await() {
 
 # The CPU-bound solver tests (each solves for a minute or two) run beside the rest, whose
 # flights are in real time and leave the cores idle; at nice 19 they do not delay a flight.
-# Cargo holds its build lock while it runs tests, so they run as their binaries, from the
-# package root as cargo would.
+# Cargo holds its build lock while it runs tests, so they run as the suite's binary (one
+# binary, tests/suite/main.rs), filtered to their modules, from the package root as cargo would.
 solver_tests=(tiger_family default_policy)
-test_binary() {
-    python3 -c 'import json, sys
+suite=$(python3 -c 'import json, sys
 for line in open(sys.argv[1]):
     m = json.loads(line)
-    if m.get("reason") == "compiler-artifact" and m["target"]["name"] == sys.argv[2] and "test" in m["target"]["kind"] and m.get("executable"):
-        print(m["executable"])' target/background/test-build.json "$1"
-}
-solver_bins=()
+    if m.get("reason") == "compiler-artifact" and m["target"]["name"] == "suite" and "test" in m["target"]["kind"] and m.get("executable"):
+        print(m["executable"])' target/background/test-build.json)
+[ -n "$suite" ] || { echo "scripts/test.sh: no test binary for tests/suite/main.rs" >&2; exit 1; }
+solver_filters=()
+other_filters=()
 for t in "${solver_tests[@]}"; do
-    bin=$(test_binary "$t")
-    [ -n "$bin" ] || { echo "scripts/test.sh: no test binary for tests/$t.rs" >&2; exit 1; }
-    solver_bins+=("$bin")
+    [ -f "tests/suite/$t.rs" ] || { echo "scripts/test.sh: no tests/suite/$t.rs" >&2; exit 1; }
+    solver_filters+=("$t::")
+    other_filters+=(--skip "$t::")
 done
-(for bin in "${solver_bins[@]}"; do echo "     Running $bin"; nice -n 19 "$bin" || exit 1; done) \
+(echo "     Running $suite ${solver_filters[*]}"; nice -n 19 "$suite" "${solver_filters[@]}") \
     >target/background/solver-tests.log 2>&1 &
 solver_run=$!
-other_tests=()
-for f in tests/*.rs; do
-    t=$(basename "$f" .rs)
-    [[ " ${solver_tests[*]} " == *" $t "* ]] || other_tests+=(--test "$t")
-done
 
 echo "== cargo test (release: the solver tests run real solves): run (all but ${solver_tests[*]})"
-cargo test --release --locked --lib --bins --examples --benches "${other_tests[@]}"
+cargo test --release --locked --lib --bins --examples --benches
+cargo test --release --locked --test '*' -- "${other_filters[@]}"
 
 echo "== a campaign as a Slurm array job on a single-node Slurm cluster started here (installs slurm-wlm and munge)"
 scripts/slurm/campaign-test.sh
@@ -81,7 +77,7 @@ python3 - "$tiger" <<'PY'
 import json, sys
 reports = json.loads(sys.argv[1])
 # Each variant: ≥ 98% of the optimum, an upper bound above it up to the sampled model's error
-# (1%, as tests/tiger_family.rs allows; `wary` is 0.12% below), the gap within 25% of the
+# (1%, as tests/suite/tiger_family.rs allows; `wary` is 0.12% below), the gap within 25% of the
 # value, and within 20 s (1–4 s on an idle 2-core machine, docs/solver.md; CI gets slack).
 failed = 0
 for r in reports:

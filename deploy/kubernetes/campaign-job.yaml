@@ -4,7 +4,7 @@
 # gives the campaign's report, identical to a single-process run.
 # Keep the N in --shard auto/N equal to `completions`. The image is any image with the
 # px4-cas binary on PATH (it links only glibc, libm and libgcc_s, which a debian:12-slim
-# base has). Its arguments are run per index by tests/campaign_shards.rs; the manifest
+# base has). Its arguments are run per index by tests/suite/campaign_shards.rs; the manifest
 # itself has not been applied to a cluster (no Kubernetes on our machines); the Slurm path
 # is tested on a real Slurm (scripts/slurm/campaign-test.sh).
 apiVersion: batch/v1

@@ -1,6 +1,6 @@
 //! Solving a Tiger variant with MCVI and measuring the result against the exact optimum:
 //! one function shared by the example (`main.rs`, which stops solves on a clock) and the
-//! family test (`tests/tiger_family.rs`, which stops them on the trial count only, so that
+//! family test (`tests/suite/tiger_family.rs`, which stops them on the trial count only, so that
 //! it is deterministic). The caller chooses the parameters and the observer; the
 //! evaluation protocol is fixed here so that both report the same numbers.
 

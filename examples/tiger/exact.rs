@@ -1,6 +1,6 @@
 //! An exact solver for small finite POMDPs given as explicit matrices — the oracle that
 //! MCVI's Tiger results are measured against (`examples/tiger/main.rs`,
-//! `tests/tiger_family.rs`). MCVI only ever reports bounds and simulated values; this file
+//! `tests/suite/tiger_family.rs`). MCVI only ever reports bounds and simulated values; this file
 //! says what the optimum actually is.
 //!
 //! It runs value iteration over α-vectors with exact pruning, and it only accepts
@@ -218,7 +218,7 @@ impl ExactSolution {
         self.best(p).at(p)
     }
     /// The first action of the best plan at the belief P(state 0) = `p`.
-    #[allow(dead_code)] // the example needs values only; tests/tiger_family.rs runs the policy
+    #[allow(dead_code)] // the example needs values only; tests/suite/tiger_family.rs runs the policy
     pub fn action(&self, p: f64) -> usize {
         self.best(p).action
     }
@@ -290,7 +290,7 @@ impl FinitePomdp {
 
     /// The belief P(state 0) after taking `action` at belief `p` and observing
     /// `observation` (Bayes' rule; `p` itself if the observation is impossible there).
-    #[allow(dead_code)] // the example needs values only; tests/tiger_family.rs runs the policy
+    #[allow(dead_code)] // the example needs values only; tests/suite/tiger_family.rs runs the policy
     pub fn update(&self, p: f64, action: usize, observation: usize) -> f64 {
         let b = [p, 1.0 - p];
         let joint: [f64; 2] = std::array::from_fn(|s2| {

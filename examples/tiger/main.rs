@@ -6,7 +6,7 @@
 //! * `model.rs` — the problem family, written against the public `Pomdp` trait only;
 //! * `exact.rs` — an exact solver for two-state POMDPs, the oracle;
 //! * `compare.rs` — solve, evaluate by independent simulation, compare with the oracle
-//!   (shared with `tests/tiger_family.rs`).
+//!   (shared with `tests/suite/tiger_family.rs`).
 //!
 //! `cargo run --release --example tiger -- --json` solves the classic instance and prints
 //! the bounds, the simulated value of the solved graph, the exact optimum (about 19.37) and

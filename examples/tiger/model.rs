@@ -91,7 +91,7 @@ impl Tiger {
 /// listening accuracy (0.65–0.9), γ (0.9–0.98), the listening cost (0.5–5) and the doors
 /// (penalty 50–200, treasure 5–20). In every one the optimum at b0 is positive and starts
 /// by listening, and the optimal policy listens at least twice on a consistent streak
-/// before opening (`tests/tiger_family.rs` checks both), so no variant is solved by a
+/// before opening (`tests/suite/tiger_family.rs` checks both), so no variant is solved by a
 /// trivial policy. The optima are large enough that 2% of one is at least 3.5 standard
 /// errors of a 100,000-run evaluation, so a 98% threshold is not decided by noise.
 pub fn family() -> Vec<(String, Tiger)> {

@@ -3,7 +3,7 @@
 //! OPEN_DRONE_ID_LOCATION), at random positions spread over a disc of `radius_m` around the
 //! vehicle, at its altitude (inside the vertical window: the worst case), flying random
 //! courses. Sans-IO and deterministic (one random stream per seed), so the in-process tests
-//! (`tests/daemon_core.rs`, `tests/remote_id.rs`) and `px4-cas inject --flood-per-s` send
+//! (`tests/suite/daemon_core.rs`, `tests/suite/remote_id.rs`) and `px4-cas inject --flood-per-s` send
 //! the same kind of flood.
 
 use mavlink::dialects::common::{ADSB_VEHICLE_DATA, OPEN_DRONE_ID_LOCATION_DATA};

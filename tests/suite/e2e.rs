@@ -5,7 +5,7 @@
 //! flown by the L/R/N flight policy (`config/px4-cas-flight.toml`), a crossing by the
 //! informed policy, and the opposite and a crossing by the shipped configuration
 //! (`config/px4-cas.toml`, the 3-D policy). The faults (OFFBOARD refused, pilot take-over, telemetry loss, the
-//! injector dying, and the rest) are tests/faults.rs. Every child is killed and reaped by
+//! injector dying, and the rest) are tests/suite/faults.rs. Every child is killed and reaped by
 //! the rig's guards whatever happens; every wait has a deadline.
 //!
 //! Every decision the daemon recorded is replayed through the simulator's executor (the
@@ -14,8 +14,7 @@
 //! (`sim campaign --encounters 1`, same seed), with the tolerances explained at
 //! [`near_the_simulator`].
 
-#[path = "common/flight.rs"]
-mod flight;
+use crate::common::flight;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -10,14 +10,14 @@
 //! vehicle ended in, whether the recorder log is whole. Regenerate it with
 //!
 //! ```sh
-//! cargo test --release --test faults -- --nocapture
+//! cargo test --release --test suite faults:: -- --nocapture
 //! ```
 //!
 //! The daemon flies the shipped configuration (`config/px4-cas.toml`, the 3-D policy); to run
 //! the same faults with another, e.g. the L/R/N flight policy's, set `PX4_CAS_FAULTS_CONFIG`:
 //!
 //! ```sh
-//! PX4_CAS_FAULTS_CONFIG=config/px4-cas-flight.toml cargo test --release --test faults -- --nocapture
+//! PX4_CAS_FAULTS_CONFIG=config/px4-cas-flight.toml cargo test --release --test suite faults:: -- --nocapture
 //! ```
 //!
 //! Times are on the vehicle's clock (its report's mode changes and setpoint streams); the
@@ -25,8 +25,7 @@
 //! a millisecond. Faults the vehicle injects fire a fixed time after it first enters
 //! OFFBOARD, mid avoidance. Real time on a loaded 2-core machine: bounds are generous.
 
-#[path = "common/flight.rs"]
-mod flight;
+use crate::common::flight;
 
 use std::net::UdpSocket;
 use std::path::Path;

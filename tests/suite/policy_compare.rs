@@ -1,10 +1,10 @@
 //! `px4-cas policy compare`: every controller flies the same encounters (paired runs), so
 //! its rows are what `policy eval` reports for the same seed, and its pair differences are
-//! the differences of the rows' means. Bad input is refused in tests/cli_errors.rs.
+//! the differences of the rows' means. Bad input is refused in tests/suite/cli_errors.rs.
 
 use serde_json::Value;
 
-mod common;
+use crate::common;
 use common::{json_of, px4_cas, words};
 
 const RUNS: &str = "2000";
@@ -177,7 +177,7 @@ fn compare_does_not_depend_on_threads_and_prints_a_table_without_json() {
 
 #[test]
 fn across_models_judges_a_policy_on_an_objective_it_was_not_solved_for() {
-    // Refused without the flag (tests/cli_errors.rs), flown with it: the flight policy on
+    // Refused without the flag (tests/suite/cli_errors.rs), flown with it: the flight policy on
     // the paper's model, beside the policy solved for that model, on the same encounters.
     let v = json_of(&format!(
         "policy compare policies/default.json policies/flight.json --model config/model.toml --across-models --runs {RUNS}"

@@ -3,12 +3,7 @@
 //! fit the problem. Checked on Tiger (the example's own model file) with the default
 //! parameters, stopped by the trial count, so the test is deterministic.
 
-#[path = "../examples/tiger/exact.rs"]
-#[allow(dead_code)]
-mod exact;
-#[path = "../examples/tiger/model.rs"]
-#[allow(dead_code)]
-mod model;
+use crate::tiger::model;
 
 use px4_cas::pomdp::evaluate::{outcomes, paired_difference, Summary};
 use px4_cas::pomdp::graph::{Node, NodeId, PolicyGraph, Start, RELEASE};

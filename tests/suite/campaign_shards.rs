@@ -2,7 +2,7 @@
 //! was killed and resumed — merges into exactly the single run's report, and `sim merge`
 //! refuses, naming the part, anything that is not the parts of one campaign.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 use std::process::{Command, Stdio};

@@ -1,10 +1,9 @@
-//! What the real-time flight tests share (tests/e2e.rs, tests/faults.rs): flying one rig
+//! What the real-time flight tests share (`e2e`, `faults`): flying one rig
 //! (`bench::rig`: daemon, vehicle, injector as processes on free 127.0.0.1 ports), and
 //! reading back what each process says happened, on the vehicle's clock.
 //!
 //! Every wait has a deadline and every child is killed and reaped by the rig's guards,
-//! whatever happens. Included with `#[path]` by the tests that fly, so the other test
-//! crates do not compile it.
+//! whatever happens.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -16,7 +15,7 @@ use serde_json::Value;
 
 pub const EXE: &str = env!("CARGO_BIN_EXE_px4-cas");
 /// A fixed phase of the daemon's decision clock, so that the flights repeat (every phase
-/// keeps beyond 3 m in the opposite encounter: tests/bench_cosim.rs).
+/// keeps beyond 3 m in the opposite encounter: tests/suite/bench_cosim.rs).
 pub const PHASE_S: f64 = 0.3;
 /// No flight runs longer than this, whatever its processes do.
 const FLIGHT_DEADLINE: Duration = Duration::from_secs(90);

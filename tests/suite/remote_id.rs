@@ -2,7 +2,7 @@
 //! daemon's state machine hands OPEN_DRONE_ID_LOCATION and OPEN_DRONE_ID_BASIC_ID to it as
 //! it hands ADSB_VEHICLE to `update`).
 //!
-//! The counterpart of `tests/daemon_core.rs`'s
+//! The counterpart of `tests/suite/daemon_core.rs`'s
 //! `a_flood_of_ten_thousand_addresses_a_second_changes_nothing`: 10 000 Remote ID locations
 //! a second, each from a new transmitter, spread over 2 km around us, and as many Basic IDs
 //! from yet other new transmitters, for 30 s, while a real Remote ID intruder (and in the

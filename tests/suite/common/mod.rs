@@ -1,6 +1,9 @@
-//! What the integration tests share: running the `px4-cas` binary from the repository root.
+//! What the integration tests share: running the `px4-cas` binary from the repository root,
+//! and flying a rig of processes ([`flight`]).
 
 use std::process::{Command, Output};
+
+pub mod flight;
 
 /// Runs `px4-cas` with `args` in the repository root and waits for it.
 pub fn px4_cas(args: &[&str]) -> Output {
@@ -17,7 +20,6 @@ pub fn words(line: &str) -> Vec<&str> {
 }
 
 /// Runs `px4-cas LINE --json`, requires success and parses its stdout.
-#[allow(dead_code)] // not every test binary that shares this module reads JSON
 pub fn json_of(line: &str) -> serde_json::Value {
     let mut args = words(line);
     args.push("--json");

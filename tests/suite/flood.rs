@@ -10,7 +10,7 @@
 //! the machine is shared. About 40 s of wall time on two busy cores, so not in the default
 //! suite:
 //!
-//! `cargo test --release --test flood -- --ignored --nocapture`
+//! `cargo test --release --test suite flood:: -- --ignored --nocapture`
 
 use std::path::Path;
 use std::time::Duration;

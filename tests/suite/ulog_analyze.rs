@@ -8,7 +8,7 @@ use std::process::Output;
 
 use serde_json::Value;
 
-mod common;
+use crate::common;
 use common::px4_cas;
 
 fn fixture(name: &str) -> PathBuf {

@@ -157,7 +157,7 @@ fn policy_info_reports_the_walk_each_shipped_policy_was_solved_for() {
 /// close ahead, on either side: the L/R/N flight policy banks away from it, the 3-D policy
 /// (the shipped `config/px4-cas.toml`) banks away, climbs or descends — never flies on
 /// straight or hovers in its path. The daemon re-enters the graph so after a telemetry gap
-/// (`tests/faults.rs`, "telemetry gap"); a policy whose entry flies straight collides there
+/// (`tests/suite/faults.rs`, "telemetry gap"); a policy whose entry flies straight collides there
 /// (docs/experiments.md, "The informed policy").
 #[test]
 fn the_daemons_policies_avoid_a_close_head_on_intruder_at_first_sight() {

@@ -5,12 +5,9 @@
 //! lower bound that an independent simulation confirms, and reach 98% of the optimum. The
 //! modules are the example's own files, so the test checks exactly what the example runs.
 
-#[path = "../examples/tiger/compare.rs"]
-mod compare;
-#[path = "../examples/tiger/exact.rs"]
-mod exact;
-#[path = "../examples/tiger/model.rs"]
-mod model;
+use crate::tiger::compare;
+use crate::tiger::exact;
+use crate::tiger::model;
 
 use px4_cas::pomdp::evaluate::{evaluate, Controller};
 use px4_cas::pomdp::mcvi::{solve, Control, Progress, SolverParams};

@@ -11,7 +11,7 @@ use px4_cas::sim::flight::{ControllerKind, Simulator, VehicleModel};
 use px4_cas::sim::params::SimParams;
 use px4_cas::sim::scenario::Scenario;
 
-mod common;
+use crate::common;
 use common::{px4_cas, words};
 
 fn repo(path: &str) -> std::path::PathBuf {

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Output;
 
-mod common;
+use crate::common;
 use common::{px4_cas, words};
 
 fn stderr(o: &Output) -> String {
@@ -47,7 +47,7 @@ fn shipped_model() -> String {
 }
 
 /// The shipped default policy without its digest, so that the edits below reach the checks
-/// behind it (an edited file with its digest is refused for that first: tests/faults.rs and
+/// behind it (an edited file with its digest is refused for that first: tests/suite/faults.rs and
 /// `pomdp::policy_file`'s tests).
 fn default_policy() -> String {
     let text = std::fs::read_to_string(

@@ -461,7 +461,7 @@ fn the_daemon_flies_over_udp_and_hands_back_on_sigterm() {
 
 /// Resident memory of the daemon after `PX4_CAS_SOAK_S` seconds (default 600) of 50 Hz
 /// telemetry and 100 ADS-B tracks over UDP. Slow, so not part of the suite:
-/// `cargo test --release --test daemon_udp -- --ignored --nocapture`.
+/// `cargo test --release --test suite daemon_udp:: -- --ignored --nocapture`.
 #[test]
 #[ignore]
 fn soak_resident_memory_with_100_tracks() {

@@ -2,7 +2,7 @@
 //!
 //! The paper solves against an intruder that turns uniformly at random and names circling
 //! and intercepting intruders as future work; straight flight is the opposite-flight
-//! experiment. Every behaviour consumes exactly one random draw per step, whether it uses
+//! experiment; a pursuer follows own altitude too, in 3-D. Every behaviour consumes exactly one random draw per step, whether it uses
 //! it or not, so that paired simulations stay on common random numbers.
 
 use super::geometry::{Pose, Turn};
@@ -22,8 +22,24 @@ pub fn intruder_turn(
         IntruderBehaviour::Random => Turn::ALL[(draw % 3) as usize],
         IntruderBehaviour::Straight => Turn::Straight,
         IntruderBehaviour::Circling => circling,
-        IntruderBehaviour::Intercepting => intruder.turn_towards(own.x_m, own.y_m, bank_rad),
+        IntruderBehaviour::Intercepting | IntruderBehaviour::Pursuing => {
+            intruder.turn_towards(own.x_m, own.y_m, bank_rad)
+        }
     }
+}
+
+/// A pursuer's vertical rate for the coming step of `step_s` (up positive, m/s): towards
+/// own altitude at up to `fastest_mps`, onto it if that is closer than a step. Other
+/// behaviours keep their rate (`None`).
+pub fn pursuit_vertical_rate_mps(
+    behaviour: IntruderBehaviour,
+    intruder_z_m: f64,
+    own_z_m: f64,
+    fastest_mps: f64,
+    step_s: f64,
+) -> Option<f64> {
+    (behaviour == IntruderBehaviour::Pursuing)
+        .then(|| ((own_z_m - intruder_z_m) / step_s).clamp(-fastest_mps, fastest_mps))
 }
 
 #[cfg(test)]
@@ -50,6 +66,25 @@ mod tests {
             counts.iter().all(|&c| (900..1100).contains(&c)),
             "{counts:?}"
         );
+    }
+
+    #[test]
+    fn only_a_pursuer_follows_own_altitude_and_never_past_it() {
+        let rate = |b, intruder_z_m, own_z_m| {
+            pursuit_vertical_rate_mps(b, intruder_z_m, own_z_m, 1.0, 1.0)
+        };
+        assert_eq!(rate(IntruderBehaviour::Pursuing, 5.0, 0.0), Some(-1.0));
+        assert_eq!(rate(IntruderBehaviour::Pursuing, -5.0, 0.0), Some(1.0));
+        assert_eq!(rate(IntruderBehaviour::Pursuing, 0.25, 0.0), Some(-0.25));
+        assert_eq!(rate(IntruderBehaviour::Pursuing, 0.0, 0.0), Some(0.0));
+        for b in [
+            IntruderBehaviour::Random,
+            IntruderBehaviour::Straight,
+            IntruderBehaviour::Circling,
+            IntruderBehaviour::Intercepting,
+        ] {
+            assert_eq!(rate(b, 5.0, 0.0), None, "{b:?}");
+        }
     }
 
     #[test]

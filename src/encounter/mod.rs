@@ -24,7 +24,7 @@ use std::f64::consts::FRAC_PI_2;
 use crate::pomdp::{Pomdp, Rng, Step};
 use geometry::closest_approach_at;
 use geometry::{Observation, Pose, Turn};
-use intruder::intruder_turn;
+use intruder::{intruder_turn, pursuit_vertical_rate_mps};
 use params::{InitialBeliefKind, IntruderBehaviour, Invalid, ModelParams, Nearest, ReleaseFlight};
 use sensor::{Intruder, Own, SensorModel, NOT_DETECTED};
 use vertical::{cylinder_intrusion, horizontal_after, Manoeuvre};
@@ -248,7 +248,21 @@ impl EncounterModel {
         let intruder = s
             .intruder
             .advance(theirs.sign() * bank, s.intruder_speed_mps * dt_s);
-        let intruder_z_m = s.intruder_z_m + s.intruder_vz_mps * dt_s;
+        let intruder_vz_mps = self
+            .params
+            .vertical
+            .as_ref()
+            .and_then(|v| {
+                pursuit_vertical_rate_mps(
+                    s.behaviour,
+                    s.intruder_z_m,
+                    s.own_z_m,
+                    v.pursuer_vertical_mps(),
+                    dt_s,
+                )
+            })
+            .unwrap_or(s.intruder_vz_mps);
+        let intruder_z_m = s.intruder_z_m + intruder_vz_mps * dt_s;
         let radius_m = self.params.reward.nmac_radius_m;
         let nmac_on_the_way = self.params.nmac_along_step()
             && if self.is_3d() {
@@ -277,6 +291,7 @@ impl EncounterModel {
             intruder,
             own_z_m,
             intruder_z_m,
+            intruder_vz_mps,
             steps: s.steps + 1,
             nmac_on_the_way,
             ..*s
@@ -1024,6 +1039,43 @@ mod tests {
             };
             assert_eq!(along.advance(&s, 1, 0).nmac_on_the_way, nmac, "{z} m above");
         }
+    }
+
+    #[test]
+    fn a_pursuer_follows_own_altitude_at_b0s_fastest_rate_and_an_interceptor_keeps_its_own() {
+        // Default [vertical]: b0 draws rates in [−1, 1] m/s, so a pursuer climbs or descends
+        // at up to 1 m/s.
+        let m = three_d();
+        let pursuer = EncounterState {
+            behaviour: IntruderBehaviour::Pursuing,
+            intruder_z_m: 3.0,
+            intruder_vz_mps: 0.25,
+            ..state(
+                Pose::new(0.0, 0.0, FRAC_PI_2),
+                Pose::new(5.0, 0.0, FRAC_PI_2),
+            )
+        };
+        let climb = Manoeuvre::Climb.index();
+        // Own level at 0: the pursuer comes down at its fastest, and reports that rate.
+        let next = m.advance(&pursuer, 1, 0);
+        assert_eq!((next.intruder_z_m, next.intruder_vz_mps), (2.0, -1.0));
+        // Own 0.5 m under it: onto own altitude (judged where own was), not past it.
+        let near = EncounterState {
+            own_z_m: 2.5,
+            ..pursuer
+        };
+        let next = m.advance(&near, climb, 0);
+        assert_eq!((next.intruder_z_m, next.intruder_vz_mps), (2.5, -0.5));
+        assert_eq!(next.own_z_m, 4.0, "own climbed 1.5 m meanwhile");
+        // It turns towards own aircraft as an interceptor does.
+        assert!((0..3).all(|d| m.advance(&pursuer, 1, d).intruder.heading_rad > FRAC_PI_2));
+        // An interceptor pursues in the plane only: it keeps its vertical rate.
+        let interceptor = EncounterState {
+            behaviour: IntruderBehaviour::Intercepting,
+            ..pursuer
+        };
+        let next = m.advance(&interceptor, 1, 0);
+        assert_eq!((next.intruder_z_m, next.intruder_vz_mps), (3.25, 0.25));
     }
 
     #[test]

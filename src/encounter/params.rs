@@ -23,6 +23,11 @@ pub enum IntruderBehaviour {
     Circling,
     /// Turns towards own aircraft (pure pursuit).
     Intercepting,
+    /// Turns towards own aircraft and climbs or descends towards its altitude (pure
+    /// pursuit in 3-D; 3-D models only): at up to the fastest of
+    /// `vertical.intruder_vertical_rate_mps` in the model, the scenario's rate in the
+    /// simulator.
+    Pursuing,
 }
 
 impl IntruderBehaviour {
@@ -33,6 +38,7 @@ impl IntruderBehaviour {
             IntruderBehaviour::Straight => "straight",
             IntruderBehaviour::Circling => "circling",
             IntruderBehaviour::Intercepting => "intercepting",
+            IntruderBehaviour::Pursuing => "pursuing",
         }
     }
 }
@@ -434,6 +440,13 @@ pub struct Nearest {
 pub const MAX_VERTICAL_SPEED_MPS: f64 = 8.0;
 
 impl Vertical {
+    /// The fastest a pursuing intruder ([`IntruderBehaviour::Pursuing`]) climbs or descends,
+    /// m/s: the fastest rate b0 draws.
+    pub fn pursuer_vertical_mps(&self) -> f64 {
+        let [low, high] = self.intruder_vertical_rate_mps;
+        low.abs().max(high.abs())
+    }
+
     /// Whether the released aircraft keeps its altitude with `nearest` the nearest detected
     /// intruder (`None`: none detected).
     pub fn keeps_altitude(&self, nearest: Option<Nearest>) -> bool {
@@ -876,6 +889,25 @@ impl ModelParams {
                 },
             )?;
         }
+        let pursuing = self.intruder.behaviour == IntruderBehaviour::Pursuing
+            || self
+                .intruder
+                .mixture
+                .contains_key(&IntruderBehaviour::Pursuing);
+        require(
+            !pursuing || self.vertical.is_some(),
+            "intruder",
+            if self.intruder.behaviour == IntruderBehaviour::Pursuing {
+                "behaviour"
+            } else {
+                "mixture"
+            },
+            || {
+                "a pursuing intruder follows own altitude and needs a 3-D model ([vertical]); \
+                 in the plane use intercepting"
+                    .into()
+            },
+        )?;
         let shares: f64 = self.intruder.mixture.values().sum();
         for (behaviour, share) in &self.intruder.mixture {
             require(
@@ -1090,6 +1122,25 @@ mod tests {
             .unwrap_err()
             .message
             .contains("positive, finite"));
+    }
+
+    #[test]
+    fn a_pursuer_in_altitude_needs_a_3d_model() {
+        let mut p = ModelParams::default();
+        p.intruder.mixture = [(IntruderBehaviour::Pursuing, 0.1)].into();
+        let e = p.validate().unwrap_err();
+        assert_eq!((e.section, e.key), ("intruder", "mixture"));
+        assert!(
+            e.message.contains("needs a 3-D model ([vertical])"),
+            "{}",
+            e.message
+        );
+        p.intruder.mixture.clear();
+        p.intruder.behaviour = IntruderBehaviour::Pursuing;
+        assert_eq!(p.validate().unwrap_err().key, "behaviour");
+        p.protocol.release_flight = Some(ReleaseFlight::Direct);
+        p.vertical = Some(Vertical::default());
+        assert!(p.validate().is_ok());
     }
 
     #[test]

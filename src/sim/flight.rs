@@ -28,7 +28,7 @@ use crate::cas::executor::McviExecutor;
 use crate::cas::guidance::Guidance;
 use crate::cas::{Avoidance, Command, RuleBased, Unequipped};
 use crate::encounter::geometry::{Pose, Turn};
-use crate::encounter::intruder::intruder_turn;
+use crate::encounter::intruder::{intruder_turn, pursuit_vertical_rate_mps};
 use crate::encounter::policy::EncounterPolicy;
 use crate::encounter::sensor::{report_error, SensorModel};
 use crate::encounter::vertical::Manoeuvre;
@@ -132,10 +132,14 @@ impl Flying {
     pub fn decide(&mut self, own: &Pose, own_z_m: f64, bank_rad: f64, step_s: f64) {
         self.pose = self.next;
         self.z_m = self.next_z_m;
-        if self.start.pursues_altitude {
-            // Towards own altitude at up to |vz_mps|, onto it if that is closer than a step.
-            let fastest = self.start.vz_mps.abs();
-            self.vz_mps = ((own_z_m - self.z_m) / step_s).clamp(-fastest, fastest);
+        if let Some(vz_mps) = pursuit_vertical_rate_mps(
+            self.start.behaviour,
+            self.z_m,
+            own_z_m,
+            self.start.vz_mps.abs(),
+            step_s,
+        ) {
+            self.vz_mps = vz_mps;
         }
         self.next_z_m = self.z_m + self.vz_mps * step_s;
         let turn = intruder_turn(

@@ -27,12 +27,10 @@ pub struct IntruderStart {
     pub circling: Turn,
     /// Altitude above the mission's at the start, m (0: co-altitude).
     pub z_m: f64,
-    /// Vertical rate, up positive, m/s, kept throughout; for a pursuer in altitude, the
-    /// fastest it climbs or descends.
+    /// Vertical rate, up positive, m/s, kept throughout; for a pursuer
+    /// ([`IntruderBehaviour::Pursuing`]), the fastest it climbs or descends towards own
+    /// altitude.
     pub vz_mps: f64,
-    /// Whether it pursues own aircraft in altitude too: each step it climbs or descends
-    /// towards own altitude at up to |`vz_mps`|.
-    pub pursues_altitude: bool,
 }
 
 /// The intruders of one encounter.
@@ -267,7 +265,7 @@ impl Scenario {
                 vec![IntruderStart {
                     z_m: rng.gen_range(-PURSUER_ALTITUDE_M..=PURSUER_ALTITUDE_M),
                     vz_mps: PURSUER_VERTICAL_MPS,
-                    pursues_altitude: true,
+                    behaviour: IntruderBehaviour::Pursuing,
                     ..pursuer
                 }]
             }
@@ -312,7 +310,6 @@ impl Geometry {
             circling: Turn::Left,
             z_m: 0.0,
             vz_mps: 0.0,
-            pursues_altitude: false,
         }
     }
 

@@ -6,6 +6,7 @@ use std::path::Path;
 use std::process::Output;
 use std::sync::Arc;
 
+use px4_cas::encounter::params::IntruderBehaviour;
 use px4_cas::encounter::policy::EncounterPolicy;
 use px4_cas::sim::flight::{ControllerKind, Simulator, VehicleModel};
 use px4_cas::sim::params::SimParams;
@@ -487,7 +488,7 @@ fn three_d_scenarios_place_their_intruders_off_the_missions_altitude() {
             "{crossing_s}"
         );
         let pursuer = &campaign_encounter(p, Scenario::Pursuing3d, 1, i).intruders[0];
-        assert!(pursuer.pursues_altitude && pursuer.z_m.abs() <= 5.0);
+        assert!(pursuer.behaviour == IntruderBehaviour::Pursuing && pursuer.z_m.abs() <= 5.0);
     }
     for s in Scenario::ALL {
         let level = campaign_encounter(p, s, 1, 0)
@@ -518,9 +519,9 @@ fn a_3d_pursuer_follows_own_altitude_at_its_own_vertical_speed() {
     pursuer.decide(&own, 4.5, std::f64::consts::FRAC_PI_6, 1.0);
     assert_eq!(pursuer.next_altitude(), (4.5, 0.5));
     assert_eq!(pursuer.altitude_at(0.5), 4.25);
-    // A level intruder keeps its altitude whatever own does.
+    // A level intruder, even one pursuing in the plane, keeps its altitude whatever own does.
     let level = px4_cas::sim::scenario::IntruderStart {
-        pursues_altitude: false,
+        behaviour: IntruderBehaviour::Intercepting,
         vz_mps: 0.0,
         ..start
     };

@@ -152,6 +152,12 @@ fn out_of_range_parameters_are_refused_with_the_expected_range() {
             "reward.bank_reward",
             "≤ 0 (banking must not pay)",
         ),
+        (
+            "behaviour = \"random\"",
+            "behaviour = \"pursuing\"",
+            "intruder.behaviour",
+            "needs a 3-D model ([vertical]); in the plane use intercepting",
+        ),
     ];
     for (from, to, key, expected) in cases {
         let m = write(dir.path(), "model.toml", &shipped_model().replace(from, to));

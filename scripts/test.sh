@@ -10,14 +10,16 @@ cd "$(dirname "$0")/.."
 # The tests need the release profile's speed, not its line tables (Cargo.toml keeps them for
 # profiling and field backtraces): without them the test build takes about 14% less.
 export CARGO_PROFILE_RELEASE_DEBUG=0
+# Each step's header says when it started, in seconds since this script did.
+step() { echo "== [${SECONDS} s] $*"; }
 
-echo "== cargo fmt --check"
+step "cargo fmt --check"
 cargo fmt --all -- --check
 
-echo "== cargo clippy (all targets, -D warnings)"
+step "cargo clippy (all targets, -D warnings)"
 cargo clippy --release --all-targets --locked -- -D warnings
 
-echo "== cargo test (release: the solver tests run real solves): build"
+step "cargo test (release: the solver tests run real solves): build"
 mkdir -p target/background
 cargo test --release --all-targets --locked --no-run --message-format=json-render-diagnostics \
     >target/background/test-build.json
@@ -59,18 +61,19 @@ for t in "${solver_tests[@]}"; do
     solver_filters+=("$t::")
     other_filters+=(--skip "$t::")
 done
-(echo "     Running $suite ${solver_filters[*]}"; nice -n 19 "$suite" "${solver_filters[@]}") \
+(echo "     Running $suite ${solver_filters[*]}"; nice -n 19 "$suite" "${solver_filters[@]}" &&
+    echo "     finished at ${SECONDS} s") \
     >target/background/solver-tests.log 2>&1 &
 solver_run=$!
 
-echo "== cargo test (release: the solver tests run real solves): run (all but ${solver_tests[*]})"
+step "cargo test (release: the solver tests run real solves): run (all but ${solver_tests[*]})"
 cargo test --release --locked --lib --bins --examples --benches
 cargo test --release --locked --test '*' -- "${other_filters[@]}"
 
-echo "== a campaign as a Slurm array job on a single-node Slurm cluster started here (installs slurm-wlm and munge)"
+step "a campaign as a Slurm array job on a single-node Slurm cluster started here (installs slurm-wlm and munge)"
 scripts/slurm/campaign-test.sh
 
-echo "== Tiger family: every variant's solved graph against its exact optimum, with the default solver settings"
+step "Tiger family: every variant's solved graph against its exact optimum, with the default solver settings"
 tiger=$(cargo run --release --locked --quiet --example tiger -- --family --json)
 echo "$tiger"
 python3 - "$tiger" <<'PY'
@@ -89,7 +92,7 @@ print("%d passed, %d failed: the Tiger family" % (len(reports) - failed, failed)
 sys.exit(1 if failed or not reports else 0)
 PY
 
-echo "== independent pymavlink peer against the daemon (tests/peer/px4_peer.py)"
+step "independent pymavlink peer against the daemon (tests/peer/px4_peer.py)"
 PYMAVLINK_VERSION=2.4.50
 if ! .venv/bin/python -c "import importlib.metadata as m, sys; sys.exit(m.version('pymavlink') != '$PYMAVLINK_VERSION')" 2>/dev/null; then
     python3 -m venv .venv
@@ -101,16 +104,17 @@ cargo build --release --locked --quiet
 # The solver tests ran beside everything above (most of it real-time flights and the
 # peer's sessions, which leave the cores idle). The package build waits for them: cargo deb
 # may rebuild target/release/px4-cas, which the re-solve test runs.
-echo "== cargo test: ${solver_tests[*]}, run beside the steps above"
+step "cargo test: ${solver_tests[*]}, run beside the steps above"
 await "$solver_run" target/background/solver-tests.log "the solver tests (${solver_tests[*]})"
 cat target/background/solver-tests.log
 
 # Last of the background steps: the fuzz build (the longest) has had every step above to
 # use the cores they left idle.
-echo "== fuzzing: every cargo-fuzz target, briefly"
+step "fuzzing: every cargo-fuzz target, briefly"
 await "$fuzz_build" target/background/fuzz-build.log "building the fuzz targets"
 scripts/fuzz.sh 5
 
-echo "== the Debian package: cargo deb, its contents, control fields, config and unit in a scratch root, maintainer scripts with stubs (scripts/deb-test.sh; installs cargo-deb into target/tools once)"
+step "the Debian package: cargo deb, its contents, control fields, config and unit in a scratch root, maintainer scripts with stubs (scripts/deb-test.sh; installs cargo-deb into target/tools once)"
 await "$deb_tools" target/background/deb-tools.log "installing cargo-deb"
 scripts/deb-test.sh
+step "all passed"

@@ -57,7 +57,9 @@ for line in open(sys.argv[1]):
 solver_filters=()
 other_filters=()
 for t in "${solver_tests[@]}"; do
-    [ -f "tests/suite/$t.rs" ] || { echo "scripts/test.sh: no tests/suite/$t.rs" >&2; exit 1; }
+    # A filter that matches nothing would pass with "0 passed": the module must have tests.
+    listed=$("$suite" --list "$t::" | grep -c ': test$' || true)
+    [ "$listed" -gt 0 ] || { echo "scripts/test.sh: the suite binary has no tests in module $t (tests/suite/$t.rs, declared in tests/suite/main.rs)" >&2; exit 1; }
     solver_filters+=("$t::")
     other_filters+=(--skip "$t::")
 done

@@ -251,6 +251,7 @@ fn three_d(scenario: Scenario, seed: u64) -> Result<(), String> {
 
 #[test]
 fn bench_flights_end_to_end() {
+    let _flying = flight::one_flying_test_at_a_time();
     type Case = (&'static str, fn() -> Result<(), String>);
     let cases: [Case; 5] = [
         ("opposite", || normal(Scenario::Opposite, 2026)),

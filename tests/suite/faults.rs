@@ -2,7 +2,8 @@
 //! (`px4-cas run`) against the bench vehicle and the injector, each its own process, in
 //! real time, with one fault per flight — and the daemon refusing a corrupt policy.
 //!
-//! The flights run in threads, six at a time (≈ 40–75 s each, the suite ≈ 116 s); each child is
+//! The flights run in threads, six at a time (≈ 40–75 s each, the suite ≈ 116 s), never beside
+//! another test's rigs ([`flight::one_flying_test_at_a_time`]); each child is
 //! reaped by the rig's guards whatever happens, every wait has a deadline, ports are free
 //! ones on 127.0.0.1, the encounter is the opposite flight with seed 2026 at a fixed phase.
 //! For each fault the test asserts what the daemon must do, and prints one row of the
@@ -962,6 +963,7 @@ fn corrupt_policy() -> Result<Row, String> {
 
 #[test]
 fn faults_end_to_end() {
+    let _flying = flight::one_flying_test_at_a_time();
     type Case = fn() -> Result<Row, String>;
     let cases: [(&str, Case); 12] = [
         ("1 telemetry stops", telemetry_stops),

@@ -51,6 +51,7 @@ fn fly(dir: &Path, flood_per_s: f64) -> (Finished, Analysis) {
 #[test]
 #[ignore]
 fn the_real_intruder_is_avoided_under_a_flood_of_ten_thousand_addresses_a_second() {
+    let _flying = crate::common::flight::one_flying_test_at_a_time();
     let dirs = [tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap()];
     let (quiet, flooded) = std::thread::scope(|s| {
         let quiet = s.spawn(|| fly(dirs[0].path(), 0.0));

@@ -7,6 +7,7 @@
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use std::sync::{Mutex, MutexGuard, PoisonError};
 use std::time::{Duration, Instant};
 
 use px4_cas::bench::rig::{Finished, Ports, Rig, RigSpec};
@@ -19,6 +20,15 @@ pub const EXE: &str = env!("CARGO_BIN_EXE_px4-cas");
 pub const PHASE_S: f64 = 0.3;
 /// No flight runs longer than this, whatever its processes do.
 const FLIGHT_DEADLINE: Duration = Duration::from_secs(90);
+
+/// Taken by each test that flies rigs (`e2e`, `faults`, `flood`) for as long as its flights
+/// run: each already flies five or six at once, as much real time as two cores keep on
+/// schedule (twelve at once once starved a daemon into never engaging), so two such tests
+/// in the suite's binary never overlap. A test that failed holding it does not fail the next.
+pub fn one_flying_test_at_a_time() -> MutexGuard<'static, ()> {
+    static FLYING: Mutex<()> = Mutex::new(());
+    FLYING.lock().unwrap_or_else(PoisonError::into_inner)
+}
 
 pub fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))

@@ -2,8 +2,9 @@
 //!
 //! The paper solves against an intruder that turns uniformly at random and names circling
 //! and intercepting intruders as future work; straight flight is the opposite-flight
-//! experiment; a pursuer follows own altitude too, in 3-D. Every behaviour consumes exactly one random draw per step, whether it uses
-//! it or not, so that paired simulations stay on common random numbers.
+//! experiment; a pursuer follows own altitude too, in 3-D. Every behaviour consumes exactly
+//! one random draw per step, whether it uses it or not, so that paired simulations stay on
+//! common random numbers.
 
 use super::geometry::{Pose, Turn};
 use super::params::IntruderBehaviour;

@@ -889,25 +889,24 @@ impl ModelParams {
                 },
             )?;
         }
-        let pursuing = self.intruder.behaviour == IntruderBehaviour::Pursuing
-            || self
-                .intruder
-                .mixture
-                .contains_key(&IntruderBehaviour::Pursuing);
-        require(
-            !pursuing || self.vertical.is_some(),
-            "intruder",
-            if self.intruder.behaviour == IntruderBehaviour::Pursuing {
-                "behaviour"
-            } else {
-                "mixture"
-            },
-            || {
+        let pursuer_key = if self.intruder.behaviour == IntruderBehaviour::Pursuing {
+            Some("behaviour")
+        } else if self
+            .intruder
+            .mixture
+            .contains_key(&IntruderBehaviour::Pursuing)
+        {
+            Some("mixture")
+        } else {
+            None
+        };
+        if let Some(key) = pursuer_key {
+            require(self.vertical.is_some(), "intruder", key, || {
                 "a pursuing intruder follows own altitude and needs a 3-D model ([vertical]); \
                  in the plane use intercepting"
                     .into()
-            },
-        )?;
+            })?;
+        }
         let shares: f64 = self.intruder.mixture.values().sum();
         for (behaviour, share) in &self.intruder.mixture {
             require(

@@ -430,7 +430,7 @@ impl EncounterModel {
             Turn::Right
         };
         let behaviour = self.intruder_behaviour(rng);
-        let mut s = EncounterState {
+        let s = EncounterState {
             own: Pose::new(0.0, 0.0, FRAC_PI_2),
             intruder: Pose::new(
                 radius * angle.cos(),
@@ -451,25 +451,69 @@ impl EncounterModel {
         if self.detects(&s) {
             return None;
         }
-        for _ in 0..b.max_approach_steps {
+        let s = self.fly_until_detected(s, rng)?;
+        // The altitude is drawn at the detection: `vertical.intruder_altitude_m` is where b0
+        // puts the intruder relative to own.
+        let (intruder_z_m, intruder_vz_mps) = self.intruder_altitude(rng);
+        Some(EncounterState {
+            intruder_z_m,
+            intruder_vz_mps,
+            ..s
+        })
+    }
+
+    /// Both aircraft fly from `s` (own on the mission) for up to
+    /// `initial_belief.max_approach_steps` until the sensor first detects the intruder: that
+    /// state, its step count reset; `None` if own arrives or time runs out first.
+    fn fly_until_detected(&self, mut s: EncounterState, rng: &mut Rng) -> Option<EncounterState> {
+        for _ in 0..self.params.initial_belief.max_approach_steps {
             s = self.advance(&s, self.default_action(&s), rng.gen());
             s.report_error_m = self.report_error(rng);
             if self.at_destination(&s.own, s.own_z_m) {
                 return None;
             }
             if self.detects(&s) {
-                // The altitude is drawn at the detection: `vertical.intruder_altitude_m` is
-                // where b0 puts the intruder relative to own.
-                let (intruder_z_m, intruder_vz_mps) = self.intruder_altitude(rng);
-                return Some(EncounterState {
-                    steps: 0,
-                    intruder_z_m,
-                    intruder_vz_mps,
-                    ..s
-                });
+                return Some(EncounterState { steps: 0, ..s });
             }
         }
         None
+    }
+
+    /// One draw of a scenario's encounter (`initial_belief.scenarios`, by weight) at its
+    /// first detection: own at home heading North on the mission, the intruder where and as
+    /// the simulator's scenario starts it (altitude and vertical rate included), both flown
+    /// until detected (at once, for an intruder that starts within range); `None` if it
+    /// never is.
+    fn try_scenario(&self, rng: &mut Rng) -> Option<EncounterState> {
+        let scenarios = &self.params.initial_belief.scenarios;
+        let total: f64 = scenarios.values().sum();
+        let mut u = rng.gen::<f64>() * total;
+        let (&scenario, _) = scenarios
+            .iter()
+            .find(|(_, &w)| {
+                u -= w;
+                u < 0.0
+            })
+            .or_else(|| scenarios.iter().next_back())?;
+        let start = *scenario.encounter(&self.params, rng).intruders.first()?;
+        let s = EncounterState {
+            own: Pose::new(0.0, 0.0, FRAC_PI_2),
+            intruder: start.pose,
+            speed_mps: self.params.dynamics.speed_mps,
+            intruder_speed_mps: start.speed_mps,
+            nmac_on_the_way: false,
+            steps: 0,
+            circling: start.circling,
+            behaviour: start.behaviour,
+            report_error_m: self.report_error(rng),
+            own_z_m: 0.0,
+            intruder_z_m: start.z_m,
+            intruder_vz_mps: start.vz_mps,
+        };
+        if self.detects(&s) {
+            return Some(s);
+        }
+        self.fly_until_detected(s, rng)
     }
 
     /// The opposite-flight geometry at the moment of detection, used only if no random
@@ -536,9 +580,16 @@ impl Pomdp for EncounterModel {
     fn sample_initial_state(&self, rng: &mut Rng) -> EncounterState {
         match self.params.initial_belief.kind {
             InitialBeliefKind::Sector => self.sector(rng),
-            InitialBeliefKind::Approach if self.late_detection(rng) => self.sector(rng),
+            InitialBeliefKind::Approach | InitialBeliefKind::Scenarios
+                if self.late_detection(rng) =>
+            {
+                self.sector(rng)
+            }
             InitialBeliefKind::Approach => (0..MAX_SPAWN_ATTEMPTS)
                 .find_map(|_| self.try_spawn(rng))
+                .unwrap_or_else(|| self.head_on_at_detection()),
+            InitialBeliefKind::Scenarios => (0..MAX_SPAWN_ATTEMPTS)
+                .find_map(|_| self.try_scenario(rng))
                 .unwrap_or_else(|| self.head_on_at_detection()),
         }
     }
@@ -618,6 +669,7 @@ impl Pomdp for EncounterModel {
 mod tests {
     use super::*;
     use crate::rng::{stream, Purpose};
+    use crate::sim::scenario::Scenario;
 
     fn model() -> EncounterModel {
         EncounterModel::new(ModelParams::default()).unwrap()
@@ -683,6 +735,81 @@ mod tests {
             );
             assert!(!m.is_terminal(&s));
         }
+    }
+
+    fn scenario_model(scenarios: &[(Scenario, f64)], vertical: bool) -> EncounterModel {
+        let mut p = ModelParams::default();
+        p.initial_belief.kind = InitialBeliefKind::Scenarios;
+        p.initial_belief.scenarios = scenarios.iter().copied().collect();
+        if vertical {
+            p.vertical = Some(params::Vertical::default());
+            p.protocol.release_flight = Some(ReleaseFlight::Direct);
+        }
+        EncounterModel::new(p).unwrap()
+    }
+
+    fn b0(m: &EncounterModel, n: u64) -> Vec<EncounterState> {
+        (0..n)
+            .map(|i| m.sample_initial_state(&mut stream(1, Purpose::InitialBelief, &[i])))
+            .collect()
+    }
+
+    #[test]
+    fn scenario_initial_states_are_the_scenarios_first_detections() {
+        let m = scenario_model(&[(Scenario::HeadOn, 1.0)], false);
+        for s in b0(&m, 500) {
+            assert!(m.initial_observation(&s).is_some(), "detected at b0");
+            assert_eq!(s.steps, 0);
+            assert!(
+                s.own.x_m.abs() < 1e-9 && s.own.heading_rad == FRAC_PI_2,
+                "on the mission"
+            );
+            assert!(
+                s.intruder.heading_rad == -FRAC_PI_2 && s.intruder.x_m.abs() <= 5.0,
+                "head-on from the destination, offset ±5 m: {:?}",
+                s.intruder
+            );
+            assert_eq!(s.behaviour, IntruderBehaviour::Straight);
+            assert!(
+                (m.separation_m(&s) - 10.0).abs() <= 2.0,
+                "just inside the range"
+            );
+        }
+        // An overtaken slower intruder keeps its half speed; a circling one its circle.
+        let m = scenario_model(
+            &[(Scenario::Overtaking, 1.0), (Scenario::Circling, 3.0)],
+            false,
+        );
+        let drawn = b0(&m, 2000);
+        let circling = drawn
+            .iter()
+            .filter(|s| s.behaviour == IntruderBehaviour::Circling)
+            .count() as f64
+            / drawn.len() as f64;
+        assert!(
+            (circling - 0.75).abs() < 0.03,
+            "weights 1 : 3, got {circling}"
+        );
+        assert!(drawn
+            .iter()
+            .filter(|s| s.behaviour == IntruderBehaviour::Straight)
+            .all(|s| s.intruder_speed_mps == 0.5 && s.intruder.heading_rad == FRAC_PI_2));
+    }
+
+    #[test]
+    fn a_3d_scenario_brings_its_altitudes_and_rates_into_b0() {
+        let m = scenario_model(&[(Scenario::ClimbingThrough, 1.0)], true);
+        let drawn = b0(&m, 500);
+        assert!(drawn
+            .iter()
+            .all(|s| (0.5..=1.5).contains(&s.intruder_vz_mps.abs())));
+        // It reaches own altitude as it crosses own track: most are detected before then,
+        // still below and climbing or above and descending.
+        let before = drawn
+            .iter()
+            .filter(|s| s.intruder_z_m * s.intruder_vz_mps < 0.0)
+            .count();
+        assert!(before > 450, "{before} of 500");
     }
 
     #[test]

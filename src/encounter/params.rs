@@ -10,6 +10,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use crate::config::{ConfigError, Source};
+use crate::sim::scenario::Scenario;
 
 /// How the intruder chooses its turn each step.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
@@ -611,6 +612,10 @@ pub enum InitialBeliefKind {
     /// Simulated first detections: an intruder starts uniformly in a disc of
     /// `spawn_radius_m` around the mission's midpoint and both fly until it is detected.
     Approach,
+    /// Simulated first detections of the simulator's own scenarios (`sim campaign
+    /// --scenario`), drawn by the weights in `scenarios`: the objective the solver
+    /// optimises is then the mix of encounters the campaigns judge a policy by.
+    Scenarios,
 }
 
 /// How b0 is generated.
@@ -630,6 +635,10 @@ pub struct InitialBelief {
     /// detections, an intruder first seen anywhere in the sensor's half-disc (after a gap
     /// in the telemetry, a restart, or an intruder that appears close).
     pub late_fraction: f64,
+    /// `scenarios`: each scenario's weight in b0 (relative, > 0), e.g. `{ head-on = 1,
+    /// crossing = 2 }`; single-intruder scenarios only.
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub scenarios: BTreeMap<Scenario, f64>,
 }
 
 /// How own aircraft flies to the destination while the collision avoidance is released
@@ -675,6 +684,57 @@ impl Protocol {
     /// How own aircraft flies while released.
     pub fn release_flight(&self) -> ReleaseFlight {
         self.release_flight.unwrap_or_default()
+    }
+}
+
+impl ModelParams {
+    /// `initial_belief.scenarios`: set exactly when `kind = "scenarios"`, positive weights,
+    /// scenarios of one intruder that this model can fly (a 3-D one needs `[vertical]`).
+    fn validate_scenarios(&self) -> Result<(), Invalid> {
+        let b = &self.initial_belief;
+        let by_scenarios = b.kind == InitialBeliefKind::Scenarios;
+        require(
+            by_scenarios != b.scenarios.is_empty(),
+            "initial_belief",
+            "scenarios",
+            || {
+                if by_scenarios {
+                    "kind = \"scenarios\" needs the scenarios and their weights, e.g. \
+                     scenarios = { head-on = 1, crossing = 1 }"
+                        .into()
+                } else {
+                    "scenarios is read only with kind = \"scenarios\"".into()
+                }
+            },
+        )?;
+        for (scenario, weight) in &b.scenarios {
+            require(
+                weight.is_finite() && *weight > 0.0,
+                "initial_belief",
+                "scenarios",
+                || format!("scenarios: {scenario} = {weight} must be a weight above 0"),
+            )?;
+            require(
+                scenario.intruder_count() == 1,
+                "initial_belief",
+                "scenarios",
+                || {
+                    format!(
+                        "scenarios: {scenario} has {} intruders; the model has one",
+                        scenario.intruder_count()
+                    )
+                },
+            )?;
+            require(
+                !scenario.is_3d() || self.vertical.is_some(),
+                "initial_belief",
+                "scenarios",
+                || {
+                    format!("scenarios: {scenario} leaves the mission's altitude and needs a 3-D model ([vertical])")
+                },
+            )?;
+        }
+        Ok(())
     }
 }
 
@@ -758,6 +818,7 @@ impl Default for InitialBelief {
             spawn_radius_m: 25.0,
             max_approach_steps: 40,
             late_fraction: 0.0,
+            scenarios: BTreeMap::new(),
         }
     }
 }
@@ -985,6 +1046,7 @@ impl ModelParams {
                 )
             },
         )?;
+        self.validate_scenarios()?;
         if self.protocol.release_while_closing.is_some() {
             require(
                 !self.sensor.observations.is_lrn(),
@@ -1140,6 +1202,59 @@ mod tests {
         p.protocol.release_flight = Some(ReleaseFlight::Direct);
         p.vertical = Some(Vertical::default());
         assert!(p.validate().is_ok());
+    }
+
+    #[test]
+    fn a_b0_of_scenarios_names_what_it_cannot_fly() {
+        let with = |scenarios: &[(Scenario, f64)]| {
+            let mut p = ModelParams::default();
+            p.initial_belief.kind = InitialBeliefKind::Scenarios;
+            p.initial_belief.scenarios = scenarios.iter().copied().collect();
+            p
+        };
+        let refused = |p: ModelParams, expected: &str| {
+            let e = p.validate().unwrap_err();
+            assert_eq!((e.section, e.key), ("initial_belief", "scenarios"));
+            assert!(e.message.contains(expected), "{}", e.message);
+        };
+        refused(with(&[]), "needs the scenarios and their weights");
+        refused(
+            with(&[(Scenario::HeadOn, 1.0), (Scenario::Crossing, 0.0)]),
+            "crossing = 0 must be a weight above 0",
+        );
+        refused(
+            with(&[(Scenario::TwoIntruders, 1.0)]),
+            "two-intruders has 2 intruders; the model has one",
+        );
+        refused(
+            with(&[(Scenario::ClimbingThrough, 1.0)]),
+            "climbing-through leaves the mission's altitude and needs a 3-D model",
+        );
+        let mut stray = with(&[(Scenario::HeadOn, 1.0)]);
+        stray.initial_belief.kind = InitialBeliefKind::Approach;
+        refused(stray, "read only with kind = \"scenarios\"");
+        assert!(with(&[(Scenario::HeadOn, 1.0), (Scenario::Crossing, 2.0)])
+            .validate()
+            .is_ok());
+    }
+
+    #[test]
+    fn scenario_weights_are_read_by_the_scenarios_names() {
+        let p: ModelParams = toml::from_str(
+            "[initial_belief]\nkind = \"scenarios\"\nscenarios = { head-on = 1, fast-crossing = 2.5 }\n",
+        )
+        .unwrap();
+        assert_eq!(
+            p.initial_belief.scenarios,
+            [(Scenario::HeadOn, 1.0), (Scenario::FastCrossing, 2.5)].into()
+        );
+        let e = toml::from_str::<ModelParams>("[initial_belief]\nscenarios = { headon = 1 }\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("unknown scenario \"headon\"; expected one of opposite, random, head-on"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -12,6 +12,7 @@ use std::fmt;
 use std::str::FromStr;
 
 use rand::Rng as _;
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use crate::encounter::geometry::{Pose, Turn};
 use crate::encounter::params::{IntruderBehaviour, ModelParams};
@@ -40,7 +41,7 @@ pub struct Encounter {
 }
 
 /// The scenarios `sim campaign --scenario` accepts.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Scenario {
     /// §4.2: the intruder starts at the destination and flies straight to home.
     Opposite,
@@ -133,6 +134,15 @@ impl Scenario {
             self,
             Scenario::AltitudeOffset | Scenario::ClimbingThrough | Scenario::Pursuing3d
         )
+    }
+
+    /// How many intruders the scenario flies.
+    pub fn intruder_count(self) -> usize {
+        match self {
+            Scenario::TwoIntruders => 2,
+            Scenario::ThreeIntruders => 3,
+            _ => 1,
+        }
     }
 
     pub fn name(self) -> &'static str {
@@ -385,6 +395,20 @@ impl Geometry {
 impl fmt::Display for Scenario {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(self.name())
+    }
+}
+
+/// By name, as in `sim campaign --scenario` (a model file's `initial_belief.scenarios`).
+impl Serialize for Scenario {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.serialize_str(self.name())
+    }
+}
+
+impl<'de> Deserialize<'de> for Scenario {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Scenario, D::Error> {
+        let name = String::deserialize(deserializer)?;
+        name.parse().map_err(serde::de::Error::custom)
     }
 }
 

@@ -158,6 +158,12 @@ fn out_of_range_parameters_are_refused_with_the_expected_range() {
             "intruder.behaviour",
             "needs a 3-D model ([vertical]); in the plane use intercepting",
         ),
+        (
+            "kind = \"sector\"",
+            "kind = \"scenarios\"\nscenarios = { head-on = 1, two-intruders = 1 }",
+            "initial_belief.scenarios",
+            "two-intruders has 2 intruders; the model has one",
+        ),
     ];
     for (from, to, key, expected) in cases {
         let m = write(dir.path(), "model.toml", &shipped_model().replace(from, to));

@@ -210,6 +210,9 @@ pub struct Daemon {
     floor_up_m: Option<f64>,
     /// What the last STATUSTEXT said the vertical manoeuvre was ("climbing", ...).
     doing: Option<&'static str>,
+    /// Whether this engagement has said that the floor stops its descent (said once: a
+    /// policy held at the floor asks to descend again after each turn or return).
+    floor_said: bool,
     next_setpoint_s: f64,
     next_heartbeat_s: f64,
     next_decision_s: Option<f64>,
@@ -291,6 +294,7 @@ impl Daemon {
             floor_z_m: 0.0,
             floor_up_m: None,
             doing: None,
+            floor_said: false,
             next_setpoint_s: 0.0,
             next_heartbeat_s: 0.0,
             next_decision_s: None,
@@ -708,6 +712,7 @@ impl Daemon {
 
     fn stop(&mut self) {
         self.doing = None;
+        self.floor_said = false;
         self.stream = None;
         self.request = None;
         self.control = Control::Idle;
@@ -1588,7 +1593,8 @@ impl Daemon {
     }
 
     /// Tells the pilot when a 3-D policy's vertical manoeuvre changes (a turn says nothing
-    /// here: the intruder's side is reported already); a descent stopped by the floor says so.
+    /// here: the intruder's side is reported already); a descent stopped by the floor says so,
+    /// once an engagement.
     fn say_doing(&mut self, command: Command, step: &StepReference, out: &mut Outputs) {
         let at_floor = step.to.down_m >= self.floor_down_m() - 1e-6;
         let doing = match command {
@@ -1599,7 +1605,9 @@ impl Daemon {
             Command::Release => Some("returning to the mission's altitude"),
             Command::Bank(_) => None,
         };
-        if let (Some(d), true) = (doing, doing != self.doing) {
+        let repeated_floor = doing == Some("at the floor") && self.floor_said;
+        if let (Some(d), true) = (doing, doing != self.doing && !repeated_floor) {
+            self.floor_said |= d == "at the floor";
             let text = match (d, self.floor_up_m) {
                 ("at the floor", Some(up_m)) => {
                     format!("CAS: at the floor ({up_m:.1} m above home), not descending")

@@ -17,7 +17,7 @@ use mavlink::dialects::common::*;
 use px4_cas::bench::flood::Flood;
 use px4_cas::cas::executor::McviExecutor;
 use px4_cas::cas::Avoidance;
-use px4_cas::daemon::config::{Fallback, Mode};
+use px4_cas::daemon::config::{Fallback, Floor, Mode};
 use px4_cas::daemon::frames::{LatLon, Px4Mode, EARTH_RADIUS_M};
 use px4_cas::daemon::machine::{Control, Shutdown};
 use px4_cas::daemon::messages::Setpoint;
@@ -1520,8 +1520,8 @@ fn vertical_setpoints(sim: &Sim) -> Vec<(f64, f64, f64)> {
 #[test]
 fn a_3d_policy_changes_altitude_says_so_and_is_back_on_the_missions_before_handing_back() {
     // The head-on intruder at our altitude (10 m above home): the shipped 3-D policy
-    // descends under it (to the floor, 5 m above home) and, once it is past, the release
-    // flies back up to the mission's altitude before AUTO.MISSION is asked for.
+    // descends under it (never under the floor, 5 m above home) and, once it is past, the
+    // release flies back up to the mission's altitude before AUTO.MISSION is asked for.
     let mut sim = Sim::flying(DaemonConfig::default(), policy_3d());
     sim.run_until_that(20.0, avoiding);
     sim.run_until_that(40.0, |s| s.daemon.control() == Control::Idle);
@@ -1536,7 +1536,6 @@ fn a_3d_policy_changes_altitude_says_so_and_is_back_on_the_missions_before_handi
     );
     for text in [
         "CAS: descending",
-        "CAS: at the floor (5.0 m above home), not descending",
         "CAS: returning to the mission's altitude",
     ] {
         assert!(sim.noticed(text), "{text:?} not said: {:#?}", sim.notices);
@@ -1555,6 +1554,37 @@ fn a_3d_policy_changes_altitude_says_so_and_is_back_on_the_missions_before_handi
         at_hand_back.down_m + 10.0
     );
     assert_eq!(sim.mode, Px4Mode::MISSION);
+}
+
+#[test]
+fn a_descent_the_floor_stops_is_said_once_and_never_flown() {
+    // The same head-on encounter with the floor 8 m above home, 2 m under the mission: the
+    // policy's descent under the intruder would go lower, and the daemon holds it there.
+    let config = DaemonConfig {
+        floor: Floor {
+            min_height_m: 8.0,
+            ..Floor::default()
+        },
+        ..DaemonConfig::default()
+    };
+    let mut sim = Sim::flying(config, policy_3d());
+    sim.run_until_that(20.0, avoiding);
+    sim.run_until_that(40.0, |s| s.daemon.control() == Control::Idle);
+    let lowest = vertical_setpoints(&sim)
+        .iter()
+        .map(|s| s.1)
+        .fold(f64::MIN, f64::max);
+    assert!(
+        (lowest + 8.0).abs() < 1e-6,
+        "the lowest setpoint is the floor: z {lowest}"
+    );
+    let said = |text: &str| sim.notices.iter().filter(|(_, n)| n == text).count();
+    assert_eq!(
+        said("CAS: at the floor (8.0 m above home), not descending"),
+        1,
+        "{:#?}",
+        sim.notices
+    );
 }
 
 #[test]

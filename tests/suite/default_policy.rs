@@ -3,13 +3,14 @@
 //! (`config/model-flight.toml`), `policies/informed.json` for the informed sensor's model
 //! (`config/model-informed.toml`), `policies/3d.json` for the 3-D model
 //! (`config/model-3d.toml`), all with `config/solver.toml` (each with its own seed).
-//! `policies/default.json` is this solver's solve of its model started from the previous
-//! default policy (`policies/default-start.json`, `solve --warm-start`), and re-solving it
-//! so reproduces it bit for bit. The flight, informed and 3-D policies were solved by the
-//! solver before its trials went on from the checked graph (docs/solver.md, "The shipped
-//! policies"): this solver, started from each of them, returns graphs worth more on their
-//! models that collide more in the scenarios, so they are shipped as solved then and this
-//! solver does not reproduce them.
+//! `policies/default.json` and `policies/3d.json` are this solver's solves of their models
+//! started from the policies shipped before them (`policies/default-start.json`,
+//! `policies/3d-start.json`, `solve --warm-start`), and re-solving them so reproduces them
+//! bit for bit (the 3-D one takes two minutes: ignored by default). The flight and informed
+//! policies were solved by the solver before its trials went on from the checked graph
+//! (docs/solver.md, "The shipped policies"): this solver, started from each of them,
+//! returns graphs worth more on their models that collide more in the scenarios, so they
+//! are shipped as solved then and this solver does not reproduce them.
 
 use std::path::Path;
 use std::process::Command;
@@ -129,6 +130,13 @@ fn resolving_reproduces(policy: &str, model: &str) {
 #[test]
 fn resolving_with_the_recorded_seed_reproduces_the_default_policy() {
     resolving_reproduces("policies/default.json", "config/model.toml");
+}
+
+/// `cargo test --release --test suite default_policy:: -- --ignored` (two minutes on 2 cores).
+#[test]
+#[ignore = "a 140-trial 3-D solve: two minutes"]
+fn resolving_with_the_recorded_seed_and_start_reproduces_the_3d_policy() {
+    resolving_reproduces("policies/3d.json", "config/model-3d.toml");
 }
 
 #[test]

@@ -19,6 +19,7 @@ pub mod sensor;
 pub mod vertical;
 
 use rand::Rng as _;
+use std::collections::BTreeMap;
 use std::f64::consts::FRAC_PI_2;
 
 use crate::pomdp::{Pomdp, Rng, Step};
@@ -350,14 +351,7 @@ impl EncounterModel {
         if i.mixture.is_empty() {
             return i.behaviour;
         }
-        let mut u: f64 = rng.gen();
-        for (behaviour, share) in &i.mixture {
-            if u < *share {
-                return *behaviour;
-            }
-            u -= share;
-        }
-        i.behaviour
+        by_share(&i.mixture, rng.gen()).unwrap_or(i.behaviour)
     }
 
     /// Whether an `approach` draw is a late detection instead (`late_fraction`); draws
@@ -487,14 +481,8 @@ impl EncounterModel {
     fn try_scenario(&self, rng: &mut Rng) -> Option<EncounterState> {
         let scenarios = &self.params.initial_belief.scenarios;
         let total: f64 = scenarios.values().sum();
-        let mut u = rng.gen::<f64>() * total;
-        let (&scenario, _) = scenarios
-            .iter()
-            .find(|(_, &w)| {
-                u -= w;
-                u < 0.0
-            })
-            .or_else(|| scenarios.iter().next_back())?;
+        let scenario = by_share(scenarios, rng.gen::<f64>() * total)
+            .or_else(|| scenarios.keys().next_back().copied())?;
         let start = *scenario.encounter(&self.params, rng).intruders.first()?;
         let s = EncounterState {
             own: Pose::new(0.0, 0.0, FRAC_PI_2),
@@ -536,6 +524,18 @@ impl EncounterModel {
             intruder_vz_mps: 0.0,
         }
     }
+}
+
+/// The key whose share the draw `u` falls in, the shares laid end to end in key order
+/// (`None` past the last: what is left over).
+fn by_share<K: Copy>(shares: &BTreeMap<K, f64>, mut u: f64) -> Option<K> {
+    for (key, share) in shares {
+        if u < *share {
+            return Some(*key);
+        }
+        u -= share;
+    }
+    None
 }
 
 impl Pomdp for EncounterModel {
